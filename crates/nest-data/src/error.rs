@@ -1,0 +1,32 @@
+//! The one error type of nest-data.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while reading a dataset or building samples from it.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// A file could not be opened or read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file that failed.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A record of a dataset file is malformed.
+    #[error("{}:{row}: column {column}: {message}", path.display())]
+    Parse {
+        /// The file holding the record.
+        path: PathBuf,
+        /// The 1-based row (line) of the record.
+        row: usize,
+        /// The column (name or 1-based index) of the bad field.
+        column: String,
+        /// What is wrong with the field.
+        message: String,
+    },
+}
+
+/// `Result` with [`DataError`].
+pub type Result<T, E = DataError> = std::result::Result<T, E>;

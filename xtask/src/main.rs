@@ -1,0 +1,32 @@
+//! `cargo xtask <task>`: the nest task runner.
+//!
+//! One module per task; run through the `.cargo/config.toml` alias
+//! `xtask = "run --release --package xtask --"`, so every task runs optimised.
+//!
+//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics). The runner issue
+//! adds `train`, `eval`, `predict`, `bench` and `inspect`; the data and evaluation issues add
+//! `data`, `metrics` and `baseline`.
+
+mod hypergraph;
+mod progress;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "nest task runner", version)]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Subcommand)]
+enum Task {
+    /// Newman-Watts small-world statistics averaged over seeds.
+    Hypergraph(hypergraph::Args),
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().task {
+        Task::Hypergraph(args) => hypergraph::run(&args),
+    }
+}
