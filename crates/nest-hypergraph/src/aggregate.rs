@@ -27,7 +27,9 @@ use crate::error::{Result, check_finite, check_len};
 use crate::incidence::Incidence;
 
 /// How messages arriving at one hyperedge (or one vertex) are combined.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Aggregation {
     /// Plain sum over members; entry weights are ignored.

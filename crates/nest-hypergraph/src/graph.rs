@@ -32,7 +32,10 @@ impl Graph {
     ///
     /// # Complexity
     /// `O(n + |E| log |E|)`.
-    pub fn try_from_edges(n: usize, edges: impl IntoIterator<Item = (usize, usize)>) -> Result<Self> {
+    pub fn try_from_edges(
+        n: usize,
+        edges: impl IntoIterator<Item = (usize, usize)>,
+    ) -> Result<Self> {
         let edges: Vec<_> = edges.into_iter().collect();
         for (i, &(u, v)) in edges.iter().enumerate() {
             for x in [u, v] {
@@ -107,8 +110,9 @@ impl Graph {
 
     /// Every edge once, as `(u, v)` with `u < v`, in increasing order of `u` then `v`.
     pub fn edges(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
-        self.adj.iter().enumerate().flat_map(|(u, list)| {
-            list.iter().filter(move |&&v| v > u).map(move |&v| (u, v))
-        })
+        self.adj
+            .iter()
+            .enumerate()
+            .flat_map(|(u, list)| list.iter().filter(move |&&v| v > u).map(move |&v| (u, v)))
     }
 }

@@ -224,7 +224,11 @@ impl Incidence {
                 });
             }
             if e >= m {
-                return Err(HypergraphError::EdgeOutOfRange { entry: i, edge: e, m });
+                return Err(HypergraphError::EdgeOutOfRange {
+                    entry: i,
+                    edge: e,
+                    m,
+                });
             }
         }
         // Sort positions, not entries, so that a duplicate can be reported by input position.
@@ -457,7 +461,10 @@ impl Incidence {
         let mut edge_offsets = vec![0usize];
         let mut weighted = false;
         for part in parts {
-            let (v0, e0) = (vertex_offsets[vertex_offsets.len() - 1], edge_offsets[edge_offsets.len() - 1]);
+            let (v0, e0) = (
+                vertex_offsets[vertex_offsets.len() - 1],
+                edge_offsets[edge_offsets.len() - 1],
+            );
             entries.extend(part.entries().map(|(v, e, w)| (v0 + v, e0 + e, w)));
             vertex_offsets.push(v0 + part.n);
             edge_offsets.push(e0 + part.m);

@@ -51,7 +51,10 @@ pub fn newman_watts(n: usize, k: usize, p: f64, seed: u64) -> Result<Graph> {
     if 2 * k >= n {
         return Err(HypergraphError::InvalidParameter {
             name: "k",
-            reason: format!("2k = {} must be below n = {n} for a simple ring lattice", 2 * k),
+            reason: format!(
+                "2k = {} must be below n = {n} for a simple ring lattice",
+                2 * k
+            ),
         });
     }
     if !(0.0..=1.0).contains(&p) {

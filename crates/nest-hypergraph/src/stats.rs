@@ -62,7 +62,11 @@ pub fn local_clustering(g: &Graph) -> Vec<f64> {
         .enumerate()
         .map(|(v, t)| {
             let k = g.degree(v) as f64;
-            if k < 2.0 { 0.0 } else { 2.0 * t as f64 / (k * (k - 1.0)) }
+            if k < 2.0 {
+                0.0
+            } else {
+                2.0 * t as f64 / (k * (k - 1.0))
+            }
         })
         .collect()
 }
@@ -98,7 +102,11 @@ fn clustering_summary(g: &Graph, tri: &[u64]) -> (f64, f64) {
     let n = tri.len();
     (
         if n == 0 { 0.0 } else { local_sum / n as f64 },
-        if triples == 0 { 0.0 } else { t_sum as f64 / triples as f64 },
+        if triples == 0 {
+            0.0
+        } else {
+            t_sum as f64 / triples as f64
+        },
     )
 }
 
@@ -128,7 +136,11 @@ pub fn path_length(g: &Graph) -> PathLength {
         )
         .reduce(|| (0u64, 0u64), |a, b| (a.0 + b.0, a.1 + b.1));
     PathLength {
-        mean: if pairs == 0 { 0.0 } else { sum as f64 / pairs as f64 },
+        mean: if pairs == 0 {
+            0.0
+        } else {
+            sum as f64 / pairs as f64
+        },
         connected_pairs: pairs,
         total_pairs: (n as u64) * (n as u64).saturating_sub(1),
     }

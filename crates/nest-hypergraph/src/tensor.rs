@@ -129,9 +129,14 @@ impl TensorIncidence {
     pub fn vertex_to_edge(&self, x: &Tensor, agg: Aggregation) -> Result<Tensor> {
         let y = match agg {
             Aggregation::WeightedSum => self.vertex_to_edge_with(x, &self.weights)?,
-            Aggregation::Sum | Aggregation::Mean => {
-                self.scatter(x, self.n, &self.vertex_index, &self.edge_index, self.m, None)?
-            }
+            Aggregation::Sum | Aggregation::Mean => self.scatter(
+                x,
+                self.n,
+                &self.vertex_index,
+                &self.edge_index,
+                self.m,
+                None,
+            )?,
         };
         Ok(match agg {
             Aggregation::Mean => y.broadcast_mul(&self.inv_edge_size.to_dtype(y.dtype())?)?,
@@ -149,9 +154,14 @@ impl TensorIncidence {
     pub fn edge_to_vertex(&self, y: &Tensor, agg: Aggregation) -> Result<Tensor> {
         let x = match agg {
             Aggregation::WeightedSum => self.edge_to_vertex_with(y, &self.weights)?,
-            Aggregation::Sum | Aggregation::Mean => {
-                self.scatter(y, self.m, &self.edge_index, &self.vertex_index, self.n, None)?
-            }
+            Aggregation::Sum | Aggregation::Mean => self.scatter(
+                y,
+                self.m,
+                &self.edge_index,
+                &self.vertex_index,
+                self.n,
+                None,
+            )?,
         };
         Ok(match agg {
             Aggregation::Mean => x.broadcast_mul(&self.inv_vertex_degree.to_dtype(x.dtype())?)?,
@@ -169,7 +179,14 @@ impl TensorIncidence {
     /// # Complexity
     /// `O((m + nnz) d)`.
     pub fn vertex_to_edge_with(&self, x: &Tensor, w: &Tensor) -> Result<Tensor> {
-        self.scatter(x, self.n, &self.vertex_index, &self.edge_index, self.m, Some(w))
+        self.scatter(
+            x,
+            self.n,
+            &self.vertex_index,
+            &self.edge_index,
+            self.m,
+            Some(w),
+        )
     }
 
     /// `X_v = Σ_{e ∋ v} w_k Y_e` with caller-supplied entry weights `w: [nnz]`.
@@ -180,7 +197,14 @@ impl TensorIncidence {
     /// # Complexity
     /// `O((n + nnz) d)`.
     pub fn edge_to_vertex_with(&self, y: &Tensor, w: &Tensor) -> Result<Tensor> {
-        self.scatter(y, self.m, &self.edge_index, &self.vertex_index, self.n, Some(w))
+        self.scatter(
+            y,
+            self.m,
+            &self.edge_index,
+            &self.vertex_index,
+            self.n,
+            Some(w),
+        )
     }
 
     /// The HGNN convolution `D_v^{-1/2} H W D_e^{-1} Hᵀ D_v^{-1/2} X` of
@@ -219,7 +243,9 @@ impl TensorIncidence {
         let dv_isqrt = pseudo_inverse(&dv, true)?.unsqueeze(1)?;
         let edge_scale = w_e.mul(&pseudo_inverse(&de, false)?)?.unsqueeze(1)?;
         let xs = x.broadcast_mul(&dv_isqrt)?;
-        let y = self.vertex_to_edge_with(&xs, &h)?.broadcast_mul(&edge_scale)?;
+        let y = self
+            .vertex_to_edge_with(&xs, &h)?
+            .broadcast_mul(&edge_scale)?;
         Ok(self.edge_to_vertex_with(&y, &h)?.broadcast_mul(&dv_isqrt)?)
     }
 
@@ -253,7 +279,11 @@ impl TensorIncidence {
 fn pseudo_inverse(a: &Tensor, sqrt: bool) -> Result<Tensor> {
     let positive = a.gt(0.0)?;
     let safe = positive.where_cond(a, &a.ones_like()?)?;
-    let inv = if sqrt { safe.sqrt()?.recip()? } else { safe.recip()? };
+    let inv = if sqrt {
+        safe.sqrt()?.recip()?
+    } else {
+        safe.recip()?
+    };
     Ok(positive.where_cond(&inv, &a.zeros_like()?)?)
 }
 
@@ -290,5 +320,8 @@ fn check_dims(what: &'static str, t: &Tensor, expected: &[usize]) -> Result<()> 
 /// # Complexity
 /// `O(n m)` memory.
 pub fn dense_tensor(h: &Incidence, device: &Device) -> Result<Tensor> {
-    Ok(Tensor::from_vec(h.to_dense(), (h.n_vertices(), h.n_edges()), device)?.to_dtype(DType::F32)?)
+    Ok(
+        Tensor::from_vec(h.to_dense(), (h.n_vertices(), h.n_edges()), device)?
+            .to_dtype(DType::F32)?,
+    )
 }
