@@ -50,8 +50,8 @@ struct Summary {
     path_length: f64,
 }
 
-/// Runs the task.
-pub fn run(args: &Args) -> anyhow::Result<()> {
+/// Generates the graphs and averages their statistics.
+fn summarise(args: &Args) -> anyhow::Result<Summary> {
     anyhow::ensure!(args.seeds > 0, "--seeds must be at least 1");
     let progress = Progress::new("newman-watts", args.seeds);
     let (mut edges, mut clustering, mut transitivity, mut path) = (0.0, 0.0, 0.0, 0.0);
@@ -74,7 +74,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     progress.finish();
     let s = args.seeds as f64;
-    let summary = Summary {
+    Ok(Summary {
         n: args.n,
         k: args.k,
         p: args.p,
@@ -83,7 +83,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         avg_clustering: clustering / s,
         transitivity: transitivity / s,
         path_length: path / s,
-    };
+    })
+}
+
+/// Runs the task: prints the summary and writes it as JSON when asked.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let summary = summarise(args)?;
     println!(
         "Newman-Watts n={} k={} (each side) p={} over {} seeds",
         summary.n, summary.k, summary.p, summary.seeds
@@ -98,4 +103,80 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The acceptance check: n = 1000, k = 2, p = 0.1, 20 seeds against networkx's
+    /// generator (golden numbers from crates/nest-hypergraph/scripts/reference.py).
+    #[test]
+    fn agrees_with_networkx() {
+        let golden = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../crates/nest-hypergraph/tests/golden/reference.json"
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(golden).unwrap()).unwrap();
+        let nx = &json["newman_watts"];
+        let dir =
+            std::env::temp_dir().join(format!("nest-xtask-hypergraph-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("nw.json");
+        let args = Args {
+            n: 1000,
+            k: 2,
+            p: 0.1,
+            seeds: 20,
+            seed0: 0,
+            json: Some(out.clone()),
+        };
+        run(&args).unwrap();
+        let ours: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        let keys: Vec<_> = ours.as_object().unwrap().keys().cloned().collect();
+        let mut expected = vec![
+            "n",
+            "k",
+            "p",
+            "seeds",
+            "edges",
+            "avg_clustering",
+            "transitivity",
+            "path_length",
+        ];
+        expected.sort_unstable();
+        let mut keys_sorted = keys.clone();
+        keys_sorted.sort_unstable();
+        assert_eq!(keys_sorted, expected);
+        let rel = |key: &str| {
+            let (a, b) = (ours[key].as_f64().unwrap(), nx[key].as_f64().unwrap());
+            ((a - b) / b).abs()
+        };
+        assert!(
+            rel("avg_clustering") < 0.03,
+            "clustering off by {}",
+            rel("avg_clustering")
+        );
+        assert!(
+            rel("path_length") < 0.05,
+            "path length off by {}",
+            rel("path_length")
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn zero_seeds_is_an_error() {
+        let args = Args {
+            n: 10,
+            k: 1,
+            p: 0.1,
+            seeds: 0,
+            seed0: 0,
+            json: None,
+        };
+        assert!(summarise(&args).is_err());
+    }
 }

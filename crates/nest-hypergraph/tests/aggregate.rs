@@ -1,6 +1,8 @@
 //! Message passing on slices against dense references: naive `Hᵀ X` / `H Y` loops and the
 //! NumPy golden vectors of `scripts/reference.py`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use approx::assert_abs_diff_eq;
 use nest_hypergraph::aggregate::{
     edge_to_vertex, edge_to_vertex_into, hgnn_conv, vertex_to_edge, vertex_to_edge_into,

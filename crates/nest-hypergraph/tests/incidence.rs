@@ -1,5 +1,7 @@
 //! Construction, accessors and structural operations of `Incidence`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use nest_hypergraph::{HypergraphError, Incidence};
 use proptest::prelude::*;
 
@@ -171,7 +173,7 @@ proptest! {
                 prop_assert_eq!(h.weight(v, e), Some(w));
             }
         }
-        let pairs: Vec<_> = h.entries().map(|(v, e, w)| (v, e, w)).collect();
+        let pairs: Vec<_> = h.entries().collect();
         let rebuilt = Incidence::try_from_weighted(n, m, pairs.into_iter().rev()).unwrap();
         prop_assert_eq!(rebuilt.to_dense(), dense);
     }

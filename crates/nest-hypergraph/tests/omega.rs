@@ -1,5 +1,7 @@
 //! The small-world formation `Ω` and its seeded draws `η`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use nest_hypergraph::{Beta, EtaKey, HypergraphError, Incidence, Omega, Shortcuts};
 use proptest::prelude::*;
 use rayon::prelude::*;

@@ -1,6 +1,8 @@
 //! Newman-Watts graphs and small-world statistics against networkx (golden vectors from
 //! `scripts/reference.py`) and against Newman, Moore and Watts' mean-field transitivity.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use nest_hypergraph::stats::{
     average_clustering, local_clustering, path_length, small_world_stats, transitivity,
 };

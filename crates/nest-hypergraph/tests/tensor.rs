@@ -1,6 +1,8 @@
 //! Differentiable candle aggregations: values and gradients against the dense `Hᵀ X` / `H Y`
 //! matmul reference, and the NumPy golden HGNN convolution.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use candle_core::{D, DType, Device, Tensor, Var};
 use nest_hypergraph::tensor::{TensorIncidence, dense_tensor};
 use nest_hypergraph::{Aggregation, HypergraphError, Incidence};
@@ -30,7 +32,7 @@ fn check_against_dense(n: usize, m: usize, d: usize, dense: &[f32], seed: u64) {
     let th = TensorIncidence::new(&h, &dev).unwrap();
     let noise = |len: usize, salt: u64| -> Vec<f32> {
         (0..len)
-            .map(|i| (((i as u64 + 1) * 2654435761 ^ (seed + salt)) % 1000) as f32 / 250.0 - 2.0)
+            .map(|i| ((((i as u64 + 1) * 2654435761) ^ (seed + salt)) % 1000) as f32 / 250.0 - 2.0)
             .collect()
     };
     let x = Var::from_vec(noise(n * d, 1), (n, d), &dev).unwrap();

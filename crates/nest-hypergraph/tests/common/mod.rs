@@ -1,4 +1,5 @@
 //! Shared test helpers: dense reference products and the golden vectors.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
 /// `Hᵀ X` for dense row-major `h [n, m]`, `x [n, d]`.
