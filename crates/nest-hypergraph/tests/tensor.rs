@@ -60,46 +60,14 @@ fn check_against_dense(n: usize, m: usize, d: usize, dense: &[f32], seed: u64) {
         .unwrap()
         .matmul(x.as_tensor())
         .unwrap();
-    assert_close(&sparse, &reference, 1e-5);
-    let gs = sparse
-        .mul(&r_e)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    let gd = reference
-        .mul(&r_e)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    assert_close(gs.get(&x).unwrap(), gd.get(&x).unwrap(), 1e-5);
-    check_entry_grads(&h, gs.get(&w_sparse).unwrap(), gd.get(&h_dense).unwrap());
+    check_pair(&h, &sparse, &reference, &r_e, &x, &w_sparse, &h_dense);
 
     // Hyperedge to vertex: H Y.
     let sparse = th
         .edge_to_vertex_with(y.as_tensor(), w_sparse.as_tensor())
         .unwrap();
     let reference = h_dense.as_tensor().matmul(y.as_tensor()).unwrap();
-    assert_close(&sparse, &reference, 1e-5);
-    let gs = sparse
-        .mul(&r_v)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    let gd = reference
-        .mul(&r_v)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
-    assert_close(gs.get(&y).unwrap(), gd.get(&y).unwrap(), 1e-5);
-    check_entry_grads(&h, gs.get(&w_sparse).unwrap(), gd.get(&h_dense).unwrap());
+    check_pair(&h, &sparse, &reference, &r_v, &y, &w_sparse, &h_dense);
 
     // The fixed-weight aggregations equal the same products.
     let ws = th
@@ -153,6 +121,28 @@ fn check_against_dense(n: usize, m: usize, d: usize, dense: &[f32], seed: u64) {
         .broadcast_div(&degrees)
         .unwrap();
     assert_close(&mean_v, &dense_mean_v, 1e-5);
+}
+
+/// Gradients of the scalar `sum(out ⊙ r)`.
+fn grads(out: &Tensor, r: &Tensor) -> candle_core::backprop::GradStore {
+    out.mul(r).unwrap().sum_all().unwrap().backward().unwrap()
+}
+
+/// Values, input gradients and entry-weight gradients of a sparse result against its dense
+/// reference.
+fn check_pair(
+    h: &Incidence,
+    sparse: &Tensor,
+    reference: &Tensor,
+    r: &Tensor,
+    input: &Var,
+    w_sparse: &Var,
+    h_dense: &Var,
+) {
+    assert_close(sparse, reference, 1e-5);
+    let (gs, gd) = (grads(sparse, r), grads(reference, r));
+    assert_close(gs.get(input).unwrap(), gd.get(input).unwrap(), 1e-5);
+    check_entry_grads(h, gs.get(w_sparse).unwrap(), gd.get(h_dense).unwrap());
 }
 
 /// The gradient of each sparse entry weight equals the dense gradient at that position.
@@ -291,13 +281,7 @@ fn hgnn_conv_gradient_matches_dense_formula() {
         .broadcast_mul(&dv_isqrt)
         .unwrap();
     assert_close(&sparse, &dense, 1e-5);
-    let gd = dense
-        .mul(&r)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap();
+    let gd = grads(&dense, &r);
     assert_close(gs.get(&x).unwrap(), gd.get(&x).unwrap(), 1e-5);
     assert_close(gs.get(&w).unwrap(), gd.get(&w).unwrap(), 1e-5);
 }

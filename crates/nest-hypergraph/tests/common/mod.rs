@@ -2,30 +2,28 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
-/// `Hᵀ X` for dense row-major `h [n, m]`, `x [n, d]`.
-pub fn dense_ht_x(h: &[f32], x: &[f32], n: usize, m: usize, d: usize) -> Vec<f32> {
-    let mut out = vec![0.0; m * d];
-    for v in 0..n {
-        for e in 0..m {
-            for k in 0..d {
-                out[e * d + k] += h[v * m + e] * x[v * d + k];
+/// `A B` for dense row-major `a [p, q]`, `b [q, r]`.
+pub fn dense_matmul(a: &[f32], b: &[f32], p: usize, q: usize, r: usize) -> Vec<f32> {
+    let mut out = vec![0.0; p * r];
+    for i in 0..p {
+        for j in 0..q {
+            for k in 0..r {
+                out[i * r + k] += a[i * q + j] * b[j * r + k];
             }
         }
     }
     out
 }
 
+/// `Hᵀ X` for dense row-major `h [n, m]`, `x [n, d]`.
+pub fn dense_ht_x(h: &[f32], x: &[f32], n: usize, m: usize, d: usize) -> Vec<f32> {
+    let ht: Vec<f32> = (0..m * n).map(|k| h[(k % n) * m + k / n]).collect();
+    dense_matmul(&ht, x, m, n, d)
+}
+
 /// `H Y` for dense row-major `h [n, m]`, `y [m, d]`.
 pub fn dense_h_y(h: &[f32], y: &[f32], n: usize, m: usize, d: usize) -> Vec<f32> {
-    let mut out = vec![0.0; n * d];
-    for v in 0..n {
-        for e in 0..m {
-            for k in 0..d {
-                out[v * d + k] += h[v * m + e] * y[e * d + k];
-            }
-        }
-    }
-    out
+    dense_matmul(h, y, n, m, d)
 }
 
 /// The golden HGNN case: dense inputs from `tests/golden/reference.json`.
