@@ -26,6 +26,19 @@ pub enum DataError {
         /// What is wrong with the field.
         message: String,
     },
+    /// A tensor could not be created on the device.
+    #[error("tensor operation failed: {0}")]
+    Tensor(#[from] candle_core::Error),
+    /// A configuration or specification value is outside its valid range.
+    #[error("invalid {what}: {field}: {reason}")]
+    InvalidConfig {
+        /// What is being configured (`"generator"`, `"sample spec"`, ...).
+        what: &'static str,
+        /// The offending field.
+        field: &'static str,
+        /// Why the value is rejected.
+        reason: String,
+    },
 }
 
 /// `Result` with [`DataError`].

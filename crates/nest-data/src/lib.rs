@@ -1,13 +1,39 @@
 //! # nest-data
 //!
-//! Dataset adapters that read the trajectory datasets' genuine on-disk formats (ETH/UCY, highD
-//! and its siblings, nuScenes, NGSIM, Argoverse 2), turn them into agent-centric samples in the
-//! target's frame, and collate them into padded batches (`[B, N, T_h, F]` agents, `[B, L, P, F_l]`
-//! lanes, `[B, T_f, 2]` futures). Splits are by recording, scene or file, never by random window.
+//! Dataset adapters that read the trajectory datasets' genuine on-disk formats, turn them into
+//! agent-centric samples in the target's frame, and collate them into padded batches.
 //!
-//! The adapters are filled in by the data issues; this crate currently provides its error type
-//! so that the rest of the workspace can depend on it.
+//! - Core types: [`Track`], [`MapLane`], [`Scene`], [`SampleSpec`] (with the protocol presets),
+//!   [`Sample`], [`Batch`] (`[B, N, T_h, F]` agents, `[B, L, P, F_l]` lanes, `[B, T_f, 2]`
+//!   futures), the [`Dataset`] trait and the seeded parallel [`Loader`], the on-disk
+//!   [`SampleCache`].
+//! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data) and
+//!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
+//!   traffic).
+//!
+//! Splits are by recording, scene or file, never by random window. Every random choice is
+//! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
 
+pub mod batch;
+pub mod cache;
+pub mod dataset;
 mod error;
+pub mod eth_ucy;
+pub mod frame;
+pub mod highd;
+pub mod sample;
+pub mod scene;
+pub mod spec;
+pub mod split;
+pub mod track;
 
+pub use batch::Batch;
+pub use cache::SampleCache;
+pub use dataset::{Dataset, Loader};
 pub use error::{DataError, Result};
+pub use frame::Frame2;
+pub use sample::{AgentHistory, LaneSample, Sample, SceneIndex};
+pub use scene::{MapLane, Scene, SceneMeta};
+pub use spec::SampleSpec;
+pub use split::Split;
+pub use track::{AgentClass, Track};

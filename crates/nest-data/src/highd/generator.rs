@@ -1,0 +1,1 @@
+//! A highway traffic generator writing genuine highD-format recordings (in progress).

@@ -1,0 +1,5 @@
+//! highD (and inD / rounD / exiD where the columns agree): the file format, the adapter and a
+//! generator of highway traffic written in the same format.
+
+pub mod format;
+pub mod generator;

@@ -1,0 +1,143 @@
+//! `SampleSpec`: how samples are cut from scenes (history and future lengths, sampling rate,
+//! perception range, padding sizes), with the named presets of the field's protocols.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+
+/// How samples are built.
+///
+/// `history` counts the observed steps *including* the current one (`T_h`), `future` the
+/// predicted steps after it (`T_f`); steps are `1 / rate_hz` seconds apart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleSpec {
+    /// Observed steps including the current one, `T_h`.
+    pub history: usize,
+    /// Predicted steps, `T_f`.
+    pub future: usize,
+    /// Sampling rate of the steps, Hz.
+    pub rate_hz: f64,
+    /// Surrounding agents are kept when within this distance (metres) of the target's current
+    /// position at some observed step.
+    pub range_m: f64,
+    /// Maximum number of agents per sample including the target, `N`.
+    pub max_agents: usize,
+    /// Maximum number of lanes per sample, `L`.
+    pub max_lanes: usize,
+    /// Points per lane after resampling, `P`.
+    pub lane_points: usize,
+}
+
+impl SampleSpec {
+    /// ETH/UCY (Social-GAN protocol): 2.5 Hz, 8 observed -> 12 predicted.
+    pub fn eth_ucy() -> Self {
+        SampleSpec {
+            history: 8,
+            future: 12,
+            rate_hz: 2.5,
+            range_m: 1e9,
+            max_agents: 64,
+            max_lanes: 0,
+            lane_points: 0,
+        }
+    }
+
+    /// highD (CS-LSTM family): 5 Hz, 3 s -> 5 s (16 observed steps including the current one,
+    /// 25 predicted).
+    pub fn highd() -> Self {
+        SampleSpec {
+            history: 16,
+            future: 25,
+            rate_hz: 5.0,
+            range_m: 100.0,
+            max_agents: 32,
+            max_lanes: 8,
+            lane_points: 20,
+        }
+    }
+
+    /// NGSIM (CS-LSTM family): as [`SampleSpec::highd`].
+    pub fn ngsim() -> Self {
+        Self::highd()
+    }
+
+    /// nuScenes prediction: 2 Hz, 4 past + current -> 12 (6 s).
+    pub fn nuscenes() -> Self {
+        SampleSpec {
+            history: 5,
+            future: 12,
+            rate_hz: 2.0,
+            range_m: 60.0,
+            max_agents: 48,
+            max_lanes: 64,
+            lane_points: 20,
+        }
+    }
+
+    /// Argoverse 2 motion forecasting: 10 Hz, 50 observed -> 60 predicted.
+    pub fn av2() -> Self {
+        SampleSpec {
+            history: 50,
+            future: 60,
+            rate_hz: 10.0,
+            range_m: 100.0,
+            max_agents: 64,
+            max_lanes: 128,
+            lane_points: 20,
+        }
+    }
+
+    /// A preset by name (`eth_ucy`, `highd`, `ngsim`, `nuscenes`, `av2`).
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] for an unknown name.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "eth_ucy" => Ok(Self::eth_ucy()),
+            "highd" => Ok(Self::highd()),
+            "ngsim" => Ok(Self::ngsim()),
+            "nuscenes" => Ok(Self::nuscenes()),
+            "av2" => Ok(Self::av2()),
+            other => Err(DataError::InvalidConfig {
+                what: "sample spec",
+                field: "preset",
+                reason: format!("unknown preset {other:?}"),
+            }),
+        }
+    }
+
+    /// Seconds between steps.
+    pub fn dt(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    /// Checks that the values make sense.
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, reason: &str| {
+            Err(DataError::InvalidConfig {
+                what: "sample spec",
+                field,
+                reason: reason.to_string(),
+            })
+        };
+        if self.history == 0 {
+            return bad("history", "need at least the current step");
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            return bad("rate_hz", "must be positive and finite");
+        }
+        if !(self.range_m > 0.0) {
+            return bad("range_m", "must be positive");
+        }
+        if self.max_agents == 0 {
+            return bad("max_agents", "must hold at least the target");
+        }
+        if self.max_lanes > 0 && self.lane_points < 2 {
+            return bad("lane_points", "lanes need at least 2 points");
+        }
+        Ok(())
+    }
+}
