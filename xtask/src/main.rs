@@ -3,10 +3,11 @@
 //! One module per task; run through the `.cargo/config.toml` alias
 //! `xtask = "run --release --package xtask --"`, so every task runs optimised.
 //!
-//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics). The runner issue
-//! adds `train`, `eval`, `predict`, `bench` and `inspect`; the data and evaluation issues add
-//! `data`, `metrics` and `baseline`.
+//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics) and `data`
+//! (inspect, export, generate). The runner issue adds `train`, `eval`, `predict`, `bench` and
+//! `inspect`; the evaluation issue adds `metrics` and `baseline`.
 
+mod data;
 mod hypergraph;
 mod progress;
 
@@ -23,10 +24,13 @@ struct Cli {
 enum Task {
     /// Newman-Watts small-world statistics averaged over seeds.
     Hypergraph(hypergraph::Args),
+    /// Inspect, export and generate datasets.
+    Data(data::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().task {
         Task::Hypergraph(args) => hypergraph::run(&args),
+        Task::Data(args) => data::run(&args),
     }
 }

@@ -81,13 +81,19 @@ impl Batch {
             .find_map(|s| s.lanes.first().map(|l| l.points.len()))
             .unwrap_or(0);
         let b = samples.len();
-        let n = samples.iter().map(|s| s.agents.len()).max().unwrap_or(1).max(1);
+        let n = samples
+            .iter()
+            .map(|s| s.agents.len())
+            .max()
+            .unwrap_or(1)
+            .max(1);
         let l = samples.iter().map(|s| s.lanes.len()).max().unwrap_or(0);
-        let mismatch = |sample: &Sample, field: &'static str, reason: String| DataError::InvalidConfig {
-            what: "batch",
-            field,
-            reason: format!("sample {}: {reason}", sample.id),
-        };
+        let mismatch =
+            |sample: &Sample, field: &'static str, reason: String| DataError::InvalidConfig {
+                what: "batch",
+                field,
+                reason: format!("sample {}: {reason}", sample.id),
+            };
 
         let mut agents = vec![0f32; b * n * th * AGENT_FEATURES];
         let mut agent_mask = vec![0f32; b * n * th];
@@ -102,11 +108,19 @@ impl Batch {
                 return Err(mismatch(s, "agents", "no target agent".into()));
             }
             if s.future.len() != tf || s.future_mask.len() != tf {
-                return Err(mismatch(s, "future", format!("{} steps, batch has {tf}", s.future.len())));
+                return Err(mismatch(
+                    s,
+                    "future",
+                    format!("{} steps, batch has {tf}", s.future.len()),
+                ));
             }
             for (ai, a) in s.agents.iter().enumerate() {
                 if a.mask.len() != th || a.features.len() != th {
-                    return Err(mismatch(s, "agents", format!("{} history steps, batch has {th}", a.mask.len())));
+                    return Err(mismatch(
+                        s,
+                        "agents",
+                        format!("{} history steps, batch has {th}", a.mask.len()),
+                    ));
                 }
                 let slot = bi * n + ai;
                 agent_valid[slot] = 1.0;
@@ -124,7 +138,11 @@ impl Batch {
             }
             for (li, lane) in s.lanes.iter().enumerate() {
                 if lane.points.len() != p {
-                    return Err(mismatch(s, "lanes", format!("{} points per lane, batch has {p}", lane.points.len())));
+                    return Err(mismatch(
+                        s,
+                        "lanes",
+                        format!("{} points per lane, batch has {p}", lane.points.len()),
+                    ));
                 }
                 lane_valid[bi * l + li] = 1.0;
                 for (k, pt) in lane.points.iter().enumerate() {

@@ -38,7 +38,13 @@ impl SampleCache {
     ///
     /// # Errors
     /// [`DataError::Io`] when a source file cannot be inspected.
-    pub fn key(&self, dataset: &str, options: &str, spec: &SampleSpec, sources: &[PathBuf]) -> Result<u64> {
+    pub fn key(
+        &self,
+        dataset: &str,
+        options: &str,
+        spec: &SampleSpec,
+        sources: &[PathBuf],
+    ) -> Result<u64> {
         let mut h = Fnv::new();
         h.write(env!("CARGO_PKG_VERSION").as_bytes());
         h.write(dataset.as_bytes());

@@ -34,7 +34,10 @@ impl Dataset for Vec<Sample> {
     }
 
     fn get(&self, i: usize) -> Result<Sample> {
-        self.as_slice().get(i).cloned().ok_or_else(|| out_of_range(i, self.as_slice().len()))
+        self.as_slice()
+            .get(i)
+            .cloned()
+            .ok_or_else(|| out_of_range(i, self.as_slice().len()))
     }
 }
 
@@ -52,7 +55,10 @@ pub(crate) fn out_of_range(i: usize, len: usize) -> DataError {
 /// # Errors
 /// The first error of any sample (by index).
 pub fn build_all<D: Dataset + ?Sized>(dataset: &D) -> Result<Vec<Sample>> {
-    (0..dataset.len()).into_par_iter().map(|i| dataset.get(i)).collect()
+    (0..dataset.len())
+        .into_par_iter()
+        .map(|i| dataset.get(i))
+        .collect()
 }
 
 /// Batches a dataset: optionally shuffled with a seed (a fresh permutation per epoch, a pure
@@ -120,7 +126,11 @@ impl<'a, D: Dataset + ?Sized> Loader<'a, D> {
     /// Number of batches per epoch.
     pub fn n_batches(&self) -> usize {
         let n = self.dataset.len();
-        if self.drop_last { n / self.batch_size } else { n.div_ceil(self.batch_size) }
+        if self.drop_last {
+            n / self.batch_size
+        } else {
+            n.div_ceil(self.batch_size)
+        }
     }
 
     /// The batches of `epoch`, built lazily.
@@ -130,7 +140,10 @@ impl<'a, D: Dataset + ?Sized> Loader<'a, D> {
         (0..n_batches).map(move |b| {
             let end = ((b + 1) * self.batch_size).min(order.len());
             let idx = &order[b * self.batch_size..end];
-            let samples: Vec<Sample> = idx.par_iter().map(|&i| self.dataset.get(i)).collect::<Result<_>>()?;
+            let samples: Vec<Sample> = idx
+                .par_iter()
+                .map(|&i| self.dataset.get(i))
+                .collect::<Result<_>>()?;
             Batch::collate(&samples, &self.device)
         })
     }

@@ -135,9 +135,10 @@ pub fn parse_file(path: &Path, split: Split) -> Result<Scene> {
         path: path.to_path_buf(),
         source,
     })?;
-    let name = path
-        .file_name()
-        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
     parse_str(&text, path, &name, split)
 }
 
@@ -161,13 +162,21 @@ pub fn parse_str(text: &str, path: &Path, scene_id: &str, split: Split) -> Resul
         }
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.len() != 4 {
-            return Err(err(row, "line", format!("expected 4 fields (frame ped x y), found {}", fields.len())));
+            return Err(err(
+                row,
+                "line",
+                format!("expected 4 fields (frame ped x y), found {}", fields.len()),
+            ));
         }
         let number = |k: usize, column: &str| -> Result<f64> {
             let v: f64 = fields[k]
                 .parse()
                 .map_err(|_| err(row, column, format!("{:?} is not a number", fields[k])))?;
-            if v.is_finite() { Ok(v) } else { Err(err(row, column, format!("{v} is not finite"))) }
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(err(row, column, format!("{v} is not finite")))
+            }
         };
         let integer = |k: usize, column: &str| -> Result<i64> {
             let v = number(k, column)?;
@@ -181,12 +190,20 @@ pub fn parse_str(text: &str, path: &Path, scene_id: &str, split: Split) -> Resul
         let ped = integer(1, "ped")?;
         let (x, y) = (number(2, "x")?, number(3, "y")?);
         if frame < last_frame {
-            return Err(err(row, "frame", format!("frame {frame} after frame {last_frame}: time goes backwards")));
+            return Err(err(
+                row,
+                "frame",
+                format!("frame {frame} after frame {last_frame}: time goes backwards"),
+            ));
         }
         last_frame = frame;
         let entry = peds.entry(ped).or_default();
         if entry.0.last() == Some(&frame) {
-            return Err(err(row, "frame", format!("duplicate row for pedestrian {ped} at frame {frame}")));
+            return Err(err(
+                row,
+                "frame",
+                format!("duplicate row for pedestrian {ped} at frame {frame}"),
+            ));
         }
         entry.0.push(frame);
         entry.1.push(x);
@@ -194,7 +211,9 @@ pub fn parse_str(text: &str, path: &Path, scene_id: &str, split: Split) -> Resul
     }
     let tracks = peds
         .into_iter()
-        .map(|(ped, (frames, x, y))| Track::from_positions(ped.to_string(), AgentClass::Pedestrian, frames, x, y))
+        .map(|(ped, (frames, x, y))| {
+            Track::from_positions(ped.to_string(), AgentClass::Pedestrian, frames, x, y)
+        })
         .collect();
     Ok(Scene {
         meta: SceneMeta {
@@ -248,7 +267,10 @@ impl EthUcy {
     /// [`DataError::Io`] / [`DataError::Parse`] from the files, [`DataError::InvalidConfig`]
     /// for an invalid spec.
     pub fn load(root: &Path, fold: Fold, split: Split, spec: &SampleSpec) -> Result<Self> {
-        let paths: Vec<PathBuf> = fold_files(fold, split).iter().map(|f| root.join(f)).collect();
+        let paths: Vec<PathBuf> = fold_files(fold, split)
+            .iter()
+            .map(|f| root.join(f))
+            .collect();
         Self::from_files(&paths, split, spec)
     }
 
@@ -292,7 +314,9 @@ impl EthUcy {
             }
             stats.windows += kept;
             stats.samples += samples;
-            stats.per_file.push((index.scene.meta.scene_id.clone(), kept, samples));
+            stats
+                .per_file
+                .push((index.scene.meta.scene_id.clone(), kept, samples));
             scenes.push(index);
             frames_of.push(frames);
         }
@@ -322,7 +346,10 @@ impl Dataset for EthUcy {
     }
 
     fn get(&self, i: usize) -> Result<Sample> {
-        let &(si, start, ti) = self.entries.get(i).ok_or_else(|| out_of_range(i, self.entries.len()))?;
+        let &(si, start, ti) = self
+            .entries
+            .get(i)
+            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
         let seq = self.spec.history + self.spec.future;
         self.scenes[si].build(ti, &self.frames[si][start..start + seq], &self.spec)
     }

@@ -21,6 +21,7 @@ mod error;
 pub mod eth_ucy;
 pub mod frame;
 pub mod highd;
+pub mod registry;
 pub mod sample;
 pub mod scene;
 pub mod spec;

@@ -200,7 +200,10 @@ impl SceneIndex {
             .ok_or_else(|| window_err(format!("target track {target} out of range")))?;
         let current = frames[th - 1];
         let cur_row = track.index_of(current).ok_or_else(|| {
-            window_err(format!("target {} is not annotated at frame {current}", track.id))
+            window_err(format!(
+                "target {} is not annotated at frame {current}",
+                track.id
+            ))
         })?;
         let rate = scene.meta.frame_rate;
         let hist_frames = &frames[..th];
@@ -233,7 +236,13 @@ impl SceneIndex {
         candidates.truncate(keep);
 
         let mut agents = Vec::with_capacity(candidates.len() + 1);
-        agents.push(history_of(track, &target_steps, hist_frames, rate, &transform));
+        agents.push(history_of(
+            track,
+            &target_steps,
+            hist_frames,
+            rate,
+            &transform,
+        ));
         for &(_, ti) in &candidates {
             let t = &scene.tracks[ti];
             let steps = steps_of(t, hist_frames);
@@ -288,7 +297,12 @@ fn seconds(a: i64, b: i64, rate: f64) -> f64 {
 }
 
 /// World velocities at the sampled steps: recorded, or finite differences (see module docs).
-fn velocities(track: &Track, steps: &[Option<usize>], frames: &[i64], rate: f64) -> Vec<Option<[f64; 2]>> {
+fn velocities(
+    track: &Track,
+    steps: &[Option<usize>],
+    frames: &[i64],
+    rate: f64,
+) -> Vec<Option<[f64; 2]>> {
     let pos = |k: usize| steps[k].map(|r| [track.x[r], track.y[r]]);
     (0..steps.len())
         .map(|k| {
@@ -372,7 +386,13 @@ fn headings(track: &Track, steps: &[Option<usize>], vel: &[Option<[f64; 2]>]) ->
         .collect()
 }
 
-fn target_heading(track: &Track, cur_row: usize, steps: &[Option<usize>], frames: &[i64], rate: f64) -> f64 {
+fn target_heading(
+    track: &Track,
+    cur_row: usize,
+    steps: &[Option<usize>],
+    frames: &[i64],
+    rate: f64,
+) -> f64 {
     if let Some(h) = &track.heading {
         return h[cur_row];
     }
@@ -383,11 +403,24 @@ fn target_heading(track: &Track, cur_row: usize, steps: &[Option<usize>], frames
         }
     }
     let first = steps.iter().flatten().next().copied().unwrap_or(cur_row);
-    let (dx, dy) = (track.x[cur_row] - track.x[first], track.y[cur_row] - track.y[first]);
-    if dx.hypot(dy) > 0.1 { dy.atan2(dx) } else { 0.0 }
+    let (dx, dy) = (
+        track.x[cur_row] - track.x[first],
+        track.y[cur_row] - track.y[first],
+    );
+    if dx.hypot(dy) > 0.1 {
+        dy.atan2(dx)
+    } else {
+        0.0
+    }
 }
 
-fn history_of(track: &Track, steps: &[Option<usize>], frames: &[i64], rate: f64, tf: &Frame2) -> AgentHistory {
+fn history_of(
+    track: &Track,
+    steps: &[Option<usize>],
+    frames: &[i64],
+    rate: f64,
+    tf: &Frame2,
+) -> AgentHistory {
     let vel = velocities(track, steps, frames, rate);
     let acc = accelerations(track, steps, &vel, frames, rate);
     let head = headings(track, steps, &vel);
@@ -458,7 +491,10 @@ fn nearby_lanes(scene: &Scene, tf: &Frame2, spec: &SampleSpec) -> (Vec<LaneSampl
         if best.len() < 2 {
             continue;
         }
-        let d = best.iter().map(|p| p[0].hypot(p[1])).fold(f64::INFINITY, f64::min);
+        let d = best
+            .iter()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(f64::INFINITY, f64::min);
         found.push((
             d,
             LaneSample {
@@ -484,14 +520,25 @@ pub fn resample(poly: &[[f64; 2]], n: usize) -> Vec<[f32; 2]> {
     let mut seg = 0;
     (0..n)
         .map(|i| {
-            let s = if n == 1 { 0.0 } else { total * i as f64 / (n - 1) as f64 };
+            let s = if n == 1 {
+                0.0
+            } else {
+                total * i as f64 / (n - 1) as f64
+            };
             while seg + 2 < cum.len() && cum[seg + 1] < s {
                 seg += 1;
             }
             let len = cum[seg + 1] - cum[seg];
-            let u = if len > 0.0 { ((s - cum[seg]) / len).clamp(0.0, 1.0) } else { 0.0 };
+            let u = if len > 0.0 {
+                ((s - cum[seg]) / len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let (a, b) = (poly[seg], poly[seg + 1]);
-            [(a[0] + u * (b[0] - a[0])) as f32, (a[1] + u * (b[1] - a[1])) as f32]
+            [
+                (a[0] + u * (b[0] - a[0])) as f32,
+                (a[1] + u * (b[1] - a[1])) as f32,
+            ]
         })
         .collect()
 }

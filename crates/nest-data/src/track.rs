@@ -77,7 +77,13 @@ pub struct Track {
 
 impl Track {
     /// A position-only track (the other fields absent).
-    pub fn from_positions(id: impl Into<String>, class: AgentClass, frames: Vec<i64>, x: Vec<f64>, y: Vec<f64>) -> Self {
+    pub fn from_positions(
+        id: impl Into<String>,
+        class: AgentClass,
+        frames: Vec<i64>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+    ) -> Self {
         Track {
             id: id.into(),
             class,

@@ -11,7 +11,10 @@ use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_X, FEAT_Y};
 use nest_data::{DataError, Dataset, SampleSpec, Split};
 
 fn golden() -> serde_json::Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/eth_ucy_windows.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/golden/eth_ucy_windows.json"
+    );
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -24,10 +27,26 @@ fn windows_match_the_social_gan_loop_on_every_bundled_file() {
     for (name, expected) in files {
         let ds = EthUcy::from_files(&[bundled_root().join(name)], Split::Test, &spec).unwrap();
         let s = ds.stats();
-        assert_eq!(s.windows as u64, expected["windows"].as_u64().unwrap(), "{name}: windows");
-        assert_eq!(s.samples as u64, expected["targets"].as_u64().unwrap(), "{name}: targets");
-        assert_eq!(s.rows as u64, expected["rows"].as_u64().unwrap(), "{name}: rows");
-        assert_eq!(s.agents as u64, expected["pedestrians"].as_u64().unwrap(), "{name}: pedestrians");
+        assert_eq!(
+            s.windows as u64,
+            expected["windows"].as_u64().unwrap(),
+            "{name}: windows"
+        );
+        assert_eq!(
+            s.samples as u64,
+            expected["targets"].as_u64().unwrap(),
+            "{name}: targets"
+        );
+        assert_eq!(
+            s.rows as u64,
+            expected["rows"].as_u64().unwrap(),
+            "{name}: rows"
+        );
+        assert_eq!(
+            s.agents as u64,
+            expected["pedestrians"].as_u64().unwrap(),
+            "{name}: pedestrians"
+        );
         assert_eq!(ds.len(), s.samples);
     }
 }
@@ -39,15 +58,26 @@ fn folds_are_leave_one_scene_out_without_leaks() {
         let train = fold_files(fold, Split::Train);
         let val = fold_files(fold, Split::Val);
         assert!(!test.is_empty() && !train.is_empty() && train.len() == val.len());
-        let stem = |f: &String| f.trim_end_matches(".txt").trim_end_matches("_train").trim_end_matches("_val").to_string();
+        let stem = |f: &String| {
+            f.trim_end_matches(".txt")
+                .trim_end_matches("_train")
+                .trim_end_matches("_val")
+                .to_string()
+        };
         for f in train.iter().chain(&val) {
-            assert!(!test.iter().any(|t| stem(t) == stem(f)), "{fold:?}: {f} leaks the test scene");
+            assert!(
+                !test.iter().any(|t| stem(t) == stem(f)),
+                "{fold:?}: {f} leaks the test scene"
+            );
         }
         for f in test.iter().chain(&train).chain(&val) {
             assert!(bundled_root().join(f).exists(), "{f} is bundled");
         }
     }
-    assert_eq!(fold_files(Fold::Univ, Split::Test), vec!["students001.txt", "students003.txt"]);
+    assert_eq!(
+        fold_files(Fold::Univ, Split::Test),
+        vec!["students001.txt", "students003.txt"]
+    );
 }
 
 #[test]
@@ -60,13 +90,22 @@ fn samples_are_target_centric_and_round_trip_to_world() {
         let s = ds.get(i).unwrap();
         let t = s.target();
         assert_eq!(t.features.len(), 8);
-        assert!(t.mask.iter().all(|&m| m), "targets are observed at all 8 steps");
+        assert!(
+            t.mask.iter().all(|&m| m),
+            "targets are observed at all 8 steps"
+        );
         assert!(s.future_mask.iter().all(|&m| m) && s.future.len() == 12);
         let cur = t.features[7];
-        assert!(cur[FEAT_X].abs() < 1e-5 && cur[FEAT_Y].abs() < 1e-5, "origin at the current position");
+        assert!(
+            cur[FEAT_X].abs() < 1e-5 && cur[FEAT_Y].abs() < 1e-5,
+            "origin at the current position"
+        );
         // The local x axis is along the heading: current heading is 0 in the local frame.
         assert!((cur[FEAT_SIN]).abs() < 1e-4 && (cur[FEAT_COS] - 1.0).abs() < 1e-4);
-        assert!(s.agents.len() >= 2, "kept windows have at least two targets");
+        assert!(
+            s.agents.len() >= 2,
+            "kept windows have at least two targets"
+        );
         // World coordinates equal the raw file rows.
         let track = scene.tracks.iter().find(|tr| tr.id == t.id).unwrap();
         for (k, p) in s.future_world().iter().enumerate() {
@@ -87,8 +126,17 @@ fn bad_lines_name_file_line_and_column() {
     let path = Path::new("bad.txt");
     let parse = |text: &str| parse_str(text, path, "bad.txt", Split::Test);
     let expect = |text: &str, row: usize, column: &str| match parse(text) {
-        Err(DataError::Parse { path: p, row: r, column: c, .. }) => {
-            assert_eq!((p, r, c.as_str()), (PathBuf::from("bad.txt"), row, column), "{text:?}");
+        Err(DataError::Parse {
+            path: p,
+            row: r,
+            column: c,
+            ..
+        }) => {
+            assert_eq!(
+                (p, r, c.as_str()),
+                (PathBuf::from("bad.txt"), row, column),
+                "{text:?}"
+            );
         }
         other => panic!("{text:?}: expected a parse error, got {other:?}"),
     };
@@ -125,10 +173,17 @@ fn gaps_become_masks() {
     let s = ds.get(0).unwrap();
     assert_eq!(s.agents.len(), 3);
     let gap = s.agents.iter().find(|a| a.id == "3").unwrap();
-    assert_eq!(gap.mask, vec![false, false, false, true, true, true, false, false]);
+    assert_eq!(
+        gap.mask,
+        vec![false, false, false, true, true, true, false, false]
+    );
     assert!(gap.features[0].iter().all(|&v| v == 0.0));
     // Finite-difference velocity of pedestrian 1: 0.5 m per 0.4 s = 1.25 m/s along its heading.
     let t = s.target();
-    assert!((t.features[7][2] - 1.25).abs() < 1e-5, "{:?}", t.features[7]);
+    assert!(
+        (t.features[7][2] - 1.25).abs() < 1e-5,
+        "{:?}",
+        t.features[7]
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

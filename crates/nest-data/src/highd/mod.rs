@@ -3,3 +3,8 @@
 
 pub mod format;
 pub mod generator;
+pub mod reader;
+
+pub use reader::{
+    Highd, HighdOptions, HighdStats, Recording, TrafficStats, read_recording, split_recordings,
+};

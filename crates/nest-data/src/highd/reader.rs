@@ -1,0 +1,745 @@
+//! The highD adapter: one recording's `NN_recordingMeta.csv`, `NN_tracksMeta.csv` and
+//! `NN_tracks.csv` (column names of [`super::format`]) into two scenes, one per driving
+//! direction, and a dataset of agent-centric samples resampled to the spec's rate.
+//!
+//! # Coordinates
+//! The files use image coordinates (y down) and give the upper-left corner of each bounding
+//! box. The adapter takes the box centre and maps both driving directions to one right-handed
+//! frame in which traffic drives towards +x and the median is on the left (+y):
+//! direction 2 (lower lanes): `(x, y) → (x, −y)`; direction 1 (upper lanes):
+//! `(x, y) → (−x, y)`. Velocities and accelerations get the same linear map.
+//!
+//! # Lanes
+//! The lane markings of `upperLaneMarkings` / `lowerLaneMarkings` bound the lanes of each
+//! direction; each lane becomes a [`MapLane`] whose centreline is the midline between its two
+//! markings, sampled every [`LANE_POINT_SPACING`] metres over the x extent of the recording's
+//! vehicles, with the markings as left / right boundaries, id = the `laneId` of the format.
+//!
+//! # Samples
+//! 25 Hz is resampled to the spec's rate by taking every `frameRate / rate_hz`-th frame (which
+//! must be an integer): nothing is interpolated. A vehicle is a target at a current frame `c`
+//! when it is annotated at the `T_h` observed steps up to `c` and at least at `c + step`;
+//! current frames advance by `stride` steps. Surrounding agents are vehicles of the same
+//! driving direction. Splits are by recording (see [`split_recordings`]).
+//!
+//! # Errors
+//! [`DataError::Parse`] with file, line and column for a missing column, a malformed or
+//! non-finite number, an unknown class or driving direction, time going backwards or a
+//! duplicate (id, frame) row, and a track row whose vehicle is not in `tracksMeta`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{Dataset, out_of_range};
+use crate::error::{DataError, Result};
+use crate::highd::format;
+use crate::sample::{Sample, SceneIndex};
+use crate::scene::{MapLane, Scene, SceneMeta};
+use crate::spec::SampleSpec;
+use crate::split::Split;
+use crate::track::{AgentClass, Track};
+
+/// Spacing of the lane centreline points, metres.
+pub const LANE_POINT_SPACING: f64 = 5.0;
+
+/// One recording's metadata.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingMeta {
+    /// Recording id.
+    pub id: u32,
+    /// Frames per second (25 in highD).
+    pub frame_rate: f64,
+    /// y of the upper lane markings (image coordinates), top to bottom.
+    pub upper_markings: Vec<f64>,
+    /// y of the lower lane markings (image coordinates), top to bottom.
+    pub lower_markings: Vec<f64>,
+}
+
+/// Traffic statistics of a recording, read from the files.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrafficStats {
+    /// Vehicles.
+    pub vehicles: usize,
+    /// Track rows.
+    pub rows: usize,
+    /// Mean |xVelocity| over all rows, m/s.
+    pub mean_speed: f64,
+    /// Mean `thw` over the rows that have a preceding vehicle (`thw > 0`), seconds.
+    pub mean_time_headway: f64,
+    /// Number of `laneId` changes summed over all vehicles.
+    pub lane_changes: usize,
+}
+
+/// A parsed recording: two scenes (driving directions 1 and 2) and its statistics.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// The metadata.
+    pub meta: RecordingMeta,
+    /// `[direction 1, direction 2]` scenes.
+    pub scenes: [Scene; 2],
+    /// Statistics over all rows.
+    pub traffic: TrafficStats,
+}
+
+/// A CSV file with its header map, for column lookups by name.
+struct Csv {
+    path: PathBuf,
+    columns: BTreeMap<String, usize>,
+    reader: csv::Reader<std::fs::File>,
+}
+
+impl Csv {
+    fn open(path: &Path) -> Result<Self> {
+        let file = std::fs::File::open(path).map_err(|source| DataError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(file);
+        let header = reader.headers().map_err(|e| csv_error(path, &e))?;
+        let columns = header
+            .iter()
+            .enumerate()
+            .map(|(i, h)| (h.to_string(), i))
+            .collect();
+        Ok(Csv {
+            path: path.to_path_buf(),
+            columns,
+            reader,
+        })
+    }
+
+    fn column(&self, name: &str) -> Result<usize> {
+        self.columns.get(name).copied().ok_or_else(|| DataError::Parse {
+            path: self.path.clone(),
+            row: 1,
+            column: name.to_string(),
+            message: if self.columns.contains_key("xCenter") {
+                "missing column: this is an inD/rounD/exiD-layout file (xCenter/yCenter), whose track columns differ from highD's".into()
+            } else {
+                "missing column".into()
+            },
+        })
+    }
+
+    fn error(&self, line: usize, column: &str, message: String) -> DataError {
+        DataError::Parse {
+            path: self.path.clone(),
+            row: line,
+            column: column.to_string(),
+            message,
+        }
+    }
+}
+
+fn csv_error(path: &Path, e: &csv::Error) -> DataError {
+    DataError::Parse {
+        path: path.to_path_buf(),
+        row: e.position().map_or(0, |p| p.line() as usize),
+        column: "record".into(),
+        message: e.to_string(),
+    }
+}
+
+/// Reads field `idx` of `record` as a finite number.
+fn number(
+    csv: &Csv,
+    record: &csv::StringRecord,
+    line: usize,
+    idx: usize,
+    name: &str,
+) -> Result<f64> {
+    let text = record
+        .get(idx)
+        .ok_or_else(|| csv.error(line, name, "field missing in this row".into()))?;
+    let v: f64 = text
+        .parse()
+        .map_err(|_| csv.error(line, name, format!("{text:?} is not a number")))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(csv.error(line, name, format!("{v} is not finite")))
+    }
+}
+
+fn integer(
+    csv: &Csv,
+    record: &csv::StringRecord,
+    line: usize,
+    idx: usize,
+    name: &str,
+) -> Result<i64> {
+    let v = number(csv, record, line, idx, name)?;
+    if v.fract() == 0.0 && v.abs() < 9e15 {
+        Ok(v as i64)
+    } else {
+        Err(csv.error(line, name, format!("{v} is not an integer")))
+    }
+}
+
+fn line_of(record: &csv::StringRecord) -> usize {
+    record.position().map_or(0, |p| p.line() as usize)
+}
+
+fn markings(csv: &Csv, record: &csv::StringRecord, line: usize, name: &str) -> Result<Vec<f64>> {
+    let idx = csv.column(name)?;
+    let text = record.get(idx).unwrap_or("");
+    let values = text
+        .split(';')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| {
+            let v: f64 = s
+                .trim()
+                .parse()
+                .map_err(|_| csv.error(line, name, format!("{s:?} is not a number")))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(csv.error(line, name, format!("{v} is not finite")))
+            }
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    if values.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(csv.error(
+            line,
+            name,
+            "lane markings must increase from top to bottom".into(),
+        ));
+    }
+    Ok(values)
+}
+
+/// Reads `NN_recordingMeta.csv`.
+///
+/// # Errors
+/// See the [module docs](self).
+pub fn read_recording_meta(path: &Path) -> Result<RecordingMeta> {
+    let mut csv = Csv::open(path)?;
+    let mut record = csv::StringRecord::new();
+    let has = csv
+        .reader
+        .read_record(&mut record)
+        .map_err(|e| csv_error(path, &e))?;
+    if !has {
+        return Err(csv.error(2, "id", "no recording row".into()));
+    }
+    let line = line_of(&record);
+    let id = integer(&csv, &record, line, csv.column("id")?, "id")?;
+    let frame_rate = number(&csv, &record, line, csv.column("frameRate")?, "frameRate")?;
+    if frame_rate <= 0.0 {
+        return Err(csv.error(line, "frameRate", format!("{frame_rate} is not positive")));
+    }
+    Ok(RecordingMeta {
+        id: u32::try_from(id)
+            .map_err(|_| csv.error(line, "id", format!("{id} is not a recording id")))?,
+        frame_rate,
+        upper_markings: markings(&csv, &record, line, "upperLaneMarkings")?,
+        lower_markings: markings(&csv, &record, line, "lowerLaneMarkings")?,
+    })
+}
+
+/// Per-vehicle metadata the adapter uses.
+#[derive(Debug, Clone, Copy)]
+struct VehicleMeta {
+    class: AgentClass,
+    direction: u8,
+}
+
+fn read_tracks_meta(path: &Path) -> Result<BTreeMap<i64, VehicleMeta>> {
+    let mut csv = Csv::open(path)?;
+    let (id_c, class_c, dir_c) = (
+        csv.column("id")?,
+        csv.column("class")?,
+        csv.column("drivingDirection")?,
+    );
+    let mut out = BTreeMap::new();
+    let mut record = csv::StringRecord::new();
+    while csv
+        .reader
+        .read_record(&mut record)
+        .map_err(|e| csv_error(path, &e))?
+    {
+        let line = line_of(&record);
+        let id = integer(&csv, &record, line, id_c, "id")?;
+        let class = match record.get(class_c).unwrap_or("") {
+            "Car" | "Truck" | "Bus" | "Motorcycle" | "car" | "truck" | "bus" | "truck_bus"
+            | "van" | "motorcycle" => AgentClass::Vehicle,
+            "Pedestrian" | "pedestrian" => AgentClass::Pedestrian,
+            "Bicycle" | "bicycle" => AgentClass::Cyclist,
+            other => return Err(csv.error(line, "class", format!("unknown class {other:?}"))),
+        };
+        let direction = integer(&csv, &record, line, dir_c, "drivingDirection")?;
+        if !(direction == 1 || direction == 2) {
+            return Err(csv.error(
+                line,
+                "drivingDirection",
+                format!("{direction} is neither 1 nor 2"),
+            ));
+        }
+        if out
+            .insert(
+                id,
+                VehicleMeta {
+                    class,
+                    direction: direction as u8,
+                },
+            )
+            .is_some()
+        {
+            return Err(csv.error(line, "id", format!("vehicle {id} listed twice")));
+        }
+    }
+    Ok(out)
+}
+
+/// Rows of one vehicle while reading `tracks.csv`.
+#[derive(Default)]
+struct Rows {
+    frames: Vec<i64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
+    ax: Vec<f64>,
+    ay: Vec<f64>,
+    lane: Vec<i64>,
+    length: f64,
+    width: f64,
+}
+
+/// Reads the three files of recording `id` in `dir`.
+///
+/// # Errors
+/// See the [module docs](self).
+pub fn read_recording(dir: &Path, id: u32, split: Split) -> Result<Recording> {
+    let [meta_name, tracks_meta_name, tracks_name] = format::file_names(id);
+    let meta = read_recording_meta(&dir.join(meta_name))?;
+    let vehicles = read_tracks_meta(&dir.join(tracks_meta_name))?;
+    let tracks_path = dir.join(tracks_name);
+    let mut csv = Csv::open(&tracks_path)?;
+    let col = |c: &Csv, n: &str| c.column(n);
+    let cols = [
+        "frame",
+        "id",
+        "x",
+        "y",
+        "width",
+        "height",
+        "xVelocity",
+        "yVelocity",
+        "xAcceleration",
+        "yAcceleration",
+        "laneId",
+        "thw",
+    ]
+    .map(|n| col(&csv, n));
+    let [
+        frame_c,
+        id_c,
+        x_c,
+        y_c,
+        w_c,
+        h_c,
+        vx_c,
+        vy_c,
+        ax_c,
+        ay_c,
+        lane_c,
+        thw_c,
+    ] = {
+        let mut out = [0usize; 12];
+        for (o, c) in out.iter_mut().zip(cols) {
+            *o = c?;
+        }
+        out
+    };
+    let mut rows: BTreeMap<i64, Rows> = BTreeMap::new();
+    let mut traffic = TrafficStats::default();
+    let (mut speed_sum, mut thw_sum, mut thw_n) = (0.0, 0.0, 0usize);
+    let mut record = csv::StringRecord::new();
+    while csv
+        .reader
+        .read_record(&mut record)
+        .map_err(|e| csv_error(&tracks_path, &e))?
+    {
+        let line = line_of(&record);
+        let num = |idx: usize, name: &str| number(&csv, &record, line, idx, name);
+        let frame = integer(&csv, &record, line, frame_c, "frame")?;
+        let id = integer(&csv, &record, line, id_c, "id")?;
+        if !vehicles.contains_key(&id) {
+            return Err(csv.error(
+                line,
+                "id",
+                format!("vehicle {id} is not in the tracksMeta file"),
+            ));
+        }
+        let r = rows.entry(id).or_default();
+        if let Some(&last) = r.frames.last() {
+            if frame == last {
+                return Err(csv.error(
+                    line,
+                    "frame",
+                    format!("duplicate row for vehicle {id} at frame {frame}"),
+                ));
+            }
+            if frame < last {
+                return Err(csv.error(
+                    line,
+                    "frame",
+                    format!("vehicle {id}: frame {frame} after {last}: time goes backwards"),
+                ));
+            }
+        }
+        let (w, h) = (num(w_c, "width")?, num(h_c, "height")?);
+        r.frames.push(frame);
+        r.x.push(num(x_c, "x")? + w / 2.0);
+        r.y.push(num(y_c, "y")? + h / 2.0);
+        let vx = num(vx_c, "xVelocity")?;
+        r.vx.push(vx);
+        r.vy.push(num(vy_c, "yVelocity")?);
+        r.ax.push(num(ax_c, "xAcceleration")?);
+        r.ay.push(num(ay_c, "yAcceleration")?);
+        r.lane.push(integer(&csv, &record, line, lane_c, "laneId")?);
+        r.length = w;
+        r.width = h;
+        let thw = num(thw_c, "thw")?;
+        speed_sum += vx.abs();
+        if thw > 0.0 {
+            thw_sum += thw;
+            thw_n += 1;
+        }
+        traffic.rows += 1;
+    }
+    traffic.vehicles = rows.len();
+    traffic.mean_speed = if traffic.rows > 0 {
+        speed_sum / traffic.rows as f64
+    } else {
+        0.0
+    };
+    traffic.mean_time_headway = if thw_n > 0 {
+        thw_sum / thw_n as f64
+    } else {
+        0.0
+    };
+
+    let mut x_min = f64::INFINITY;
+    let mut x_max = f64::NEG_INFINITY;
+    let mut by_dir: [Vec<Track>; 2] = [Vec::new(), Vec::new()];
+    for (id, r) in rows {
+        traffic.lane_changes += r.lane.windows(2).filter(|w| w[0] != w[1]).count();
+        for &x in &r.x {
+            x_min = x_min.min(x - r.length / 2.0);
+            x_max = x_max.max(x + r.length / 2.0);
+        }
+        let Some(v) = vehicles.get(&id) else { continue };
+        let (sx, sy) = if v.direction == 1 {
+            (-1.0, 1.0)
+        } else {
+            (1.0, -1.0)
+        };
+        let scale = |xs: Vec<f64>, s: f64| xs.into_iter().map(|a| a * s).collect::<Vec<_>>();
+        by_dir[usize::from(v.direction - 1)].push(Track {
+            id: id.to_string(),
+            class: v.class,
+            frames: r.frames,
+            x: scale(r.x, sx),
+            y: scale(r.y, sy),
+            vx: Some(scale(r.vx, sx)),
+            vy: Some(scale(r.vy, sy)),
+            ax: Some(scale(r.ax, sx)),
+            ay: Some(scale(r.ay, sy)),
+            heading: None,
+            length: Some(r.length),
+            width: Some(r.width),
+        });
+    }
+    let [dir1, dir2] = by_dir;
+    let extent = (x_min.is_finite() && x_max > x_min).then_some((x_min, x_max));
+    let u = meta.upper_markings.len() as i64;
+    let scene = |direction: u8, tracks: Vec<Track>| {
+        let lanes = match (direction, extent) {
+            (1, Some(ext)) => lanes_of(&meta.upper_markings, 2, ext, 1),
+            (2, Some(ext)) => lanes_of(&meta.lower_markings, u + 2, ext, 2),
+            _ => Vec::new(),
+        };
+        Scene {
+            meta: SceneMeta {
+                dataset: "highd".into(),
+                split,
+                scene_id: format!("highd/{:02}/dir{direction}", meta.id),
+                file: tracks_path.display().to_string(),
+                frame_rate: meta.frame_rate,
+            },
+            tracks,
+            lanes,
+        }
+    };
+    let scenes = [scene(1, dir1), scene(2, dir2)];
+    Ok(Recording {
+        meta,
+        scenes,
+        traffic,
+    })
+}
+
+/// The lanes between consecutive markings of one direction, in that direction's frame.
+fn lanes_of(markings: &[f64], first_id: i64, (x0, x1): (f64, f64), direction: u8) -> Vec<MapLane> {
+    let n = (((x1 - x0) / LANE_POINT_SPACING).ceil() as usize).max(1) + 1;
+    let xs: Vec<f64> = (0..n)
+        .map(|i| x0 + (x1 - x0) * i as f64 / (n - 1) as f64)
+        .collect();
+    let line = |y: f64| -> Vec<[f64; 2]> {
+        let mut pts: Vec<[f64; 2]> = xs
+            .iter()
+            .map(|&x| if direction == 1 { [-x, y] } else { [x, -y] })
+            .collect();
+        if direction == 1 {
+            pts.reverse(); // driving order: increasing mapped x
+        }
+        pts
+    };
+    markings
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| {
+            let (top, bottom) = (line(w[0]), line(w[1]));
+            // Left is towards the median: below the upper lanes, above the lower lanes.
+            let (left, right) = if direction == 1 {
+                (bottom, top)
+            } else {
+                (top, bottom)
+            };
+            MapLane {
+                id: (first_id + k as i64).to_string(),
+                centreline: line((w[0] + w[1]) / 2.0),
+                left: Some(left),
+                right: Some(right),
+                flags: vec!["highway".into()],
+                successors: Vec::new(),
+            }
+        })
+        .collect()
+}
+
+/// The recording ids of `dir` (from its `NN_recordingMeta.csv` files), sorted.
+///
+/// # Errors
+/// [`DataError::Io`] when the directory cannot be read.
+pub fn recording_ids(dir: &Path) -> Result<Vec<u32>> {
+    let entries = std::fs::read_dir(dir).map_err(|source| DataError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut ids: Vec<u32> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.strip_suffix("_recordingMeta.csv")?.parse().ok()
+        })
+        .collect();
+    ids.sort_unstable();
+    Ok(ids)
+}
+
+/// The deterministic split by recording: ids sorted; the last `⌈0.2 n⌉` are test (when
+/// `n ≥ 2`), the `⌈0.1 n⌉` before them val (when `n ≥ 3`), the rest train.
+pub fn split_recordings(ids: &[u32], split: Split) -> Vec<u32> {
+    let mut ids = ids.to_vec();
+    ids.sort_unstable();
+    let n = ids.len();
+    let n_test = if n >= 2 {
+        (n as f64 * 0.2).ceil() as usize
+    } else {
+        0
+    };
+    let n_val = if n >= 3 {
+        (n as f64 * 0.1).ceil() as usize
+    } else {
+        0
+    };
+    let train_end = n - n_test - n_val;
+    match split {
+        Split::Train => ids[..train_end].to_vec(),
+        Split::Val => ids[train_end..n - n_test].to_vec(),
+        Split::Test => ids[n - n_test..].to_vec(),
+    }
+}
+
+/// Options of the highD dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HighdOptions {
+    /// Steps between consecutive current frames of one vehicle (1 = every resampled step).
+    pub stride: usize,
+    /// Use exactly these recordings instead of [`split_recordings`].
+    pub recordings: Option<Vec<u32>>,
+}
+
+impl Default for HighdOptions {
+    fn default() -> Self {
+        HighdOptions {
+            stride: 1,
+            recordings: None,
+        }
+    }
+}
+
+/// Counts of a highD split.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct HighdStats {
+    /// Recordings read.
+    pub recordings: Vec<u32>,
+    /// Files read (three per recording).
+    pub files: usize,
+    /// Vehicles.
+    pub agents: usize,
+    /// Samples.
+    pub samples: usize,
+    /// Vehicles too short for one window (fewer than `T_h` observed steps plus one future).
+    pub vehicles_too_short: usize,
+    /// Traffic over all read recordings (rows-weighted means).
+    pub traffic: TrafficStats,
+}
+
+/// A highD split as a dataset of samples.
+#[derive(Debug, Clone)]
+pub struct Highd {
+    scenes: Vec<SceneIndex>,
+    /// `(scene, target track, current frame)`.
+    entries: Vec<(usize, usize, i64)>,
+    step: i64,
+    spec: SampleSpec,
+    stats: HighdStats,
+}
+
+impl Highd {
+    /// Loads the recordings of `split` from `dir`.
+    ///
+    /// # Errors
+    /// File errors (see the [module docs](self)); [`DataError::InvalidConfig`] for an invalid
+    /// spec, a frame rate that is not a multiple of the spec's rate, a zero stride, or an empty
+    /// selection.
+    pub fn load(
+        dir: &Path,
+        split: Split,
+        spec: &SampleSpec,
+        options: &HighdOptions,
+    ) -> Result<Self> {
+        spec.validate()?;
+        let bad = |field: &'static str, reason: String| DataError::InvalidConfig {
+            what: "highd",
+            field,
+            reason,
+        };
+        if options.stride == 0 {
+            return Err(bad("stride", "must be at least 1".into()));
+        }
+        let all = recording_ids(dir)?;
+        let ids = match &options.recordings {
+            Some(ids) => ids.clone(),
+            None => split_recordings(&all, split),
+        };
+        if ids.is_empty() {
+            return Err(bad(
+                "split",
+                format!(
+                    "no recording for split {split} in {} ({} recordings found)",
+                    dir.display(),
+                    all.len()
+                ),
+            ));
+        }
+        let mut scenes = Vec::new();
+        let mut entries = Vec::new();
+        let mut stats = HighdStats::default();
+        let mut step = 0;
+        let (mut speed_rows, mut thw_weight) = (0.0, 0.0);
+        for &id in &ids {
+            let rec = read_recording(dir, id, split)?;
+            let ratio = rec.meta.frame_rate / spec.rate_hz;
+            if (ratio - ratio.round()).abs() > 1e-9 || ratio < 1.0 {
+                return Err(bad(
+                    "rate_hz",
+                    format!(
+                        "recording {id}: {} Hz is not a multiple of {} Hz",
+                        rec.meta.frame_rate, spec.rate_hz
+                    ),
+                ));
+            }
+            step = ratio.round() as i64;
+            stats.recordings.push(id);
+            stats.files += 3;
+            stats.traffic.vehicles += rec.traffic.vehicles;
+            stats.traffic.rows += rec.traffic.rows;
+            stats.traffic.lane_changes += rec.traffic.lane_changes;
+            speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
+            thw_weight += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
+            for scene in rec.scenes {
+                let si = scenes.len();
+                for (ti, track) in scene.tracks.iter().enumerate() {
+                    stats.agents += 1;
+                    let Some((first, last)) = track.span() else {
+                        continue;
+                    };
+                    let hist = (spec.history as i64 - 1) * step;
+                    let mut c = first + hist;
+                    let before = entries.len();
+                    while c + step <= last {
+                        let observed = (0..spec.history as i64)
+                            .all(|k| track.index_of(c - k * step).is_some());
+                        if observed && track.index_of(c + step).is_some() {
+                            entries.push((si, ti, c));
+                        }
+                        c += step * options.stride as i64;
+                    }
+                    if entries.len() == before {
+                        stats.vehicles_too_short += 1;
+                    }
+                }
+                scenes.push(SceneIndex::new(scene));
+            }
+        }
+        if stats.traffic.rows > 0 {
+            stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
+            stats.traffic.mean_time_headway = thw_weight / stats.traffic.rows as f64;
+        }
+        stats.samples = entries.len();
+        Ok(Highd {
+            scenes,
+            entries,
+            step,
+            spec: spec.clone(),
+            stats,
+        })
+    }
+
+    /// The split's counts and traffic statistics.
+    pub fn stats(&self) -> &HighdStats {
+        &self.stats
+    }
+
+    /// The scenes (two per recording).
+    pub fn scenes(&self) -> impl Iterator<Item = &Scene> {
+        self.scenes.iter().map(|s| &s.scene)
+    }
+}
+
+impl Dataset for Highd {
+    fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    fn get(&self, i: usize) -> Result<Sample> {
+        let &(si, ti, c) = self
+            .entries
+            .get(i)
+            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
+        let th = self.spec.history as i64;
+        let frames: Vec<i64> = (0..th + self.spec.future as i64)
+            .map(|k| c + (k - (th - 1)) * self.step)
+            .collect();
+        self.scenes[si].build(ti, &frames, &self.spec)
+    }
+}

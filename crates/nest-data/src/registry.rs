@@ -1,0 +1,216 @@
+//! Opening a dataset by name: the adapters behind one enum, with their counts, so that every
+//! task (inspect, export, train, eval) selects data the same way.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::dataset::{Dataset, build_all};
+use crate::error::{DataError, Result};
+use crate::eth_ucy::{EthUcy, Fold, bundled_root};
+use crate::highd::{Highd, HighdOptions};
+use crate::sample::Sample;
+use crate::spec::SampleSpec;
+use crate::split::Split;
+
+/// What to open.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// `eth_ucy` or `highd`.
+    pub dataset: String,
+    /// The data directory; `None` means the bundled copy (ETH/UCY only).
+    pub path: Option<PathBuf>,
+    /// ETH/UCY fold.
+    pub fold: Option<Fold>,
+    /// The split.
+    pub split: Split,
+    /// highD options.
+    pub highd: HighdOptions,
+}
+
+/// An opened dataset.
+#[derive(Debug, Clone)]
+pub enum Opened {
+    /// ETH/UCY windows.
+    EthUcy(EthUcy),
+    /// highD samples.
+    Highd(Highd),
+}
+
+impl Source {
+    /// The protocol's spec for this dataset.
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] for an unknown dataset.
+    pub fn default_spec(&self) -> Result<SampleSpec> {
+        SampleSpec::preset(&self.dataset)
+    }
+
+    /// Opens the dataset with `spec`.
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] for an unknown dataset or a missing fold / path; the
+    /// adapters' errors otherwise.
+    pub fn open(&self, spec: &SampleSpec) -> Result<Opened> {
+        match self.dataset.as_str() {
+            "eth_ucy" => {
+                let fold = self.fold.ok_or_else(|| {
+                    missing("fold", "eth_ucy needs --fold eth|hotel|univ|zara1|zara2")
+                })?;
+                let root = self.path.clone().unwrap_or_else(bundled_root);
+                Ok(Opened::EthUcy(EthUcy::load(&root, fold, self.split, spec)?))
+            }
+            "highd" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "highd needs --path DIR"))?;
+                Ok(Opened::Highd(Highd::load(
+                    path,
+                    self.split,
+                    spec,
+                    &self.highd,
+                )?))
+            }
+            other => Err(DataError::InvalidConfig {
+                what: "dataset",
+                field: "dataset",
+                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
+            }),
+        }
+    }
+}
+
+fn missing(field: &'static str, reason: &str) -> DataError {
+    DataError::InvalidConfig {
+        what: "dataset",
+        field,
+        reason: reason.to_string(),
+    }
+}
+
+impl Dataset for Opened {
+    fn len(&self) -> usize {
+        match self {
+            Opened::EthUcy(d) => d.len(),
+            Opened::Highd(d) => d.len(),
+        }
+    }
+
+    fn get(&self, i: usize) -> Result<Sample> {
+        match self {
+            Opened::EthUcy(d) => d.get(i),
+            Opened::Highd(d) => d.get(i),
+        }
+    }
+}
+
+/// The summary printed by `cargo xtask data inspect`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Inspection {
+    /// Dataset name.
+    pub dataset: String,
+    /// Split name.
+    pub split: String,
+    /// Files read.
+    pub files: usize,
+    /// Distinct agents (tracks).
+    pub agents: usize,
+    /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`).
+    pub windows: usize,
+    /// Samples (targets).
+    pub samples: usize,
+    /// Mean number of agents per sample (target included).
+    pub mean_agents_per_sample: f64,
+    /// Most agents in one sample.
+    pub max_agents_per_sample: usize,
+    /// What a filter skipped, by reason.
+    pub skipped: BTreeMap<String, usize>,
+    /// Traffic statistics (highD).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub traffic: Option<crate::highd::TrafficStats>,
+}
+
+impl Opened {
+    /// Builds every sample (in parallel) and summarises the split.
+    ///
+    /// # Errors
+    /// The first sample that fails to build.
+    pub fn inspect(&self, dataset: &str, split: Split) -> Result<Inspection> {
+        let samples = build_all(self)?;
+        let agents_per: Vec<usize> = samples.iter().map(|s| s.agents.len()).collect();
+        let mut skipped = BTreeMap::new();
+        skipped.insert(
+            "agents_beyond_max_agents".to_string(),
+            samples.iter().map(|s| s.dropped_agents).sum(),
+        );
+        skipped.insert(
+            "lanes_beyond_max_lanes".to_string(),
+            samples.iter().map(|s| s.dropped_lanes).sum(),
+        );
+        let (files, agents, windows, traffic) = match self {
+            Opened::EthUcy(d) => {
+                let s = d.stats();
+                skipped.insert(
+                    "windows_fewer_than_two_targets".into(),
+                    s.windows_fewer_than_two_targets,
+                );
+                (s.files, s.agents, s.windows, None)
+            }
+            Opened::Highd(d) => {
+                let s = d.stats();
+                skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
+                (s.files, s.agents, s.samples, Some(s.traffic.clone()))
+            }
+        };
+        Ok(Inspection {
+            dataset: dataset.to_string(),
+            split: split.name().to_string(),
+            files,
+            agents,
+            windows,
+            samples: samples.len(),
+            mean_agents_per_sample: if samples.is_empty() {
+                0.0
+            } else {
+                agents_per.iter().sum::<usize>() as f64 / samples.len() as f64
+            },
+            max_agents_per_sample: agents_per.iter().copied().max().unwrap_or(0),
+            skipped,
+            traffic,
+        })
+    }
+}
+
+/// One line of `cargo xtask data export`: a sample in world coordinates (`null` where masked).
+#[derive(Debug, Clone, Serialize)]
+pub struct ExportedSample {
+    /// The sample id.
+    pub sample_id: String,
+    /// The source file.
+    pub file: String,
+    /// The current frame.
+    pub frame: i64,
+    /// The target's id.
+    pub agent_id: String,
+    /// `[T_h]` observed positions, world metres.
+    pub history: Vec<Option<[f64; 2]>>,
+    /// `[T_f]` future positions, world metres.
+    pub future: Vec<Option<[f64; 2]>>,
+}
+
+impl From<&Sample> for ExportedSample {
+    fn from(s: &Sample) -> Self {
+        ExportedSample {
+            sample_id: s.id.clone(),
+            file: Path::new(&s.file)
+                .file_name()
+                .map_or_else(|| s.file.clone(), |n| n.to_string_lossy().into_owned()),
+            frame: s.frame,
+            agent_id: s.target().id.clone(),
+            history: s.history_world(),
+            future: s.future_world(),
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! `cargo xtask data`: inspect, export and generate datasets.
+//!
+//! ```text
+//! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
+//! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
+//! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl
+//! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
+//! ```
+//! With no `--path`, `eth_ucy` means the bundled copy.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use nest_data::dataset::build_all;
+use nest_data::eth_ucy::Fold;
+use nest_data::highd::HighdOptions;
+use nest_data::registry::{ExportedSample, Source};
+use nest_data::{Dataset, Split};
+
+/// Arguments of `cargo xtask data`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Subcommand)]
+enum Command {
+    /// Count files, agents, windows and samples of a split (and traffic statistics for highD).
+    Inspect {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// Where to write the JSON summary.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Write one JSON line per sample in world coordinates.
+    Export {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// The JSON Lines file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Which data to open.
+#[derive(clap::Args)]
+struct SourceArgs {
+    /// eth_ucy or highd.
+    #[arg(long)]
+    dataset: String,
+    /// Data directory (default for eth_ucy: the bundled copy).
+    #[arg(long)]
+    path: Option<PathBuf>,
+    /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
+    #[arg(long)]
+    fold: Option<String>,
+    /// train, val or test.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// highD: steps between consecutive current frames of a vehicle.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+}
+
+impl SourceArgs {
+    fn source(&self) -> anyhow::Result<Source> {
+        Ok(Source {
+            dataset: self.dataset.clone(),
+            path: self.path.clone(),
+            fold: self.fold.as_deref().map(str::parse::<Fold>).transpose()?,
+            split: self.split.parse::<Split>()?,
+            highd: HighdOptions {
+                stride: self.stride,
+                recordings: None,
+            },
+        })
+    }
+}
+
+/// Runs the task.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    match &args.command {
+        Command::Inspect { source, json } => inspect(source, json.as_ref()),
+        Command::Export { source, out } => export(source, out),
+    }
+}
+
+fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
+    let source = args.source()?;
+    let spec = source.default_spec()?;
+    let opened = source.open(&spec)?;
+    let report = opened.inspect(&source.dataset, source.split)?;
+    println!(
+        "{} {} ({} files)",
+        report.dataset, report.split, report.files
+    );
+    println!("  agents                  {:>10}", report.agents);
+    println!("  windows                 {:>10}", report.windows);
+    println!("  samples                 {:>10}", report.samples);
+    println!(
+        "  mean agents per sample  {:>10.2}",
+        report.mean_agents_per_sample
+    );
+    println!(
+        "  max agents per sample   {:>10}",
+        report.max_agents_per_sample
+    );
+    for (reason, count) in &report.skipped {
+        println!("  skipped {reason:<28} {count:>6}");
+    }
+    if let Some(t) = &report.traffic {
+        println!("  mean speed (m/s)        {:>10.2}", t.mean_speed);
+        println!("  mean time headway (s)   {:>10.2}", t.mean_time_headway);
+        println!("  lane changes            {:>10}", t.lane_changes);
+    }
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn export(args: &SourceArgs, out: &PathBuf) -> anyhow::Result<()> {
+    let source = args.source()?;
+    let spec = source.default_spec()?;
+    let opened = source.open(&spec)?;
+    let samples = build_all(&opened)?;
+    let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    for s in &samples {
+        serde_json::to_writer(&mut w, &ExportedSample::from(s))?;
+        w.write_all(b"\n")?;
+    }
+    w.flush()?;
+    println!(
+        "wrote {} samples of {} to {}",
+        opened.len(),
+        source.dataset,
+        out.display()
+    );
+    Ok(())
+}
