@@ -15,6 +15,7 @@ use anyhow::Context;
 use nest_data::dataset::build_all;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
+use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{Dataset, Split};
 
@@ -43,6 +44,34 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Write highD-format recordings of simulated highway traffic (IDM + MOBIL).
+    GenerateHighd(GenerateArgs),
+}
+
+/// Arguments of `data generate-highd`; the fields map onto `GeneratorConfig`.
+#[derive(clap::Args)]
+struct GenerateArgs {
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of recordings (ids 1..=N).
+    #[arg(long, default_value_t = 1)]
+    recordings: u32,
+    /// Seed; recording id selects the stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Seconds per recording.
+    #[arg(long, default_value_t = 300.0)]
+    duration: f64,
+    /// Lanes per driving direction.
+    #[arg(long, default_value_t = 3)]
+    lanes: usize,
+    /// Target density, vehicles per km and lane (initial fill and inflow).
+    #[arg(long, default_value_t = 15.0)]
+    density: f64,
+    /// Share of trucks among the vehicles.
+    #[arg(long)]
+    truck_share: Option<f64>,
 }
 
 /// Which data to open.
@@ -85,7 +114,58 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Inspect { source, json } => inspect(source, json.as_ref()),
         Command::Export { source, out } => export(source, out),
+        Command::GenerateHighd(g) => generate(g),
     }
+}
+
+fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
+    let mut config = GeneratorConfig {
+        duration: args.duration,
+        lanes: args.lanes,
+        density: args.density,
+        ..GeneratorConfig::default()
+    };
+    if let Some(share) = args.truck_share {
+        config.truck_share = share;
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    eprintln!(
+        "simulating {} recordings of {} s in parallel ...",
+        args.recordings, args.duration
+    );
+    let summaries = generate_highd(&config, &args.out, args.recordings, args.seed)?;
+    println!(
+        "{:>4} {:>9} {:>7} {:>6} {:>9} {:>10} {:>8} {:>9}",
+        "id", "vehicles", "trucks", "rows", "speed m/s", "headway s", "changes", "veh/km/l"
+    );
+    for s in &summaries {
+        println!(
+            "{:>4} {:>9} {:>7} {:>6}k {:>9.2} {:>10.2} {:>8} {:>9.1}",
+            s.id,
+            s.vehicles,
+            s.trucks,
+            s.rows / 1000,
+            s.mean_speed,
+            s.mean_time_headway,
+            s.lane_changes,
+            s.mean_density
+        );
+    }
+    std::fs::write(
+        args.out.join("generator.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "config": config,
+            "seed": args.seed,
+            "recordings": summaries,
+        }))? + "\n",
+    )?;
+    println!(
+        "wrote {} recordings to {}",
+        summaries.len(),
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {

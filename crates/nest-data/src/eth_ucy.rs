@@ -153,7 +153,9 @@ pub fn parse_str(text: &str, path: &Path, scene_id: &str, split: Split) -> Resul
         column: column.to_string(),
         message,
     };
-    let mut peds: BTreeMap<i64, (Vec<i64>, Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    // Pedestrian id -> (frames, x, y).
+    type Columns = (Vec<i64>, Vec<f64>, Vec<f64>);
+    let mut peds: BTreeMap<i64, Columns> = BTreeMap::new();
     let mut last_frame = i64::MIN;
     for (i, line) in text.lines().enumerate() {
         let row = i + 1;

@@ -36,7 +36,7 @@ impl SampleSpec {
             future: 12,
             rate_hz: 2.5,
             range_m: 1e9,
-            max_agents: 64,
+            max_agents: 128,
             max_lanes: 0,
             lane_points: 0,
         }
@@ -129,7 +129,7 @@ impl SampleSpec {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
             return bad("rate_hz", "must be positive and finite");
         }
-        if !(self.range_m > 0.0) {
+        if self.range_m.is_nan() || self.range_m <= 0.0 {
             return bad("range_m", "must be positive");
         }
         if self.max_agents == 0 {

@@ -229,12 +229,11 @@ fn splits_are_by_recording() {
 
 #[test]
 fn bad_files_name_file_line_and_column() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<String>)>, usize, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut Vec<String>)>;
+    let cases: Vec<(&str, Edit, usize, &str)> = vec![
         (
             "number",
-            Box::new(|r: &mut Vec<String>| {
-                r[5] = r[5].replacen(",1,", ",1,", 1).replace(",30,", ",fast,")
-            }),
+            Box::new(|r: &mut Vec<String>| r[5] = r[5].replace(",30,", ",fast,")),
             6,
             "xVelocity",
         ),

@@ -12,7 +12,7 @@
 //! # Lanes
 //! The lane markings of `upperLaneMarkings` / `lowerLaneMarkings` bound the lanes of each
 //! direction; each lane becomes a [`MapLane`] whose centreline is the midline between its two
-//! markings, sampled every [`LANE_POINT_SPACING`] metres over the x extent of the recording's
+//! markings, sampled every [`LANE_POINT_SPACING`] metres (at most [`MAX_LANE_POINTS`] points) over the x extent of the recording's
 //! vehicles, with the markings as left / right boundaries, id = the `laneId` of the format.
 //!
 //! # Samples
@@ -43,6 +43,8 @@ use crate::track::{AgentClass, Track};
 
 /// Spacing of the lane centreline points, metres.
 pub const LANE_POINT_SPACING: f64 = 5.0;
+/// Upper bound on the points of one lane centreline (the spacing grows beyond it).
+pub const MAX_LANE_POINTS: usize = 10_000;
 
 /// One recording's metadata.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,21 +86,17 @@ pub struct Recording {
 }
 
 /// A CSV file with its header map, for column lookups by name.
-struct Csv {
+struct Csv<'a> {
     path: PathBuf,
     columns: BTreeMap<String, usize>,
-    reader: csv::Reader<std::fs::File>,
+    reader: csv::Reader<&'a [u8]>,
 }
 
-impl Csv {
-    fn open(path: &Path) -> Result<Self> {
-        let file = std::fs::File::open(path).map_err(|source| DataError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+impl<'a> Csv<'a> {
+    fn open(path: &Path, bytes: &'a [u8]) -> Result<Self> {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
-            .from_reader(file);
+            .from_reader(bytes);
         let header = reader.headers().map_err(|e| csv_error(path, &e))?;
         let columns = header
             .iter()
@@ -212,12 +210,20 @@ fn markings(csv: &Csv, record: &csv::StringRecord, line: usize, name: &str) -> R
     Ok(values)
 }
 
-/// Reads `NN_recordingMeta.csv`.
+/// Reads a whole file.
+fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Parses the bytes of `NN_recordingMeta.csv`; `path` names it in errors.
 ///
 /// # Errors
 /// See the [module docs](self).
-pub fn read_recording_meta(path: &Path) -> Result<RecordingMeta> {
-    let mut csv = Csv::open(path)?;
+pub fn parse_recording_meta(path: &Path, bytes: &[u8]) -> Result<RecordingMeta> {
+    let mut csv = Csv::open(path, bytes)?;
     let mut record = csv::StringRecord::new();
     let has = csv
         .reader
@@ -248,8 +254,8 @@ struct VehicleMeta {
     direction: u8,
 }
 
-fn read_tracks_meta(path: &Path) -> Result<BTreeMap<i64, VehicleMeta>> {
-    let mut csv = Csv::open(path)?;
+fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleMeta>> {
+    let mut csv = Csv::open(path, bytes)?;
     let (id_c, class_c, dir_c) = (
         csv.column("id")?,
         csv.column("class")?,
@@ -315,11 +321,37 @@ struct Rows {
 /// # Errors
 /// See the [module docs](self).
 pub fn read_recording(dir: &Path, id: u32, split: Split) -> Result<Recording> {
-    let [meta_name, tracks_meta_name, tracks_name] = format::file_names(id);
-    let meta = read_recording_meta(&dir.join(meta_name))?;
-    let vehicles = read_tracks_meta(&dir.join(tracks_meta_name))?;
-    let tracks_path = dir.join(tracks_name);
-    let mut csv = Csv::open(&tracks_path)?;
+    let paths = format::file_names(id).map(|name| dir.join(name));
+    let bytes = [
+        read_bytes(&paths[0])?,
+        read_bytes(&paths[1])?,
+        read_bytes(&paths[2])?,
+    ];
+    parse_recording(
+        [
+            (&paths[0], &bytes[0]),
+            (&paths[1], &bytes[1]),
+            (&paths[2], &bytes[2]),
+        ],
+        split,
+    )
+}
+
+/// Parses a recording from the bytes of its `recordingMeta`, `tracksMeta` and `tracks`
+/// files (in that order, each with the path that names it in errors).
+///
+/// # Errors
+/// See the [module docs](self).
+pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recording> {
+    let [
+        (meta_path, meta_bytes),
+        (tm_path, tm_bytes),
+        (tracks_path, tracks_bytes),
+    ] = files;
+    let meta = parse_recording_meta(meta_path, meta_bytes)?;
+    let vehicles = parse_tracks_meta(tm_path, tm_bytes)?;
+    let tracks_path = tracks_path.to_path_buf();
+    let mut csv = Csv::open(&tracks_path, tracks_bytes)?;
     let col = |c: &Csv, n: &str| c.column(n);
     let cols = [
         "frame",
@@ -487,7 +519,11 @@ pub fn read_recording(dir: &Path, id: u32, split: Split) -> Result<Recording> {
 
 /// The lanes between consecutive markings of one direction, in that direction's frame.
 fn lanes_of(markings: &[f64], first_id: i64, (x0, x1): (f64, f64), direction: u8) -> Vec<MapLane> {
-    let n = (((x1 - x0) / LANE_POINT_SPACING).ceil() as usize).max(1) + 1;
+    // At most MAX_LANE_POINTS points, however long the section claims to be.
+    let n = ((x1 - x0) / LANE_POINT_SPACING)
+        .ceil()
+        .clamp(1.0, MAX_LANE_POINTS as f64) as usize
+        + 1;
     let xs: Vec<f64> = (0..n)
         .map(|i| x0 + (x1 - x0) * i as f64 / (n - 1) as f64)
         .collect();
