@@ -3,7 +3,7 @@
 //! ```text
 //! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
-//! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl
+//! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
 //! With no `--path`, `eth_ucy` means the bundled copy.
@@ -12,12 +12,11 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use nest_data::dataset::build_all;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
 use nest_data::registry::{ExportedSample, Source};
-use nest_data::{Dataset, Split};
+use nest_data::{SampleCache, Split};
 
 /// Arguments of `cargo xtask data`.
 #[derive(clap::Args)]
@@ -43,6 +42,9 @@ enum Command {
         /// The JSON Lines file to write.
         #[arg(long)]
         out: PathBuf,
+        /// Cache built samples here; a second run with the same files and spec skips parsing.
+        #[arg(long)]
+        cache: Option<PathBuf>,
     },
     /// Write highD-format recordings of simulated highway traffic (IDM + MOBIL).
     GenerateHighd(GenerateArgs),
@@ -113,7 +115,7 @@ impl SourceArgs {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Inspect { source, json } => inspect(source, json.as_ref()),
-        Command::Export { source, out } => export(source, out),
+        Command::Export { source, out, cache } => export(source, out, cache.as_ref()),
         Command::GenerateHighd(g) => generate(g),
     }
 }
@@ -204,11 +206,14 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn export(args: &SourceArgs, out: &PathBuf) -> anyhow::Result<()> {
+fn export(args: &SourceArgs, out: &PathBuf, cache: Option<&PathBuf>) -> anyhow::Result<()> {
     let source = args.source()?;
     let spec = source.default_spec()?;
-    let opened = source.open(&spec)?;
-    let samples = build_all(&opened)?;
+    let cache = cache.map(SampleCache::new);
+    let (samples, outcome) = source.samples(&spec, cache.as_ref())?;
+    if let Some(outcome) = outcome {
+        eprintln!("sample cache: {outcome:?}");
+    }
     let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
     let mut w = std::io::BufWriter::new(file);
     for s in &samples {
@@ -218,7 +223,7 @@ fn export(args: &SourceArgs, out: &PathBuf) -> anyhow::Result<()> {
     w.flush()?;
     println!(
         "wrote {} samples of {} to {}",
-        opened.len(),
+        samples.len(),
         source.dataset,
         out.display()
     );

@@ -4,8 +4,8 @@
 //! The key is the 64-bit FNV-1a hash of: the crate version, the dataset name and options, the
 //! spec as JSON, and for every source file its path, length and modification time. Any change
 //! of a source file or of the spec gives a new key; stale entries are never read. Entries are
-//! JSON files `<dir>/<dataset>-<key>.json`, written to a temporary file and renamed, so a killed
-//! run never leaves a half-written entry.
+//! postcard files (serde's compact binary encoding, f32 as 4 bytes) `<dir>/<dataset>-<key>.postcard`,
+//! written to a temporary file and renamed, so a killed run never leaves a half-written entry.
 
 use std::path::{Path, PathBuf};
 
@@ -72,7 +72,7 @@ impl SampleCache {
     }
 
     fn entry(&self, dataset: &str, key: u64) -> PathBuf {
-        self.dir.join(format!("{dataset}-{key:016x}.json"))
+        self.dir.join(format!("{dataset}-{key:016x}.postcard"))
     }
 
     /// Reads the samples for `key`, or builds them with `build` and writes them.
@@ -97,14 +97,14 @@ impl SampleCache {
 }
 
 fn read_entry(path: &Path) -> Result<Vec<Sample>> {
-    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
+    let bytes = std::fs::read(path).map_err(|source| DataError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let samples: Vec<Sample> = serde_json::from_str(&text).map_err(|e| DataError::Parse {
+    let samples: Vec<Sample> = postcard::from_bytes(&bytes).map_err(|e| DataError::Parse {
         path: path.to_path_buf(),
-        row: e.line(),
-        column: e.column().to_string(),
+        row: 0,
+        column: "entry".into(),
         message: format!("corrupt cache entry: {e}"),
     })?;
     if let Some(bad) = samples.iter().position(|s| s.agents.is_empty()) {
@@ -124,13 +124,13 @@ fn write_entry(dir: &Path, path: &Path, samples: &[Sample]) -> Result<()> {
         move |source| DataError::Io { path: p, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let json = serde_json::to_string(samples).map_err(|e| DataError::InvalidConfig {
+    let bytes = postcard::to_stdvec(samples).map_err(|e| DataError::InvalidConfig {
         what: "cache",
         field: "samples",
         reason: e.to_string(),
     })?;
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, json).map_err(io(&tmp))?;
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 

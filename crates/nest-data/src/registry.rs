@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::cache::{CacheOutcome, SampleCache};
 use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
@@ -79,6 +80,73 @@ impl Source {
                 reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
             }),
         }
+    }
+}
+
+impl Source {
+    /// The files the selection reads (for cache keys).
+    ///
+    /// # Errors
+    /// As [`Source::open`] for a missing fold or path; [`DataError::Io`] for an unreadable
+    /// highD directory.
+    pub fn source_files(&self) -> Result<Vec<PathBuf>> {
+        match self.dataset.as_str() {
+            "eth_ucy" => {
+                let fold = self
+                    .fold
+                    .ok_or_else(|| missing("fold", "eth_ucy needs --fold"))?;
+                let root = self.path.clone().unwrap_or_else(bundled_root);
+                Ok(crate::eth_ucy::fold_files(fold, self.split)
+                    .iter()
+                    .map(|f| root.join(f))
+                    .collect())
+            }
+            "highd" => {
+                let dir = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "highd needs --path DIR"))?;
+                let ids = match &self.highd.recordings {
+                    Some(ids) => ids.clone(),
+                    None => crate::highd::split_recordings(
+                        &crate::highd::reader::recording_ids(dir)?,
+                        self.split,
+                    ),
+                };
+                Ok(ids
+                    .into_iter()
+                    .flat_map(|id| crate::highd::format::file_names(id).map(|n| dir.join(n)))
+                    .collect())
+            }
+            other => Err(DataError::InvalidConfig {
+                what: "dataset",
+                field: "dataset",
+                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
+            }),
+        }
+    }
+
+    /// Every sample of the selection, read from `cache` when an entry for the same source
+    /// files, options and spec exists, otherwise built (in parallel) and written to it.
+    ///
+    /// # Errors
+    /// As [`Source::open`], or a cache read / write error.
+    pub fn samples(
+        &self,
+        spec: &SampleSpec,
+        cache: Option<&SampleCache>,
+    ) -> Result<(Vec<Sample>, Option<CacheOutcome>)> {
+        let Some(cache) = cache else {
+            return Ok((build_all(&self.open(spec)?)?, None));
+        };
+        let options = format!(
+            "fold={:?} split={} stride={} recordings={:?}",
+            self.fold, self.split, self.highd.stride, self.highd.recordings
+        );
+        let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
+        let (samples, outcome) =
+            cache.load_or_build(&self.dataset, key, || build_all(&self.open(spec)?))?;
+        Ok((samples, Some(outcome)))
     }
 }
 

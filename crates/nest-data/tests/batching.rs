@@ -137,7 +137,7 @@ fn cache_skips_building_on_the_second_run() {
         .unwrap()
         .unwrap()
         .path();
-    std::fs::write(&entry, "[{\"id\": 3").unwrap();
+    std::fs::write(&entry, [0xff, 0xff, 0xff, 0x07, 1, 2]).unwrap();
     assert!(matches!(
         cache.load_or_build("eth_ucy", key, || Ok(Vec::new())),
         Err(nest_data::DataError::Parse { .. })
