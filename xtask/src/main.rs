@@ -9,6 +9,7 @@
 
 mod data;
 mod hypergraph;
+mod metrics;
 mod progress;
 
 use clap::{Parser, Subcommand};
@@ -26,11 +27,15 @@ enum Task {
     Hypergraph(hypergraph::Args),
     /// Inspect, export and generate datasets.
     Data(data::Args),
+    /// Score a predictions file (JSON Lines): minADE/minFDE/MR@k, RMSE per horizon, NLL,
+    /// brier-minFDE; tables, JSON summary, per-horizon plot, physics baselines.
+    Metrics(metrics::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().task {
         Task::Hypergraph(args) => hypergraph::run(&args),
         Task::Data(args) => data::run(&args),
+        Task::Metrics(args) => metrics::run(&args),
     }
 }

@@ -1,0 +1,278 @@
+//! The predictions file: JSON Lines, one predicted sample per line, and its scoring.
+//!
+//! Each non-blank line is one JSON object, world coordinates in metres:
+//!
+//! ```json
+//! {"sample_id": "s1", "agent_id": "a7", "class": "car", "dt": 0.5,
+//!  "gt": [[1.0, 2.0], null, [3.1, 4.2]],
+//!  "modes": [{"prob": 0.7, "xy": [[1.1, 2.0], [2.0, 3.0], [3.0, 4.0]],
+//!             "scale": [[0.5, 0.5], [0.7, 0.6], [1.0, 0.9]]},
+//!            {"prob": 0.3, "xy": [[0.9, 2.1], [2.2, 2.9], [3.5, 4.4]]}]}
+//! ```
+//!
+//! * `sample_id`, `agent_id`: strings; the pair must be unique in the file.
+//! * `class` (optional): agent class for the per-class breakdown.
+//! * `dt`: seconds between steps, > 0, the same on every line.
+//! * `gt`: `T` ground-truth positions, `null` where the annotation is missing (masked step).
+//! * `modes`: at least one; `prob` in `[0, 1]` (not necessarily summing to 1), `xy` exactly `T`
+//!   points, `scale` (optional) `T` Laplace scales `[b_x, b_y] > 0`, on every mode of every
+//!   sample or on none (then `nll` is `null`).
+//! * `history` (optional): past positions at the same `dt`, oldest first, the last one the
+//!   present, `null` where missing; not scored, used to run the physics baselines on the same
+//!   samples.
+//!
+//! Unknown fields are rejected (a typo like `"scales"` must not silently drop the NLL). Any
+//! malformed line is an [`EvalError::Line`] naming the file, the 1-based line and what is wrong.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::accumulate::{Accumulator, Evaluation, MetricsConfig};
+use crate::error::{EvalError, Result};
+use crate::metrics::{Mode, SampleMetrics, validate};
+
+/// One line of a predictions file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictionRecord {
+    /// Identifier of the scene / sample.
+    pub sample_id: String,
+    /// Identifier of the predicted agent within the sample.
+    pub agent_id: String,
+    /// Agent class (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub class: Option<String>,
+    /// Seconds between steps.
+    pub dt: f64,
+    /// Ground-truth future, `None` where masked.
+    pub gt: Vec<Option<[f64; 2]>>,
+    /// Predicted modes.
+    pub modes: Vec<Mode>,
+    /// Observed past (optional), oldest first, at `dt`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<Vec<Option<[f64; 2]>>>,
+}
+
+impl PredictionRecord {
+    /// Parses and validates one line (the error is the message, without file and line).
+    pub fn parse(line: &str) -> std::result::Result<Self, String> {
+        let record: Self = serde_json::from_str(line).map_err(|e| {
+            if ["NaN", "Infinity", "nan", "inf"]
+                .iter()
+                .any(|t| line.contains(t))
+            {
+                format!(
+                    "bad JSON ({e}): NaN and infinities are not JSON numbers and not valid values"
+                )
+            } else {
+                format!("bad JSON: {e}")
+            }
+        })?;
+        record.check().map_err(|e| e.to_string())?;
+        Ok(record)
+    }
+
+    /// Validates the record: `dt > 0`, the [`validate`] checks, a finite history.
+    pub fn check(&self) -> Result<()> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(EvalError::Invalid(format!(
+                "dt must be > 0 seconds, got {}",
+                self.dt
+            )));
+        }
+        validate(&self.gt, &self.modes)?;
+        if let Some(h) = &self.history
+            && let Some(t) = h
+                .iter()
+                .position(|p| p.is_some_and(|p| !(p[0].is_finite() && p[1].is_finite())))
+        {
+            return Err(EvalError::Invalid(format!("history[{t}] is not finite")));
+        }
+        Ok(())
+    }
+
+    /// The record as one JSON line (without the newline).
+    pub fn to_line(&self) -> Result<String> {
+        Ok(serde_json::to_string(self)?)
+    }
+}
+
+/// Options of [`score_file`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScoreOptions {
+    /// The ks of minADE_k / minFDE_k / MR_k.
+    pub ks: Vec<usize>,
+    /// Miss threshold, metres.
+    pub miss_threshold: f64,
+    /// RMSE horizons, seconds.
+    pub rmse_seconds: Vec<f64>,
+}
+
+impl Default for ScoreOptions {
+    /// k = 1, 5, 10; 2 m; RMSE at 1..5 s.
+    fn default() -> Self {
+        Self {
+            ks: vec![1, 5, 10],
+            miss_threshold: 2.0,
+            rmse_seconds: vec![1.0, 2.0, 3.0, 4.0, 5.0],
+        }
+    }
+}
+
+impl ScoreOptions {
+    /// The [`MetricsConfig`] of these options at `dt`.
+    pub fn config(&self, dt: f64) -> Result<MetricsConfig> {
+        MetricsConfig::new(&self.ks, dt)?
+            .with_miss_threshold(self.miss_threshold)?
+            .with_rmse_seconds(&self.rmse_seconds)
+    }
+}
+
+/// Lines per parallel work item; results do not depend on it (exact sums).
+const CHUNK: usize = 256;
+
+/// What one chunk of lines found besides the metrics.
+#[derive(Default)]
+struct ChunkInfo {
+    first_with_scales: Option<usize>,
+    first_without_scales: Option<usize>,
+    keys: Vec<(usize, String, String)>,
+}
+
+fn line_error(path: &Path, line: usize, message: impl Into<String>) -> EvalError {
+    EvalError::Line {
+        path: path.to_path_buf(),
+        line,
+        message: message.into(),
+    }
+}
+
+/// Reads every record of a predictions file (validated), with its 1-based line number.
+pub fn read_predictions(path: impl AsRef<Path>) -> Result<Vec<(usize, PredictionRecord)>> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+    lines(&text)
+        .into_par_iter()
+        .map(|(n, l)| {
+            PredictionRecord::parse(l)
+                .map(|r| (n, r))
+                .map_err(|m| line_error(path, n, m))
+        })
+        .collect()
+}
+
+fn lines(text: &str) -> Vec<(usize, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l))
+        .filter(|(_, l)| !l.trim().is_empty())
+        .collect()
+}
+
+/// Scores a predictions file: [`Evaluation`] (summary, per class, per step) of every line.
+///
+/// Lines are parsed and scored in parallel in fixed chunks and merged in file order; the result
+/// is bit-identical for any number of threads. Errors: the first malformed line in file order,
+/// a `dt` differing from the first line's (relative tolerance 1e-9), a duplicate
+/// `(sample_id, agent_id)`, scales on some samples only, or an empty file.
+pub fn score_file(path: impl AsRef<Path>, options: &ScoreOptions) -> Result<Evaluation> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+    score_text(path, &text, options)
+}
+
+/// [`score_file`] on the text of a file (`path` only names it in errors).
+pub fn score_text(path: &Path, text: &str, options: &ScoreOptions) -> Result<Evaluation> {
+    let lines = lines(text);
+    let Some(&(first_line, first)) = lines.first() else {
+        return Err(EvalError::File {
+            path: path.to_path_buf(),
+            message: "no predictions (the file is empty)".into(),
+        });
+    };
+    let dt0 = PredictionRecord::parse(first)
+        .map_err(|m| line_error(path, first_line, m))?
+        .dt;
+    let config = options.config(dt0)?;
+    let chunks: Vec<Result<(Accumulator, ChunkInfo)>> = lines
+        .par_chunks(CHUNK)
+        .map(|chunk| score_chunk(path, chunk, &config))
+        .collect();
+    let mut acc = Accumulator::new(config);
+    let mut info = ChunkInfo::default();
+    for chunk in chunks {
+        let (a, i) = chunk?;
+        acc.merge(&a)?;
+        info.first_with_scales = info.first_with_scales.or(i.first_with_scales);
+        info.first_without_scales = info.first_without_scales.or(i.first_without_scales);
+        info.keys.extend(i.keys);
+    }
+    if let (Some(with), Some(without)) = (info.first_with_scales, info.first_without_scales) {
+        return Err(EvalError::File {
+            path: path.to_path_buf(),
+            message: format!(
+                "modes carry scales on line {with} but not on line {without}: give scales on \
+                 every sample or on none"
+            ),
+        });
+    }
+    let mut seen: HashMap<(&str, &str), usize> = HashMap::with_capacity(info.keys.len());
+    for (line, sample, agent) in &info.keys {
+        if let Some(first) = seen.insert((sample.as_str(), agent.as_str()), *line) {
+            return Err(line_error(
+                path,
+                *line,
+                format!(
+                    "duplicate (sample_id, agent_id) = ({sample:?}, {agent:?}), first on line {first}"
+                ),
+            ));
+        }
+    }
+    Ok(acc.evaluation())
+}
+
+fn score_chunk(
+    path: &Path,
+    chunk: &[(usize, &str)],
+    config: &MetricsConfig,
+) -> Result<(Accumulator, ChunkInfo)> {
+    let mut acc = Accumulator::new(config.clone());
+    let mut info = ChunkInfo::default();
+    for &(n, line) in chunk {
+        let r = PredictionRecord::parse(line).map_err(|m| line_error(path, n, m))?;
+        if (r.dt - config.dt).abs() > 1e-9 * config.dt {
+            return Err(line_error(
+                path,
+                n,
+                format!("dt {} differs from the first line's {}", r.dt, config.dt),
+            ));
+        }
+        if r.modes[0].scale.is_some() {
+            info.first_with_scales.get_or_insert(n);
+        } else {
+            info.first_without_scales.get_or_insert(n);
+        }
+        let sample = SampleMetrics::compute(&r.gt, &r.modes)
+            .map_err(|e| line_error(path, n, e.to_string()))?;
+        acc.push(r.class.as_deref(), sample.as_ref());
+        info.keys.push((n, r.sample_id, r.agent_id));
+    }
+    Ok((acc, info))
+}
+
+/// Writes records as a predictions file (one JSON object per line).
+pub fn write_predictions<'a>(
+    path: impl AsRef<Path>,
+    records: impl IntoIterator<Item = &'a PredictionRecord>,
+) -> Result<()> {
+    let path: PathBuf = path.as_ref().to_path_buf();
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&r.to_line()?);
+        text.push('\n');
+    }
+    std::fs::write(&path, text).map_err(|e| EvalError::io(path, e))
+}
