@@ -3,10 +3,12 @@
 //! One module per task; run through the `.cargo/config.toml` alias
 //! `xtask = "run --release --package xtask --"`, so every task runs optimised.
 //!
-//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics) and `data`
-//! (inspect, export, generate). The runner issue adds `train`, `eval`, `predict`, `bench` and
-//! `inspect`; the evaluation issue adds `metrics` and `baseline`.
+//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics), `data` (inspect,
+//! export, generate-highd), `metrics` (score a predictions file) and `baseline` (a physics
+//! baseline's predictions). The runner issue adds `train`, `eval`, `predict`, `bench` and
+//! `inspect`.
 
+mod baseline;
 mod data;
 mod hypergraph;
 mod metrics;
@@ -30,6 +32,8 @@ enum Task {
     /// Score a predictions file (JSON Lines): minADE/minFDE/MR@k, RMSE per horizon, NLL,
     /// brier-minFDE; tables, JSON summary, per-horizon plot, physics baselines.
     Metrics(metrics::Args),
+    /// Write a physics baseline's predictions (cv, ca, ctrv, cv-multi) for a dataset split.
+    Baseline(baseline::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -37,5 +41,6 @@ fn main() -> anyhow::Result<()> {
         Task::Hypergraph(args) => hypergraph::run(&args),
         Task::Data(args) => data::run(&args),
         Task::Metrics(args) => metrics::run(&args),
+        Task::Baseline(args) => baseline::run(&args),
     }
 }

@@ -50,6 +50,8 @@ pub struct Batch {
     pub sample_ids: Vec<String>,
     /// Each sample's target frame, `[B]`.
     pub transforms: Vec<Frame2>,
+    /// Seconds between steps (shared by every sample of the batch).
+    pub dt: f64,
 }
 
 impl Batch {
@@ -106,6 +108,13 @@ impl Batch {
         for (bi, s) in samples.iter().enumerate() {
             if s.agents.is_empty() {
                 return Err(mismatch(s, "agents", "no target agent".into()));
+            }
+            if (s.dt - first.dt).abs() > 1e-12 {
+                return Err(mismatch(
+                    s,
+                    "dt",
+                    format!("{} s steps, batch has {} s", s.dt, first.dt),
+                ));
             }
             if s.future.len() != tf || s.future_mask.len() != tf {
                 return Err(mismatch(
@@ -178,6 +187,7 @@ impl Batch {
             future_mask: Tensor::from_vec(future_mask, (b, tf), device)?,
             sample_ids: samples.iter().map(|s| s.id.clone()).collect(),
             transforms: samples.iter().map(|s| s.transform).collect(),
+            dt: first.dt,
         })
     }
 }

@@ -307,7 +307,7 @@ pub enum Baseline {
 }
 
 impl Baseline {
-    /// Short name: `cv`, `ca`, `ctrv`, `mmcv`.
+    /// Short name: `cv`, `ca`, `ctrv`, `mmcv` (`cv-multi` is accepted by [`Baseline::parse`]).
     pub fn name(&self) -> &'static str {
         match self {
             Self::ConstantVelocity => "cv",
@@ -323,9 +323,9 @@ impl Baseline {
             "cv" => Ok(Self::ConstantVelocity),
             "ca" => Ok(Self::ConstantAcceleration),
             "ctrv" => Ok(Self::Ctrv),
-            "mmcv" => Ok(Self::MultiModalCv(MultiModalCv::default())),
+            "mmcv" | "cv-multi" => Ok(Self::MultiModalCv(MultiModalCv::default())),
             other => Err(EvalError::Config(format!(
-                "unknown baseline {other:?} (cv, ca, ctrv, mmcv)"
+                "unknown baseline {other:?} (cv, ca, ctrv, cv-multi / mmcv)"
             ))),
         }
     }

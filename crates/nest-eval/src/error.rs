@@ -52,6 +52,9 @@ pub enum EvalError {
     /// Reading the samples to score failed.
     #[error(transparent)]
     Data(#[from] nest_data::DataError),
+    /// Reading a batch's tensors failed.
+    #[error("tensor operation failed: {0}")]
+    Tensor(#[from] candle_core::Error),
 }
 
 impl EvalError {

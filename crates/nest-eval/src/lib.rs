@@ -11,6 +11,8 @@
 //!   and per horizon step; CS-LSTM-style RMSE at 1..5 s.
 //! * [`predictions`]: the JSON Lines predictions format and [`score_file`].
 //! * [`baselines`]: constant velocity / acceleration, CTRV and multi-modal constant velocity.
+//! * [`predictor`]: the [`Predictor`] interface (batch in, world-frame modes out) that the
+//!   baselines and the model implement, and [`predictor::predict_dataset`].
 //! * [`report`] and [`plot`]: Markdown / JSON tables and the per-horizon error plot (PNG, SVG).
 //!
 //! The numbers are cross-checked against golden vectors from nuscenes-devkit, a NumPy
@@ -23,6 +25,7 @@ pub mod exact_sum;
 pub mod metrics;
 pub mod plot;
 pub mod predictions;
+pub mod predictor;
 pub mod report;
 
 pub use accumulate::{Accumulator, AtK, Evaluation, MetricsConfig, RmseAt, StepStats, Summary};
@@ -30,4 +33,5 @@ pub use baselines::{Baseline, History, MultiModalCv};
 pub use error::{EvalError, Result};
 pub use metrics::{Mode, SampleMetrics, rank_modes};
 pub use predictions::{PredictionRecord, ScoreOptions, score_file};
+pub use predictor::{BaselinePredictor, Predictor};
 pub use report::ReportRow;

@@ -1,0 +1,137 @@
+//! The `Predictor` interface shared by the physics baselines and the NEST model: a batch in,
+//! `K` world-frame trajectories with probabilities (and optional Laplace scales) per sample out;
+//! and the driver that runs any predictor over a dataset into the JSON Lines records of
+//! [`crate::predictions`].
+//!
+//! # Shapes
+//! `predict(batch)` with `batch.agents: [B, N, T_h, 8]` returns `B` lists of modes, each mode
+//! `T_f` world points (`T_f` = `batch.future.dims()[1]`).
+
+use nest_data::{Batch, Dataset, Sample};
+use rayon::prelude::*;
+
+use crate::baselines::{Baseline, History};
+use crate::error::{EvalError, Result};
+use crate::metrics::Mode;
+use crate::predictions::PredictionRecord;
+
+/// Anything that predicts the targets of a batch.
+pub trait Predictor: Sync {
+    /// A short name for tables (`"cv"`, `"nest"`, ...).
+    fn name(&self) -> String;
+
+    /// One list of modes per sample of `batch`, in world coordinates, `T_f` points each.
+    ///
+    /// # Errors
+    /// Whatever the predictor fails with (shapes, tensors).
+    fn predict(&self, batch: &Batch) -> Result<Vec<Vec<Mode>>>;
+}
+
+/// A physics baseline behind the [`Predictor`] interface: it reads the target's observed
+/// positions (agent 0) from the batch, extrapolates in the target frame and maps the result
+/// back to world coordinates. `mmcv` draws with a per-sample seed (the run seed mixed with the
+/// 64-bit FNV-1a hash of the sample id), so results do not depend on batching or threads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselinePredictor {
+    /// Which baseline.
+    pub baseline: Baseline,
+    /// The run seed.
+    pub seed: u64,
+}
+
+impl Predictor for BaselinePredictor {
+    fn name(&self) -> String {
+        self.baseline.name().to_string()
+    }
+
+    fn predict(&self, batch: &Batch) -> Result<Vec<Vec<Mode>>> {
+        let (b, _, th, _) = batch.agents.dims4()?;
+        let horizon = batch.future.dims3()?.1;
+        let target = batch.agents.narrow(1, 0, 1)?.squeeze(1)?.narrow(2, 0, 2)?; // [B, T_h, 2]
+        let xy = target.to_dtype(candle_core::DType::F64)?.to_vec3::<f64>()?;
+        let mask = batch
+            .agent_mask
+            .narrow(1, 0, 1)?
+            .squeeze(1)?
+            .to_vec2::<f32>()?; // [B, T_h]
+        (0..b)
+            .map(|i| {
+                let positions: Vec<[f64; 2]> =
+                    (0..th).map(|t| [xy[i][t][0], xy[i][t][1]]).collect();
+                let valid: Vec<bool> = mask[i].iter().map(|&m| m > 0.5).collect();
+                let history = History::new(&positions, &valid, batch.dt)?;
+                let seed = self.seed ^ fnv1a(batch.sample_ids[i].as_bytes());
+                let frame = &batch.transforms[i];
+                Ok(self
+                    .baseline
+                    .predict(&history, horizon, seed)?
+                    .into_iter()
+                    .map(|mode| Mode {
+                        prob: mode.prob,
+                        xy: mode.xy.iter().map(|&p| frame.to_world(p)).collect(),
+                        scale: mode.scale,
+                    })
+                    .collect())
+            })
+            .collect()
+    }
+}
+
+/// 64-bit FNV-1a.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The record of one sample with its predicted modes (ground truth and history in world
+/// coordinates from the sample).
+pub fn record(sample: &Sample, modes: Vec<Mode>) -> PredictionRecord {
+    let target = sample.target();
+    PredictionRecord {
+        sample_id: sample.id.clone(),
+        agent_id: target.id.clone(),
+        class: Some(target.class.name().to_string()),
+        dt: sample.dt,
+        gt: sample.future_world(),
+        modes,
+        history: Some(sample.history_world()),
+    }
+}
+
+/// Runs `predictor` over every sample of `dataset` in index order, `batch_size` samples at a
+/// time (built in parallel), and returns one record per sample.
+///
+/// # Errors
+/// The first sample, collation or prediction error; [`EvalError::Shape`] when the predictor
+/// returns the wrong number of mode lists.
+pub fn predict_dataset<D: Dataset + ?Sized>(
+    predictor: &dyn Predictor,
+    dataset: &D,
+    batch_size: usize,
+) -> Result<Vec<PredictionRecord>> {
+    if batch_size == 0 {
+        return Err(EvalError::Config("batch size must be at least 1".into()));
+    }
+    let device = candle_core::Device::Cpu;
+    let mut records = Vec::with_capacity(dataset.len());
+    for start in (0..dataset.len()).step_by(batch_size) {
+        let end = (start + batch_size).min(dataset.len());
+        let samples: Vec<Sample> = (start..end)
+            .into_par_iter()
+            .map(|i| dataset.get(i))
+            .collect::<std::result::Result<_, _>>()?;
+        let batch = Batch::collate(&samples, &device)?;
+        let modes = predictor.predict(&batch)?;
+        if modes.len() != samples.len() {
+            return Err(EvalError::Shape(format!(
+                "{} returned {} predictions for {} samples",
+                predictor.name(),
+                modes.len(),
+                samples.len()
+            )));
+        }
+        records.extend(samples.iter().zip(modes).map(|(s, m)| record(s, m)));
+    }
+    Ok(records)
+}
