@@ -17,6 +17,7 @@ use anyhow::Context;
 use nest_eval::baselines::{Baseline, History};
 use nest_eval::plot::{HorizonSeries, plot_horizon};
 use nest_eval::predictions::{ScoreOptions, read_predictions, score_file};
+use nest_eval::predictor::sample_seed;
 use nest_eval::report::{
     ReportRow, horizon_json, horizon_markdown, metrics_json, metrics_markdown,
 };
@@ -43,7 +44,8 @@ pub struct Args {
     /// Physics baselines to score on the same samples: cv, ca, ctrv, mmcv (needs `history`).
     #[arg(long, value_delimiter = ',')]
     baselines: Vec<String>,
-    /// Seed of the sampling baselines (sample i uses seed + line number).
+    /// Seed of the sampling baselines (per sample: seed XOR the FNV-1a hash of its id, as in
+    /// `cargo xtask baseline`).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Where to write the summary of the predictions file as JSON.
@@ -87,7 +89,7 @@ fn score_baseline(
         let h = History::from_optional(history, r.dt)
             .with_context(|| format!("{}:{line}", path.display()))?;
         let modes = baseline
-            .predict(&h, r.gt.len(), seed.wrapping_add(*line as u64))
+            .predict(&h, r.gt.len(), sample_seed(seed, &r.sample_id))
             .with_context(|| format!("{}:{line}: {}", path.display(), baseline.name()))?;
         acc.push_sample(r.class.as_deref(), &r.gt, &modes)?;
     }

@@ -60,7 +60,7 @@ impl Predictor for BaselinePredictor {
                     (0..th).map(|t| [xy[i][t][0], xy[i][t][1]]).collect();
                 let valid: Vec<bool> = mask[i].iter().map(|&m| m > 0.5).collect();
                 let history = History::new(&positions, &valid, batch.dt)?;
-                let seed = self.seed ^ fnv1a(batch.sample_ids[i].as_bytes());
+                let seed = sample_seed(self.seed, &batch.sample_ids[i]);
                 let frame = &batch.transforms[i];
                 Ok(self
                     .baseline
@@ -77,9 +77,10 @@ impl Predictor for BaselinePredictor {
     }
 }
 
-/// 64-bit FNV-1a.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+/// The seed of one sample's draws: the run seed XOR the 64-bit FNV-1a hash of the sample id,
+/// so that a sample gets the same draws however the samples are batched, ordered or threaded.
+pub fn sample_seed(seed: u64, sample_id: &str) -> u64 {
+    seed ^ sample_id.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
     })
 }
