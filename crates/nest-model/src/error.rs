@@ -17,6 +17,52 @@ pub enum ModelError {
         /// Why the value is rejected.
         reason: String,
     },
+    /// An input tensor does not have the shape a module expects.
+    #[error("{what}: expected shape {expected}, got {got:?}")]
+    Shape {
+        /// The input, e.g. `"agents"`.
+        what: &'static str,
+        /// The expected shape, with symbols, e.g. `[B, N, T_h=8, 8]`.
+        expected: String,
+        /// The shape that was passed.
+        got: Vec<usize>,
+    },
+    /// A checkpoint could not be read or written: I/O, a truncated or corrupt file, a wrong
+    /// format version or metadata.
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint {
+        /// The file (or `<bytes>` for in-memory buffers).
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A checkpoint's tensors do not match the model: every problem is listed at once.
+    #[error(
+        "checkpoint does not match the model: {}",
+        mismatch_summary(missing, unexpected, mismatched)
+    )]
+    CheckpointMismatch {
+        /// Parameters of the model absent from the file.
+        missing: Vec<String>,
+        /// Tensors of the file the model has no parameter for.
+        unexpected: Vec<String>,
+        /// `name: file [..] vs model [..]` for tensors of the wrong shape or dtype.
+        mismatched: Vec<String>,
+    },
+}
+
+fn mismatch_summary(missing: &[String], unexpected: &[String], mismatched: &[String]) -> String {
+    let mut parts = Vec::new();
+    if !missing.is_empty() {
+        parts.push(format!("missing [{}]", missing.join(", ")));
+    }
+    if !unexpected.is_empty() {
+        parts.push(format!("unexpected [{}]", unexpected.join(", ")));
+    }
+    if !mismatched.is_empty() {
+        parts.push(format!("mismatched [{}]", mismatched.join("; ")));
+    }
+    parts.join("; ")
 }
 
 /// `Result` with [`ModelError`].

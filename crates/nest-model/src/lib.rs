@@ -1,15 +1,47 @@
 //! # nest-model
 //!
-//! The NEST network (Neuromodulated Small-world Hypergraph, AAAI-25) as candle layers: the
-//! transformer agent encoder producing `F_a ∈ R^{(n+1) × d}`, hypergraph forming (the
-//! clustering-coefficient matrix `C`, the neuromodulators `Π_α` and `Π_β`, the small-world
-//! formation `Ω` from [`nest_hypergraph`]), hypergraph pooling, lane encoding and context fusion,
-//! the multi-modal Laplace predictor, the loss and safetensors checkpoints.
+//! The NEST network (Neuromodulated Small-world Hypergraph, AAAI-25) as candle layers.
 //!
-//! The layers are filled in by the model issue; this crate currently provides its error type
-//! so that the rest of the workspace can depend on it. CPU is the default device; the `cuda`
-//! feature passes down to `candle-core/cuda` and `candle-nn/cuda`.
+//! This crate provides the standalone building blocks; hypergraph forming (the
+//! clustering-coefficient matrix `C`, the neuromodulators `Π_α`, `Π_β`, the small-world
+//! formation `Ω` from [`nest_hypergraph`]), hypergraph pooling and the assembled model plug in
+//! between [`AgentEncoder`] (`F_a`) and [`ContextFusion`] (`F_i → F_c`).
+//!
+//! | module | paper | maps |
+//! |---|---|---|
+//! | [`config`] | symbols, ablation table | [`NestConfig`], [`Ablation`] |
+//! | [`attention`] | attention everywhere | `[B, L_q, d] × [B, L_k, d] → [B, L_q, d]` |
+//! | [`encoder`] | Hypergraph Forming (`F_a`) | `[B, N, t_h, 8] → [B, N, d]` |
+//! | [`lane`] | Context Fusion (lane encoder) | `[B, L, P, 4] → [B, L, d]` |
+//! | [`fusion`] | Context Fusion (`F_c`) | `[B, d] × [B, L, d] → [B, d]` |
+//! | [`predictor`] | Multi-modal Predictor | `[B, d] × [B, d] → [B, K, t_f, 2] ×2, [B, K]` |
+//! | [`loss`] | WTA Laplace NLL + CE | scalars |
+//! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
+//!
+//! Every layer is built as `Layer::new(&cfg, vb)` from a [`candle_nn::VarBuilder`]; the
+//! `vb.pp(..)` paths equal the `state_dict` keys of a PyTorch module of the same structure
+//! (`torch.nn.MultiheadAttention`, `torch.nn.TransformerEncoderLayer`, `torch.nn.Linear`, ...).
+//! CPU f32 is the default; the `cuda` feature passes down to `candle-core/cuda` and
+//! `candle-nn/cuda`.
 
+pub mod attention;
+pub mod checkpoint;
+pub mod config;
+pub mod encoder;
 mod error;
+pub mod fusion;
+pub mod lane;
+pub mod loss;
+pub mod norm;
+pub mod predictor;
 
+pub use attention::MultiHeadAttention;
+pub use checkpoint::Checkpoint;
+pub use config::{Ablation, NestConfig};
+pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
+pub use fusion::ContextFusion;
+pub use lane::LaneEncoder;
+pub use loss::{LossParts, NestLoss};
+pub use norm::LayerNorm;
+pub use predictor::{MultiModalPredictor, Prediction};

@@ -1,0 +1,310 @@
+//! The model configuration [`NestConfig`] and the ablation variants of the paper.
+//!
+//! Paper: *Methodology* (symbols `d`, `s`, `K`, `H`, `τ`, `t_h`, `t_f`) and *Ablation Studies*
+//! (the table "Ablation setting of nuScenes", methods A–F). The paper gives no hidden sizes,
+//! no `s`, `K`, `H` or `τ`: every default below is a design decision, documented per field.
+//!
+//! # Shapes
+//! The configuration fixes the sizes every module is built with: agent histories
+//! `[B, N, t_h, 8]`, lanes `[B, L, lane_points, 4]`, features `[.., d]` with `d = hidden`, and
+//! predictions `[B, K, t_f, 2]`.
+//!
+//! The configuration travels as JSON (every field has a default, `#[serde(default)]`), and is
+//! stored in the metadata of every checkpoint (see [`crate::checkpoint`]).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+
+/// One ablation method of the paper's table "Ablation setting of nuScenes".
+///
+/// | method | neuromodulator | small-world | hypergraph | context fusion | multi-modal |
+/// |---|---|---|---|---|---|
+/// | A [`Ablation::NoNeuromodulator`] | ✗ | ✓ | ✓ | ✓ | ✓ |
+/// | B [`Ablation::NoSmallWorld`] | ✗ | ✗ | ✓ | ✓ | ✓ |
+/// | C [`Ablation::PairwiseGraph`] | ✗ | ✗ | ✗ | ✓ | ✓ |
+/// | D [`Ablation::NoContextFusion`] | ✓ | ✓ | ✓ | ✗ | ✓ |
+/// | E [`Ablation::SingleMode`] | ✓ | ✓ | ✓ | ✓ | ✗ |
+/// | F [`Ablation::Full`] | ✓ | ✓ | ✓ | ✓ | ✓ |
+///
+/// Later modules read the switches through the `uses_*` methods, never by matching letters.
+/// Without the neuromodulator, `α` and `β` are the constants [`NestConfig::fixed_alpha`] and
+/// [`NestConfig::fixed_beta`]; without the small-world network, `E = C` (no random
+/// re-wiring, i.e. `β = 0`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ablation {
+    /// A: fixed `α` and `β` instead of the neuromodulators `Π_α`, `Π_β`.
+    NoNeuromodulator,
+    /// B: no neuromodulator and no small-world re-wiring: hyperedges are `C ≥ α` only.
+    NoSmallWorld,
+    /// C: pairwise graph attention among agents instead of hypergraph learning.
+    PairwiseGraph,
+    /// D: no lane encoder and no context fusion: `F_c = F_i`.
+    NoContextFusion,
+    /// E: a single-mode decoder (`K = 1` generator).
+    SingleMode,
+    /// F: the complete NEST model.
+    #[default]
+    Full,
+}
+
+impl Ablation {
+    /// All methods in the paper's order A..F.
+    pub const ALL: [Ablation; 6] = [
+        Ablation::NoNeuromodulator,
+        Ablation::NoSmallWorld,
+        Ablation::PairwiseGraph,
+        Ablation::NoContextFusion,
+        Ablation::SingleMode,
+        Ablation::Full,
+    ];
+
+    /// The paper's letter, `'A'..='F'`.
+    pub fn letter(self) -> char {
+        match self {
+            Ablation::NoNeuromodulator => 'A',
+            Ablation::NoSmallWorld => 'B',
+            Ablation::PairwiseGraph => 'C',
+            Ablation::NoContextFusion => 'D',
+            Ablation::SingleMode => 'E',
+            Ablation::Full => 'F',
+        }
+    }
+
+    /// The method for a letter (either case), `None` for anything else.
+    pub fn from_letter(letter: char) -> Option<Ablation> {
+        Ablation::ALL
+            .into_iter()
+            .find(|a| a.letter() == letter.to_ascii_uppercase())
+    }
+
+    /// Whether `α = Π_α(C)` and `β = Π_β(F_a)` are learned (false: fixed values).
+    pub fn uses_neuromodulator(self) -> bool {
+        matches!(
+            self,
+            Ablation::NoContextFusion | Ablation::SingleMode | Ablation::Full
+        )
+    }
+
+    /// Whether uncertain vertex–hyperedge pairs are re-wired with probability `β` (`Ω`).
+    pub fn uses_small_world(self) -> bool {
+        !matches!(self, Ablation::NoSmallWorld | Ablation::PairwiseGraph)
+    }
+
+    /// Whether interactions are pooled on a hypergraph (false: pairwise graph attention).
+    pub fn uses_hypergraph(self) -> bool {
+        self != Ablation::PairwiseGraph
+    }
+
+    /// Whether lanes are encoded and fused into `F_c` (false: `F_c = F_i`).
+    pub fn uses_context_fusion(self) -> bool {
+        self != Ablation::NoContextFusion
+    }
+
+    /// Whether the predictor has `K` generators (false: one).
+    pub fn multi_modal(self) -> bool {
+        self != Ablation::SingleMode
+    }
+}
+
+/// Hyper-parameters of the NEST network. Symbols are the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NestConfig {
+    /// `d`: hidden dimension of every feature (`F_a`, `F_l`, `F_i`, `F_c`). Must be even (the
+    /// lane subgraph concatenates two `d / 2` halves) and divisible by `heads`. Default 64.
+    pub hidden: usize,
+    /// Attention heads of every multi-head attention. Default 4.
+    pub heads: usize,
+    /// Transformer layers of the agent encoder. Default 2.
+    pub encoder_layers: usize,
+    /// Width of the transformer feed-forward block (`dim_feedforward`). Default 128 (`2 d`).
+    pub ffn_hidden: usize,
+    /// Polyline subgraph layers of the lane encoder (VectorNet uses 3). Default 3.
+    pub lane_layers: usize,
+    /// `s`: the predefined number of hyperedges (columns of `C ∈ R^{(n+1) × s}`). Default 8.
+    pub hyperedges: usize,
+    /// `K`: intention modes, the number of generators of the multi-modal predictor (and of
+    /// intention types in hypergraph pooling). Default 10.
+    pub modes: usize,
+    /// `H`: hypergraph pooling iterations (vertex → hyperedge → vertex). Default 2.
+    pub pooling_iterations: usize,
+    /// `τ`: Gumbel-softmax temperature of the intention encoder (GroupNet uses 0.5).
+    pub tau: f64,
+    /// `t_h`: observed history steps (length of the learned positional embedding).
+    pub t_h: usize,
+    /// `t_f`: predicted future steps.
+    pub t_f: usize,
+    /// Points per lane polyline `P` (the lane encoder pools over any `P`; the data pipeline
+    /// resamples lanes to this many points). Default 20.
+    pub lane_points: usize,
+    /// Floor of the Laplace scales `b_x`, `b_y` (metres): `b = softplus(raw) + min_scale`.
+    /// Default 0.01.
+    pub min_scale: f64,
+    /// The fixed threshold `α` used when the neuromodulator is ablated (A, B, C). Default 0.5.
+    pub fixed_alpha: f64,
+    /// The fixed connection probability `β` used when the neuromodulator is ablated but the
+    /// small-world network is kept (A). Default 0.1.
+    pub fixed_beta: f64,
+    /// Which ablation method of the paper this model is.
+    pub ablation: Ablation,
+}
+
+impl Default for NestConfig {
+    fn default() -> Self {
+        NestConfig {
+            hidden: 64,
+            heads: 4,
+            encoder_layers: 2,
+            ffn_hidden: 128,
+            lane_layers: 3,
+            hyperedges: 8,
+            modes: 10,
+            pooling_iterations: 2,
+            tau: 0.5,
+            t_h: 5,
+            t_f: 12,
+            lane_points: 20,
+            min_scale: 0.01,
+            fixed_alpha: 0.5,
+            fixed_beta: 0.1,
+            ablation: Ablation::Full,
+        }
+    }
+}
+
+impl NestConfig {
+    /// ETH/UCY pedestrians: best-of-20 (`K = 20`), 8 observed and 12 predicted steps at 2.5 Hz.
+    /// The recordings have no HD maps, so the lane branch is skipped by the data (`lanes` is
+    /// `None`) while the configuration stays the full model.
+    pub fn eth_ucy() -> Self {
+        NestConfig {
+            modes: 20,
+            t_h: 8,
+            t_f: 12,
+            ..NestConfig::default()
+        }
+    }
+
+    /// nuScenes prediction: ten modes (the paper's figure), 4 past keyframes + current
+    /// (`t_h = 5`) and 6 s at 2 Hz (`t_f = 12`).
+    pub fn nuscenes() -> Self {
+        NestConfig {
+            modes: 10,
+            t_h: 5,
+            t_f: 12,
+            ..NestConfig::default()
+        }
+    }
+
+    /// highD / MoCAD highway protocol: 3 s history and 5 s future at 5 Hz (`t_h = 16`,
+    /// `t_f = 25`), six modes; no HD maps.
+    pub fn highway() -> Self {
+        NestConfig {
+            modes: 6,
+            t_h: 16,
+            t_f: 25,
+            ..NestConfig::default()
+        }
+    }
+
+    /// Generators of the predictor: `K`, or 1 under [`Ablation::SingleMode`].
+    pub fn predictor_modes(&self) -> usize {
+        if self.ablation.multi_modal() {
+            self.modes
+        } else {
+            1
+        }
+    }
+
+    /// Width of one attention head, `d / heads`.
+    pub fn head_dim(&self) -> usize {
+        self.hidden / self.heads.max(1)
+    }
+
+    /// Parses a configuration from JSON and validates it.
+    ///
+    /// # Errors
+    /// [`ModelError::Config`] with field `json` when the text is not a configuration, or the
+    /// field that [`NestConfig::validate`] rejects.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let cfg: NestConfig = serde_json::from_str(text).map_err(|e| ModelError::Config {
+            field: "json",
+            reason: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The configuration as pretty JSON.
+    ///
+    /// # Errors
+    /// [`ModelError::Config`] if serialisation fails (it cannot for this struct; non-finite
+    /// floats are written as `null`).
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string_pretty(self).map_err(|e| ModelError::Config {
+            field: "json",
+            reason: e.to_string(),
+        })
+    }
+
+    /// Checks every field's range.
+    ///
+    /// # Errors
+    /// [`ModelError::Config`] naming the first offending field.
+    pub fn validate(&self) -> Result<()> {
+        let fail = |field: &'static str, reason: String| Err(ModelError::Config { field, reason });
+        let positive: [(&'static str, usize); 10] = [
+            ("hidden", self.hidden),
+            ("heads", self.heads),
+            ("encoder_layers", self.encoder_layers),
+            ("ffn_hidden", self.ffn_hidden),
+            ("lane_layers", self.lane_layers),
+            ("hyperedges", self.hyperedges),
+            ("modes", self.modes),
+            ("pooling_iterations", self.pooling_iterations),
+            ("t_h", self.t_h),
+            ("t_f", self.t_f),
+        ];
+        for (field, value) in positive {
+            if value == 0 {
+                return fail(field, "must be at least 1".into());
+            }
+        }
+        if self.lane_points == 0 {
+            return fail("lane_points", "must be at least 1".into());
+        }
+        if self.hidden % 2 != 0 {
+            return fail("hidden", format!("must be even, got {}", self.hidden));
+        }
+        if self.hidden % self.heads != 0 {
+            return fail(
+                "heads",
+                format!("must divide hidden = {}, got {}", self.hidden, self.heads),
+            );
+        }
+        if !(self.tau.is_finite() && self.tau > 0.0) {
+            return fail("tau", format!("must be finite and > 0, got {}", self.tau));
+        }
+        if !(self.min_scale.is_finite() && self.min_scale > 0.0) {
+            return fail(
+                "min_scale",
+                format!("must be finite and > 0, got {}", self.min_scale),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.fixed_alpha) {
+            return fail(
+                "fixed_alpha",
+                format!("must lie in [0, 1], got {}", self.fixed_alpha),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.fixed_beta) {
+            return fail(
+                "fixed_beta",
+                format!("must lie in [0, 1], got {}", self.fixed_beta),
+            );
+        }
+        Ok(())
+    }
+}

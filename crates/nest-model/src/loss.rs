@@ -1,0 +1,133 @@
+//! The training loss: winner-takes-all Laplace negative log-likelihood plus the
+//! cross-entropy of the mode probabilities towards the winner.
+//!
+//! Paper: *Multi-modal Predictor* and *Problem Formulation* (Laplace parameters per mode and
+//! step, mode probabilities `P_i`); the paper does not state its loss, this is the standard
+//! one for such predictors (a design decision).
+//!
+//! Per sample with future `y [t_f, 2]` and mask `m [t_f]`, `n = Σ_t m_t`:
+//! 1. `ADE_k = (1/n) Σ_t m_t ‖μ_{k,t} − y_t‖₂`; the winner `k* = argmin_k ADE_k` (no gradient
+//!    flows through the choice; ties go to the lowest index);
+//! 2. `NLL = (1/n) Σ_t m_t Σ_{c∈{x,y}} [ln(2 b_{k*,t,c}) + |y_{t,c} − μ_{k*,t,c}| / b_{k*,t,c}]`,
+//!    the negative log-likelihood of the two independent Laplace coordinates, averaged over
+//!    the valid steps;
+//! 3. `CE = −log_softmax(logits)_{k*}` (stable: computed from logits, not from `P`).
+//!
+//! Batch values are the means over samples that have at least one valid future step (samples
+//! without any contribute nothing); `total = NLL + ce_weight · CE`.
+//!
+//! # Shapes
+//! `loc`, `scale [B, K, t_f, 2]`, `logits [B, K]`, `future [B, t_f, 2]`, `future_mask [B, t_f]`
+//! → scalars `total`, `nll`, `ce`; `winner [B]` (u32), `min_ade [B]`.
+
+use candle_core::{D, DType, Tensor};
+
+use crate::error::Result;
+use crate::norm::check_shape;
+use crate::predictor::Prediction;
+
+/// The loss and its parts.
+#[derive(Debug, Clone)]
+pub struct LossParts {
+    /// Scalar `nll + ce_weight · ce`, the value to backpropagate.
+    pub total: Tensor,
+    /// Scalar Laplace NLL of the winning modes.
+    pub nll: Tensor,
+    /// Scalar cross-entropy of `P` towards the winning modes.
+    pub ce: Tensor,
+    /// `[B]` u32 index of each sample's winning mode.
+    pub winner: Tensor,
+    /// `[B]` ADE of each sample's winning mode (0 for a sample without valid steps).
+    pub min_ade: Tensor,
+}
+
+/// Winner-takes-all Laplace NLL + mode cross-entropy (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NestLoss {
+    /// Weight of the cross-entropy term. Default 1.
+    pub ce_weight: f64,
+}
+
+impl Default for NestLoss {
+    fn default() -> Self {
+        NestLoss { ce_weight: 1.0 }
+    }
+}
+
+impl NestLoss {
+    /// The loss of `prediction` against the target futures.
+    ///
+    /// # Shapes
+    /// `future [B, t_f, 2]`, `future_mask [B, t_f]` (f32, 1 = annotated); shapes of
+    /// `prediction` as [`Prediction`].
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Shape`] when shapes disagree; [`crate::ModelError::Candle`]
+    /// otherwise.
+    pub fn forward(
+        &self,
+        prediction: &Prediction,
+        future: &Tensor,
+        future_mask: &Tensor,
+    ) -> Result<LossParts> {
+        let (b, k, tf, _) = prediction.loc.dims4()?;
+        check_shape(
+            &prediction.scale,
+            "scale",
+            "[B, K, t_f, 2]",
+            &[Some(b), Some(k), Some(tf), Some(2)],
+        )?;
+        check_shape(&prediction.logits, "logits", "[B, K]", &[Some(b), Some(k)])?;
+        check_shape(
+            future,
+            "future",
+            "[B, t_f, 2]",
+            &[Some(b), Some(tf), Some(2)],
+        )?;
+        check_shape(future_mask, "future_mask", "[B, t_f]", &[Some(b), Some(tf)])?;
+
+        let mask = future_mask.reshape((b, 1, tf))?; // [B, 1, T]
+        let count = future_mask.sum_keepdim(1)?; // [B, 1]
+        let has = count.gt(0.0)?.to_dtype(future.dtype())?.squeeze(1)?; // [B]
+        let denom = count.clamp(1.0, f64::MAX)?; // [B, 1]
+        // Values at masked steps are replaced by 0, so even NaN there changes nothing.
+        let keep = future_mask
+            .gt(0.5)?
+            .unsqueeze(2)?
+            .broadcast_as((b, tf, 2))?;
+        let future = keep.where_cond(future, &future.zeros_like()?)?;
+        let y = future.unsqueeze(1)?; // [B, 1, T, 2]
+        let diff = prediction.loc.broadcast_sub(&y)?; // [B, K, T, 2]
+
+        // 1. Winner by ADE (masked steps ignored; the distance is detached from the graph).
+        let dist = diff.detach().sqr()?.sum(D::Minus1)?.sqrt()?; // [B, K, T]
+        let ade = dist.broadcast_mul(&mask)?.sum(2)?.broadcast_div(&denom)?; // [B, K]
+        let winner = ade.argmin_keepdim(1)?; // [B, 1] u32
+        let modes = Tensor::arange(0u32, k as u32, future.device())?.reshape((1, k))?;
+        let one_hot = modes.broadcast_eq(&winner)?.to_dtype(future.dtype())?; // [B, K]
+        let min_ade = (ade * &one_hot)?.sum(1)?;
+
+        // 2. Laplace NLL per mode, then the winner's.
+        let scale = &prediction.scale;
+        let per_coord = ((scale * 2.0)?.log()? + diff.abs()?.div(scale)?)?; // [B, K, T, 2]
+        let per_step = per_coord.sum(D::Minus1)?.broadcast_mul(&mask)?; // [B, K, T]
+        let nll_modes = per_step.sum(2)?.broadcast_div(&denom)?; // [B, K]
+        let nll_b = (nll_modes * &one_hot)?.sum(1)?; // [B]
+
+        // 3. Cross-entropy towards the winner.
+        let log_p = candle_nn::ops::log_softmax(&prediction.logits, D::Minus1)?;
+        let ce_b = (log_p * &one_hot)?.sum(1)?.neg()?; // [B]
+
+        let n_samples = has.sum_all()?.clamp(1.0, f64::MAX)?;
+        let nll = (nll_b * &has)?.sum_all()?.div(&n_samples)?;
+        let ce = (ce_b * &has)?.sum_all()?.div(&n_samples)?;
+        let total = (&nll + (&ce * self.ce_weight)?)?;
+        Ok(LossParts {
+            total,
+            nll,
+            ce,
+            winner: winner.squeeze(1)?.to_dtype(DType::U32)?,
+            min_ade,
+        })
+    }
+}

@@ -1,0 +1,160 @@
+//! Helpers shared by the nest-model integration tests: deterministic random tensors,
+//! synthetic batches, gradient and difference checks.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, dead_code)]
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+
+/// A small deterministic generator (SplitMix64) for test data.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [-1, 1).
+    pub fn uniform(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    }
+
+    pub fn vec(&mut self, n: usize) -> Vec<f32> {
+        (0..n).map(|_| self.uniform()).collect()
+    }
+
+    pub fn tensor(&mut self, shape: &[usize]) -> Tensor {
+        let n = shape.iter().product();
+        Tensor::from_vec(self.vec(n), shape, &Device::Cpu).unwrap()
+    }
+}
+
+pub fn vb(varmap: &VarMap) -> VarBuilder<'static> {
+    VarBuilder::from_varmap(varmap, DType::F32, &Device::Cpu)
+}
+
+pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    assert_eq!(a.dims(), b.dims());
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+pub fn sum_abs(t: &Tensor) -> f32 {
+    t.abs()
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// Backpropagates `loss` and asserts every variable of `varmap` received a non-zero,
+/// finite gradient. Returns the number of variables checked.
+pub fn assert_every_var_has_grad(varmap: &VarMap, loss: &Tensor) -> usize {
+    let grads = loss.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    let mut names: Vec<_> = vars.keys().cloned().collect();
+    names.sort();
+    assert!(!names.is_empty());
+    for name in &names {
+        let var = &vars[name];
+        let g = grads
+            .get(var.as_tensor())
+            .unwrap_or_else(|| panic!("{name}: no gradient"));
+        let s = sum_abs(g);
+        assert!(s.is_finite() && s > 0.0, "{name}: gradient sum |g| = {s}");
+    }
+    names.len()
+}
+
+/// A random projection of `t` to a scalar (so that no parameter is annihilated by symmetry).
+pub fn random_scalar(t: &Tensor, rng: &mut Rng) -> Tensor {
+    let r = rng.tensor(t.dims());
+    (t * r).unwrap().sum_all().unwrap()
+}
+
+pub fn param_count(varmap: &VarMap) -> usize {
+    varmap
+        .all_vars()
+        .iter()
+        .map(|v| v.as_tensor().elem_count())
+        .sum()
+}
+
+/// Raw agent inputs `[B, N, T, 8]`, mask `[B, N, T]`, valid `[B, N]`, class `[B, N]`.
+pub struct AgentInputs {
+    pub agents: Tensor,
+    pub mask: Tensor,
+    pub valid: Tensor,
+    pub class: Tensor,
+}
+
+/// Random agents, every agent real, every step observed except the first `missing` steps of
+/// agent 1 (when N > 1).
+pub fn random_agents(rng: &mut Rng, b: usize, n: usize, t: usize, missing: usize) -> AgentInputs {
+    let agents = rng.tensor(&[b, n, t, 8]);
+    let mut mask = vec![1f32; b * n * t];
+    if n > 1 {
+        for bi in 0..b {
+            for s in 0..missing.min(t) {
+                mask[(bi * n + 1) * t + s] = 0.0;
+            }
+        }
+    }
+    let class: Vec<u32> = (0..b * n).map(|i| (i % 4) as u32).collect();
+    AgentInputs {
+        agents,
+        mask: Tensor::from_vec(mask, (b, n, t), &Device::Cpu).unwrap(),
+        valid: Tensor::ones((b, n), DType::F32, &Device::Cpu).unwrap(),
+        class: Tensor::from_vec(class, (b, n), &Device::Cpu).unwrap(),
+    }
+}
+
+/// `inputs` with one padded agent appended (garbage features, mask 1, valid 0, class 3).
+pub fn with_padded_agent(inputs: &AgentInputs, rng: &mut Rng) -> AgentInputs {
+    let (b, _, t, f) = inputs.agents.dims4().unwrap();
+    let junk = (rng.tensor(&[b, 1, t, f]) * 100.0).unwrap();
+    AgentInputs {
+        agents: Tensor::cat(&[&inputs.agents, &junk], 1).unwrap(),
+        mask: Tensor::cat(
+            &[
+                &inputs.mask,
+                &Tensor::ones((b, 1, t), DType::F32, &Device::Cpu).unwrap(),
+            ],
+            1,
+        )
+        .unwrap(),
+        valid: Tensor::cat(
+            &[
+                &inputs.valid,
+                &Tensor::zeros((b, 1), DType::F32, &Device::Cpu).unwrap(),
+            ],
+            1,
+        )
+        .unwrap(),
+        class: Tensor::cat(
+            &[
+                &inputs.class,
+                &Tensor::full(3u32, (b, 1), &Device::Cpu).unwrap(),
+            ],
+            1,
+        )
+        .unwrap(),
+    }
+}

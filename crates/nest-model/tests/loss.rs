@@ -1,0 +1,137 @@
+//! `NestLoss`: winner selection, Laplace NLL and cross-entropy against hand computations,
+//! masked steps and sample without future ignored, gradients only through the winner.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use candle_core::{Device, Tensor, Var};
+use nest_model::{NestLoss, Prediction};
+
+fn scalar(t: &Tensor) -> f64 {
+    t.to_scalar::<f32>().unwrap() as f64
+}
+
+/// B = 1, K = 2, T = 2. Future (1, 0), (2, 0). Mode 0 sits at the origin; mode 1 is at
+/// (1, 0.5), (2, 0) with scales (0.5, 1), (2, 0.25).
+fn case(loc1_step1: [f32; 2]) -> (Prediction, Tensor) {
+    let dev = Device::Cpu;
+    let loc = Tensor::new(&[[[[0f32, 0.], [0., 0.]], [[1., 0.5], loc1_step1]]], &dev).unwrap();
+    let scale = Tensor::new(&[[[[1f32, 1.], [1., 1.]], [[0.5, 1.], [2., 0.25]]]], &dev).unwrap();
+    let logits = Tensor::new(&[[0.3f32, -0.2]], &dev).unwrap();
+    let probs = candle_nn::ops::softmax_last_dim(&logits).unwrap();
+    let future = Tensor::new(&[[[1f32, 0.], [2., 0.]]], &dev).unwrap();
+    (
+        Prediction {
+            loc,
+            scale,
+            logits,
+            probs,
+        },
+        future,
+    )
+}
+
+fn ce_of_mode_1() -> f64 {
+    // −log softmax([0.3, −0.2])_1 = ln(e^0.3 + e^−0.2) + 0.2
+    (0.3f64.exp() + (-0.2f64).exp()).ln() + 0.2
+}
+
+#[test]
+fn nll_and_ce_match_the_hand_computation() {
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let parts = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    assert_eq!(parts.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    // ADE: mode 0 (1 + 2) / 2 = 1.5; mode 1 (0.5 + 0) / 2 = 0.25.
+    assert!((parts.min_ade.to_vec1::<f32>().unwrap()[0] - 0.25).abs() < 1e-6);
+    // step 0: ln(2·0.5) + 0/0.5 + ln(2·1) + 0.5/1 = ln 2 + 0.5
+    // step 1: ln(2·2) + 0/2 + ln(2·0.25) + 0/0.25 = ln 2
+    let nll = (2.0f64.ln() + 0.5 + 2.0f64.ln()) / 2.0;
+    assert!(
+        (scalar(&parts.nll) - nll).abs() < 1e-6,
+        "{}",
+        scalar(&parts.nll)
+    );
+    assert!((scalar(&parts.ce) - ce_of_mode_1()).abs() < 1e-6);
+    assert!((scalar(&parts.total) - nll - ce_of_mode_1()).abs() < 1e-6);
+    let weighted = NestLoss { ce_weight: 0.5 }
+        .forward(&p, &future, &mask)
+        .unwrap();
+    assert!((scalar(&weighted.total) - nll - 0.5 * ce_of_mode_1()).abs() < 1e-6);
+}
+
+#[test]
+fn a_masked_step_changes_nothing() {
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 0.]], &Device::Cpu).unwrap();
+    let parts = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    // Only step 0 counts: winner mode 1 (ADE 0.5 vs 1), NLL = ln 2 + 0.5.
+    assert_eq!(parts.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    assert!((scalar(&parts.nll) - (2.0f64.ln() + 0.5)).abs() < 1e-6);
+    // Moving the prediction and the ground truth at the masked step (even to NaN) changes
+    // nothing, although far from the truth it would make mode 0 the winner.
+    let (p2, _) = case([-50., 80.]);
+    for value in [100f32, f32::NAN] {
+        let future2 = Tensor::new(&[[[1f32, 0.], [value, -value]]], &Device::Cpu).unwrap();
+        let other = NestLoss::default().forward(&p2, &future2, &mask).unwrap();
+        assert_eq!(scalar(&other.total), scalar(&parts.total));
+        assert_eq!(other.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    }
+    // Unmasked, the same change does matter.
+    let full = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let moved = NestLoss::default().forward(&p2, &future, &full).unwrap();
+    assert_eq!(moved.winner.to_vec1::<u32>().unwrap(), vec![0]);
+}
+
+#[test]
+fn a_sample_without_future_is_left_out_of_the_mean() {
+    let (p, future) = case([2., 0.]);
+    let cat = |a: &Tensor| Tensor::cat(&[a, &(a * 3.0).unwrap()], 0).unwrap();
+    let p2 = Prediction {
+        loc: cat(&p.loc),
+        scale: cat(&p.scale),
+        logits: cat(&p.logits),
+        probs: cat(&p.probs),
+    };
+    let future2 = cat(&future);
+    let mask = Tensor::new(&[[1f32, 1.], [0., 0.]], &Device::Cpu).unwrap();
+    let one = NestLoss::default()
+        .forward(
+            &p,
+            &future,
+            &Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap(),
+        )
+        .unwrap();
+    let two = NestLoss::default().forward(&p2, &future2, &mask).unwrap();
+    assert!((scalar(&one.total) - scalar(&two.total)).abs() < 1e-6);
+    assert!(scalar(&two.total).is_finite());
+}
+
+#[test]
+fn only_the_winner_gets_location_gradients() {
+    let (p, future) = case([2., 0.]);
+    let loc = Var::from_tensor(&p.loc).unwrap();
+    let logits = Var::from_tensor(&p.logits).unwrap();
+    let pred = Prediction {
+        loc: loc.as_tensor().clone(),
+        scale: p.scale.clone(),
+        probs: candle_nn::ops::softmax_last_dim(logits.as_tensor()).unwrap(),
+        logits: logits.as_tensor().clone(),
+    };
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let parts = NestLoss::default().forward(&pred, &future, &mask).unwrap();
+    let grads = parts.total.backward().unwrap();
+    let g = grads.get(loc.as_tensor()).unwrap();
+    let g0 = g.narrow(1, 0, 1).unwrap().abs().unwrap().sum_all().unwrap();
+    let g1 = g.narrow(1, 1, 1).unwrap().abs().unwrap().sum_all().unwrap();
+    assert_eq!(scalar(&g0), 0.0);
+    assert!(scalar(&g1) > 0.0);
+    // d CE / d logits = softmax − one_hot(winner).
+    let gl = grads
+        .get(logits.as_tensor())
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap();
+    let p1 = (-0.2f64).exp() / (0.3f64.exp() + (-0.2f64).exp());
+    assert!((gl[0][0] as f64 - (1.0 - p1)).abs() < 1e-6);
+    assert!((gl[0][1] as f64 - (p1 - 1.0)).abs() < 1e-6);
+}
