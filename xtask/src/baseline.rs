@@ -9,14 +9,11 @@
 
 use std::path::PathBuf;
 
-use nest_data::Split;
-use nest_data::eth_ucy::Fold;
-use nest_data::highd::HighdOptions;
-use nest_data::registry::Source;
 use nest_eval::predictions::write_predictions;
 use nest_eval::predictor::predict_dataset;
 use nest_eval::{Baseline, BaselinePredictor};
 
+use crate::data::SourceArgs;
 use crate::progress::Progress;
 
 /// Arguments of `cargo xtask baseline`.
@@ -25,21 +22,8 @@ pub struct Args {
     /// cv, ca, ctrv or cv-multi (Schöller et al.'s multi-modal constant velocity, 20 modes).
     #[arg(long)]
     name: String,
-    /// eth_ucy or highd.
-    #[arg(long)]
-    dataset: String,
-    /// Data directory (default for eth_ucy: the bundled copy).
-    #[arg(long)]
-    path: Option<PathBuf>,
-    /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
-    #[arg(long)]
-    fold: Option<String>,
-    /// train, val or test.
-    #[arg(long, default_value = "test")]
-    split: String,
-    /// highD: steps between consecutive current frames of a vehicle.
-    #[arg(long, default_value_t = 1)]
-    stride: usize,
+    #[command(flatten)]
+    source: SourceArgs,
     /// Seed of cv-multi's draws.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -50,16 +34,7 @@ pub struct Args {
 
 /// Runs the task.
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let source = Source {
-        dataset: args.dataset.clone(),
-        path: args.path.clone(),
-        fold: args.fold.as_deref().map(str::parse::<Fold>).transpose()?,
-        split: args.split.parse::<Split>()?,
-        highd: HighdOptions {
-            stride: args.stride,
-            recordings: None,
-        },
-    };
+    let source = args.source.source()?;
     let spec = source.default_spec()?;
     let dataset = source.open(&spec)?;
     let predictor = BaselinePredictor {
@@ -75,8 +50,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "wrote {} predictions of {} on {} {} to {}",
         records.len(),
         args.name,
-        args.dataset,
-        args.split,
+        source.dataset,
+        source.split,
         args.predictions.display()
     );
     Ok(())

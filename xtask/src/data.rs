@@ -76,9 +76,9 @@ struct GenerateArgs {
     truck_share: Option<f64>,
 }
 
-/// Which data to open.
+/// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
-struct SourceArgs {
+pub struct SourceArgs {
     /// eth_ucy or highd.
     #[arg(long)]
     dataset: String,
@@ -97,7 +97,8 @@ struct SourceArgs {
 }
 
 impl SourceArgs {
-    fn source(&self) -> anyhow::Result<Source> {
+    /// The selection as a nest-data [`Source`].
+    pub fn source(&self) -> anyhow::Result<Source> {
         Ok(Source {
             dataset: self.dataset.clone(),
             path: self.path.clone(),

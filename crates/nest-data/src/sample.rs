@@ -296,35 +296,53 @@ fn seconds(a: i64, b: i64, rate: f64) -> f64 {
     (b - a) as f64 / rate
 }
 
-/// World velocities at the sampled steps: recorded, or finite differences (see module docs).
+/// Finite differences of `values` over the sampled steps (see the module docs): backward
+/// where the previous step has a value, forward where only the next one has, 0 for an
+/// isolated step; `None` where the step itself has no value.
+fn finite_differences(
+    values: &[Option<[f64; 2]>],
+    frames: &[i64],
+    rate: f64,
+) -> Vec<Option<[f64; 2]>> {
+    let diff = |a: [f64; 2], b: [f64; 2], dt: f64| [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt];
+    (0..values.len())
+        .map(|k| {
+            let here = values[k]?;
+            if let Some(prev) = k.checked_sub(1).and_then(|j| values[j]) {
+                return Some(diff(prev, here, seconds(frames[k - 1], frames[k], rate)));
+            }
+            if let Some(next) = values.get(k + 1).copied().flatten() {
+                return Some(diff(here, next, seconds(frames[k], frames[k + 1], rate)));
+            }
+            Some([0.0, 0.0])
+        })
+        .collect()
+}
+
+/// The recorded pair `(a, b)` at each annotated step, when the track has both columns.
+fn recorded(
+    a: &Option<Vec<f64>>,
+    b: &Option<Vec<f64>>,
+    steps: &[Option<usize>],
+) -> Option<Vec<Option<[f64; 2]>>> {
+    let (a, b) = (a.as_ref()?, b.as_ref()?);
+    Some(steps.iter().map(|s| s.map(|r| [a[r], b[r]])).collect())
+}
+
+/// World velocities at the sampled steps: recorded, or finite differences of the positions.
 fn velocities(
     track: &Track,
     steps: &[Option<usize>],
     frames: &[i64],
     rate: f64,
 ) -> Vec<Option<[f64; 2]>> {
-    let pos = |k: usize| steps[k].map(|r| [track.x[r], track.y[r]]);
-    (0..steps.len())
-        .map(|k| {
-            let r = steps[k]?;
-            if let (Some(vx), Some(vy)) = (&track.vx, &track.vy) {
-                return Some([vx[r], vy[r]]);
-            }
-            let here = pos(k)?;
-            let diff = |a: [f64; 2], b: [f64; 2], dt: f64| [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt];
-            if k > 0 {
-                if let Some(prev) = pos(k - 1) {
-                    return Some(diff(prev, here, seconds(frames[k - 1], frames[k], rate)));
-                }
-            }
-            if k + 1 < steps.len() {
-                if let Some(next) = pos(k + 1) {
-                    return Some(diff(here, next, seconds(frames[k], frames[k + 1], rate)));
-                }
-            }
-            Some([0.0, 0.0])
-        })
-        .collect()
+    recorded(&track.vx, &track.vy, steps).unwrap_or_else(|| {
+        let pos: Vec<Option<[f64; 2]>> = steps
+            .iter()
+            .map(|s| s.map(|r| [track.x[r], track.y[r]]))
+            .collect();
+        finite_differences(&pos, frames, rate)
+    })
 }
 
 /// World accelerations: recorded, or finite differences of the velocities.
@@ -335,27 +353,7 @@ fn accelerations(
     frames: &[i64],
     rate: f64,
 ) -> Vec<Option<[f64; 2]>> {
-    (0..steps.len())
-        .map(|k| {
-            let r = steps[k]?;
-            if let (Some(ax), Some(ay)) = (&track.ax, &track.ay) {
-                return Some([ax[r], ay[r]]);
-            }
-            let here = vel[k]?;
-            let diff = |a: [f64; 2], b: [f64; 2], dt: f64| [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt];
-            if k > 0 {
-                if let Some(prev) = vel[k - 1] {
-                    return Some(diff(prev, here, seconds(frames[k - 1], frames[k], rate)));
-                }
-            }
-            if k + 1 < steps.len() {
-                if let Some(next) = vel[k + 1] {
-                    return Some(diff(here, next, seconds(frames[k], frames[k + 1], rate)));
-                }
-            }
-            Some([0.0, 0.0])
-        })
-        .collect()
+    recorded(&track.ax, &track.ay, steps).unwrap_or_else(|| finite_differences(vel, frames, rate))
 }
 
 /// World headings: recorded, else from the velocity, else carried from the nearest step.
