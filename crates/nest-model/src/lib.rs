@@ -2,10 +2,11 @@
 //!
 //! The NEST network (Neuromodulated Small-world Hypergraph, AAAI-25) as candle layers.
 //!
-//! This crate provides the standalone building blocks; hypergraph forming (the
-//! clustering-coefficient matrix `C`, the neuromodulators `Π_α`, `Π_β`, the small-world
-//! formation `Ω` from [`nest_hypergraph`]), hypergraph pooling and the assembled model plug in
-//! between [`AgentEncoder`] (`F_a`) and [`ContextFusion`] (`F_i → F_c`).
+//! This crate provides the standalone building blocks, including hypergraph forming
+//! ([`HypergraphForming`]: the clustering-coefficient matrix `C`, the neuromodulators `Π_α`,
+//! `Π_β`, the small-world formation `Ω` from [`nest_hypergraph`]) and hypergraph pooling
+//! ([`HypergraphPooling`], `F_a → F_i`), which sit between [`AgentEncoder`] (`F_a`) and
+//! [`ContextFusion`] (`F_i → F_c`). The assembled model is not written yet.
 //!
 //! | module | paper | maps |
 //! |---|---|---|
@@ -13,6 +14,8 @@
 //! | [`attention`] | attention everywhere | `[B, L_q, d] × [B, L_k, d] → [B, L_q, d]` |
 //! | [`encoder`] | Hypergraph Forming (`F_a`) | `[B, N, t_h, 8] → [B, N, d]` |
 //! | [`lane`] | Context Fusion (lane encoder) | `[B, L, P, 4] → [B, L, d]` |
+//! | [`forming`] | Hypergraph Forming (`C`, `Π_α`, `Π_β`, `Ω`) | `[B, N, d] → C [B, N, s]`, incidence `[B·N, B·s]` |
+//! | [`pooling`] | Hypergraph Pooling | `[B, N, d] × hypergraph → F_i [B, d]` |
 //! | [`fusion`] | Context Fusion (`F_c`) | `[B, d] × [B, L, d] → [B, d]` |
 //! | [`predictor`] | Multi-modal Predictor | `[B, d] × [B, d] → [B, K, t_f, 2] ×2, [B, K]` |
 //! | [`loss`] | WTA Laplace NLL + CE | scalars |
@@ -29,10 +32,12 @@ pub mod checkpoint;
 pub mod config;
 pub mod encoder;
 mod error;
+pub mod forming;
 pub mod fusion;
 pub mod lane;
 pub mod loss;
 pub mod norm;
+pub mod pooling;
 pub mod predictor;
 
 pub use attention::MultiHeadAttention;
@@ -40,8 +45,10 @@ pub use checkpoint::Checkpoint;
 pub use config::{Ablation, NestConfig};
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
+pub use forming::{ClusteringMode, Hypergraph, HypergraphForming, Sampling};
 pub use fusion::ContextFusion;
 pub use lane::LaneEncoder;
 pub use loss::{LossParts, NestLoss};
 pub use norm::LayerNorm;
+pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};

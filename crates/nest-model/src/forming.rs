@@ -1,0 +1,528 @@
+//! Hypergraph forming: the clustering-coefficient matrix `C`, the neuromodulators `Π_α`, `Π_β`
+//! and the small-world formation `E = Ω(V, α, β)` with a straight-through estimator.
+//!
+//! Paper: *Hypergraph Forming*, *Small-world Network* (`C̃_ij = [C_ij ≥ α]`,
+//! `E_ij = [C̃_ij = 1 ∨ (C̃_ij = 0 ∧ η ≤ β)]`, Eq. 7 `E = Ω(V, α, β)`) and *Neuromodulator*
+//! (`α = Π_α(C)`, `β = Π_β(F_a)`, both two-layer MLPs followed by a sigmoid).
+//!
+//! **`C` (not specified by the paper)** — two variants, chosen with [`ClusteringMode`]:
+//! - [`ClusteringMode::Prototypes`] (default): `s` learned prototypes `prototypes [s, d]` attend
+//!   over the scene's valid agents (`proto_attn`, Q = prototypes, K = V = `F_a`), with a
+//!   residual, giving scene-adaptive prototypes `P`; `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
+//! - [`ClusteringMode::Anchored`] (GroupNet-like): hyperedge `j` is anchored at the `j`-th valid
+//!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
+//!   target). The affinity of agents `i`, `m` is
+//!   `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` with
+//!   `σ = ANCHOR_SIGMA` metres and `x` the current position; the group of anchor `a` is its
+//!   [`ANCHOR_TOP_K`] valid agents of highest affinity (ties by index); `C_ij` is the mean
+//!   affinity of `i` to the group's members. Hyperedges without an anchor have `C = 0`.
+//!
+//! Padded agents get `C = 0` and never join a hyperedge.
+//!
+//! **Neuromodulators**: `pi_alpha = Sequential(Linear(s, d), ReLU, Linear(d, 1))` on each row
+//! of `C`, `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid.
+//! Under ablations without the neuromodulator (A, B, C) they are not built: `α` and `β` are
+//! [`NestConfig::fixed_alpha`] and [`NestConfig::fixed_beta`]; without the small-world network
+//! (B, C) there are no shortcuts (`β = 0`).
+//!
+//! **Straight-through estimator**: the forward value is the hard `E` of
+//! [`nest_hypergraph::Omega`] (with `Shortcuts::Given(η)`) on the CPU values of `C`, `α`, `β`;
+//! the backward pass goes through the relaxation
+//! `E_soft = σ((C − α)/T) + (1 − σ((C − α)/T)) · σ((logit β − logit η)/T_b)`
+//! ([`STE_TEMPERATURE`] `T`, [`SHORTCUT_TEMPERATURE`] `T_b`; only the first term without the
+//! small-world network), and the per-entry weight is `E_hard + (E_soft − detach(E_soft))`,
+//! exactly 1 in the forward pass. Gradients reach `C`, `α` and `β` through the entries of
+//! `E_hard` (absent pairs get no message, hence no gradient).
+//!
+//! **Draws `η`**: evaluation uses [`EtaKey::from_name`]`(seed, sample_id)` with `η_ij` at index
+//! `i · s + j`, so a sample's hypergraph does not depend on the batch it is in, nor on the
+//! padded width `N`; training draws from the caller's seeded [`ChaCha8Rng`] with the same
+//! mapping to `(0, 1]`.
+//!
+//! # Shapes
+//! `F_a [B, N, d]`, `agent_valid [B, N]` (f32, 1 = real), `positions [B, N, 2]`,
+//! `sample_ids [B]` → [`Hypergraph`]: `C [B, N, s]`, `α`, `β [B, N]`, `η [B, N, s]`, a
+//! block-diagonal incidence `[B·N, B·s]` (vertex `b·N + i`, hyperedge `b·s + j`) and the STE
+//! weights `[nnz]` in its vertex-major entry order.
+
+use candle_core::{D, DType, IndexOp, Tensor};
+use candle_nn::{Init, Linear, Module, VarBuilder};
+use nest_data::Batch;
+use nest_hypergraph::tensor::TensorIncidence;
+use nest_hypergraph::{Beta, BlockDiagonal, EtaKey, Incidence, Omega, Shortcuts};
+use rand::RngCore;
+use rand_chacha::ChaCha8Rng;
+
+use crate::attention::MultiHeadAttention;
+use crate::config::NestConfig;
+use crate::error::{ModelError, Result};
+use crate::norm::check_shape;
+
+/// `T`: temperature of the soft threshold `σ((C − α)/T)` of the straight-through estimator.
+pub const STE_TEMPERATURE: f64 = 0.1;
+/// `T_b`: temperature of the relaxed Bernoulli `σ((logit β − logit η)/T_b)` of the shortcuts.
+pub const SHORTCUT_TEMPERATURE: f64 = 0.5;
+/// Group size `k` of [`ClusteringMode::Anchored`]: the anchor's `k` most similar valid agents
+/// (the anchor itself included).
+pub const ANCHOR_TOP_K: usize = 3;
+/// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_a‖² / (2σ²))` of
+/// [`ClusteringMode::Anchored`].
+pub const ANCHOR_SIGMA: f64 = 10.0;
+/// `β` and `η` are clamped to `[ε, 1 − ε]` before their logits are taken (soft part only).
+const LOGIT_EPS: f32 = 1e-6;
+
+/// How the clustering-coefficient matrix `C` is computed (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ClusteringMode {
+    /// Scene-adaptive learned prototypes: `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
+    #[default]
+    Prototypes,
+    /// GroupNet-like: hyperedge `j` anchored at agent `j`, its group the anchor's top-k agents
+    /// by feature-cosine × spatial-kernel affinity; `C_ij` = mean affinity to the group.
+    Anchored,
+}
+
+/// Where the random numbers (`η` here, Gumbel noise in pooling) come from.
+#[derive(Debug)]
+pub enum Sampling<'a> {
+    /// Evaluation: `η` from [`EtaKey::from_name`]`(seed, sample_id)`, deterministic per sample.
+    Eval {
+        /// The evaluation seed.
+        seed: u64,
+    },
+    /// Training: draws from the caller's seeded generator.
+    Train(&'a mut ChaCha8Rng),
+}
+
+/// A uniform draw in `(0, 1]` with 24 bits, the mapping of [`nest_hypergraph::eta`].
+pub(crate) fn unit_draw(rng: &mut ChaCha8Rng) -> f32 {
+    ((rng.next_u32() >> 8) + 1) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// `nn.Sequential(Linear(i, h), ReLU, Linear(h, o))`, keys `0.*` and `2.*`.
+#[derive(Debug, Clone)]
+pub(crate) struct Mlp2 {
+    first: Linear,
+    second: Linear,
+}
+
+impl Mlp2 {
+    pub(crate) fn new(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Mlp2 {
+            first: candle_nn::linear(i, h, vb.pp("0"))?,
+            second: candle_nn::linear(h, o, vb.pp("2"))?,
+        })
+    }
+
+    /// As [`Mlp2::new`] but the output layer has no bias (`Linear(h, o, bias=False)`), for a
+    /// score that feeds a softmax, where a bias is unidentifiable and receives no gradient.
+    pub(crate) fn new_no_output_bias(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Mlp2 {
+            first: candle_nn::linear(i, h, vb.pp("0"))?,
+            second: candle_nn::linear_no_bias(h, o, vb.pp("2"))?,
+        })
+    }
+
+    pub(crate) fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        Ok(self.second.forward(&self.first.forward(x)?.relu()?)?)
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Clustering {
+    Prototypes {
+        prototypes: Tensor,
+        proto_attn: MultiHeadAttention,
+        w_q: Linear,
+        w_k: Linear,
+    },
+    Anchored {
+        w_c: Linear,
+    },
+}
+
+/// The formed interaction hypergraph of a batch and the quantities it was formed from.
+#[derive(Debug, Clone)]
+pub struct Hypergraph {
+    /// The block-diagonal 0/1 incidence `[B·N, B·s]`: sample `b` owns vertices
+    /// `b·N .. (b+1)·N` and hyperedges `b·s .. (b+1)·s`.
+    pub incidence: BlockDiagonal,
+    /// The same incidence as index tensors for differentiable message passing.
+    pub tensor_incidence: TensorIncidence,
+    /// STE membership weights `[nnz]` in vertex-major entry order: exactly 1 in the forward
+    /// pass, gradient of `E_soft` in the backward pass.
+    pub weights: Tensor,
+    /// For every entry (vertex-major order): `true` for a small-world shortcut.
+    pub is_shortcut: Vec<bool>,
+    /// `C [B, N, s]` in `[0, 1]` (0 for padded agents).
+    pub clustering: Tensor,
+    /// `α [B, N]`.
+    pub alpha: Tensor,
+    /// `β [B, N]` (0 for padded agents and without the small-world network).
+    pub beta: Tensor,
+    /// `η [B, N, s]` in `(0, 1]`, `None` without the small-world network.
+    pub eta: Option<Tensor>,
+    /// `B`.
+    pub batch: usize,
+    /// `N` (padded agents per sample).
+    pub agents: usize,
+    /// `s`.
+    pub hyperedges: usize,
+}
+
+impl Hypergraph {
+    /// Entries of sample `b` (its hypergraph alone, local indices `[N, s]`), or `None` when
+    /// `b ≥ B`.
+    pub fn sample_entries(&self, b: usize) -> Option<Vec<(usize, usize)>> {
+        if b >= self.batch {
+            return None;
+        }
+        let (v0, e0) = (b * self.agents, b * self.hyperedges);
+        Some(
+            self.incidence
+                .incidence
+                .entries()
+                .filter(|&(v, _, _)| v >= v0 && v < v0 + self.agents)
+                .map(|(v, e, _)| (v - v0, e - e0))
+                .collect(),
+        )
+    }
+}
+
+/// Hypergraph forming: `C`, `Π_α`, `Π_β` and `Ω` (see the module docs).
+#[derive(Debug, Clone)]
+pub struct HypergraphForming {
+    clustering: Clustering,
+    pi_alpha: Option<Mlp2>,
+    pi_beta: Option<Mlp2>,
+    hidden: usize,
+    s: usize,
+    fixed_alpha: f32,
+    fixed_beta: f32,
+    neuromodulator: bool,
+    small_world: bool,
+}
+
+impl HypergraphForming {
+    /// Builds the module with [`ClusteringMode::Prototypes`].
+    ///
+    /// # Errors
+    /// As [`HypergraphForming::with_mode`].
+    pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
+        Self::with_mode(cfg, ClusteringMode::default(), vb)
+    }
+
+    /// Builds the module. Parameters: `prototypes [s, d]`, `proto_attn.*`, `w_q.*`, `w_k.*`
+    /// (Prototypes) or `w_c.*` (Anchored); `pi_alpha.{0,2}.*`, `pi_beta.{0,2}.*` when the
+    /// ablation uses the neuromodulator.
+    ///
+    /// # Errors
+    /// [`ModelError::Config`] for an invalid configuration; [`ModelError::Candle`] when the
+    /// variables cannot be created or loaded.
+    pub fn with_mode(cfg: &NestConfig, mode: ClusteringMode, vb: VarBuilder) -> Result<Self> {
+        cfg.validate()?;
+        let (d, s) = (cfg.hidden, cfg.hyperedges);
+        let clustering = match mode {
+            ClusteringMode::Prototypes => Clustering::Prototypes {
+                prototypes: vb.get_with_hints(
+                    (s, d),
+                    "prototypes",
+                    Init::Randn {
+                        mean: 0.0,
+                        stdev: 1.0,
+                    },
+                )?,
+                proto_attn: MultiHeadAttention::new(d, cfg.heads, vb.pp("proto_attn"))?,
+                w_q: candle_nn::linear(d, d, vb.pp("w_q"))?,
+                w_k: candle_nn::linear(d, d, vb.pp("w_k"))?,
+            },
+            ClusteringMode::Anchored => Clustering::Anchored {
+                w_c: candle_nn::linear(d, d, vb.pp("w_c"))?,
+            },
+        };
+        let neuromodulator = cfg.ablation.uses_neuromodulator();
+        let (pi_alpha, pi_beta) = if neuromodulator {
+            (
+                Some(Mlp2::new(s, d, 1, vb.pp("pi_alpha"))?),
+                Some(Mlp2::new(d, d, 1, vb.pp("pi_beta"))?),
+            )
+        } else {
+            (None, None)
+        };
+        Ok(HypergraphForming {
+            clustering,
+            pi_alpha,
+            pi_beta,
+            hidden: d,
+            s,
+            fixed_alpha: cfg.fixed_alpha as f32,
+            fixed_beta: cfg.fixed_beta as f32,
+            neuromodulator,
+            small_world: cfg.ablation.uses_small_world(),
+        })
+    }
+
+    /// The clustering mode.
+    pub fn mode(&self) -> ClusteringMode {
+        match self.clustering {
+            Clustering::Prototypes { .. } => ClusteringMode::Prototypes,
+            Clustering::Anchored { .. } => ClusteringMode::Anchored,
+        }
+    }
+
+    /// [`HypergraphForming::forward`] with the positions (features 0, 1 of the last history
+    /// step), validity and sample ids of `batch`.
+    ///
+    /// # Errors
+    /// As [`HypergraphForming::forward`].
+    pub fn forward_batch(
+        &self,
+        fa: &Tensor,
+        batch: &Batch,
+        sampling: Sampling<'_>,
+    ) -> Result<Hypergraph> {
+        let t_h = batch.agents.dim(2)?;
+        let positions = batch
+            .agents
+            .i((.., .., t_h.saturating_sub(1), 0..2))?
+            .contiguous()?;
+        self.forward(
+            fa,
+            &batch.agent_valid,
+            &positions,
+            &batch.sample_ids,
+            sampling,
+        )
+    }
+
+    /// Forms the batch's hypergraph.
+    ///
+    /// # Shapes
+    /// `fa [B, N, d]`, `agent_valid [B, N]`, `positions [B, N, 2]` (used by
+    /// [`ClusteringMode::Anchored`] only), `sample_ids [B]`.
+    ///
+    /// # Errors
+    /// [`ModelError::Shape`] for inputs of the wrong shape; [`ModelError::Hypergraph`] when `Ω`
+    /// rejects a value (a NaN score); [`ModelError::Candle`] otherwise.
+    pub fn forward(
+        &self,
+        fa: &Tensor,
+        agent_valid: &Tensor,
+        positions: &Tensor,
+        sample_ids: &[String],
+        sampling: Sampling<'_>,
+    ) -> Result<Hypergraph> {
+        let (d, s) = (self.hidden, self.s);
+        check_shape(fa, "fa", "[B, N, d]", &[None, None, Some(d)])?;
+        let (b, n, _) = fa.dims3()?;
+        check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+        check_shape(
+            positions,
+            "positions",
+            "[B, N, 2]",
+            &[Some(b), Some(n), Some(2)],
+        )?;
+        if sample_ids.len() != b {
+            return Err(ModelError::Shape {
+                what: "sample_ids",
+                expected: format!("[B = {b}]"),
+                got: vec![sample_ids.len()],
+            });
+        }
+        let device = fa.device();
+        let valid = agent_valid.to_dtype(fa.dtype())?;
+        let valid_cpu: Vec<bool> = valid
+            .to_dtype(DType::F32)?
+            .flatten_all()?
+            .to_vec1::<f32>()?
+            .into_iter()
+            .map(|v| v > 0.5)
+            .collect();
+
+        // C [B, N, s], zero on padded rows.
+        let c = self
+            .clustering(fa, &valid, positions, &valid_cpu, b, n)?
+            .broadcast_mul(&valid.unsqueeze(2)?)?;
+
+        // α, β [B, N] and logit β (the pre-sigmoid value when learned).
+        let (alpha, beta, logit_beta) = match (&self.pi_alpha, &self.pi_beta) {
+            (Some(pa), Some(pb)) if self.neuromodulator => {
+                let za = pa.forward(&c)?.squeeze(2)?;
+                let zb = pb.forward(fa)?.squeeze(2)?;
+                let beta = if self.small_world {
+                    candle_nn::ops::sigmoid(&zb)?.mul(&valid)?
+                } else {
+                    zb.zeros_like()?
+                };
+                (candle_nn::ops::sigmoid(&za)?, beta, zb)
+            }
+            _ => {
+                let fb = if self.small_world {
+                    self.fixed_beta
+                } else {
+                    0.0
+                };
+                let alpha = Tensor::full(self.fixed_alpha, (b, n), device)?.to_dtype(fa.dtype())?;
+                let beta = Tensor::full(fb, (b, n), device)?.to_dtype(fa.dtype())?;
+                let lb = Tensor::full(logit(fb), (b, n), device)?.to_dtype(fa.dtype())?;
+                (alpha, beta, lb)
+            }
+        };
+
+        // η [B, N, s].
+        let eta: Option<Vec<f32>> = self.small_world.then(|| match sampling {
+            Sampling::Eval { seed } => sample_ids
+                .iter()
+                .flat_map(|id| EtaKey::from_name(seed, id).draws(n * s))
+                .collect(),
+            Sampling::Train(rng) => (0..b * n * s).map(|_| unit_draw(rng)).collect(),
+        });
+
+        // Hard E with Ω on the CPU values.
+        let to_cpu = |t: &Tensor| -> Result<Vec<f32>> {
+            Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?)
+        };
+        let (c_cpu, alpha_cpu, beta_cpu) = (to_cpu(&c)?, to_cpu(&alpha)?, to_cpu(&beta)?);
+        let mut parts = Vec::with_capacity(b);
+        let mut is_shortcut = Vec::new();
+        for bi in 0..b {
+            let rows = bi * n..(bi + 1) * n;
+            let cells = bi * n * s..(bi + 1) * n * s;
+            let shortcuts = match &eta {
+                Some(eta) => Shortcuts::Given(&eta[cells.clone()]),
+                None => Shortcuts::Off,
+            };
+            let formation = Omega::new(
+                &c_cpu[cells],
+                n,
+                s,
+                &alpha_cpu[rows.clone()],
+                Beta::PerVertex(&beta_cpu[rows.clone()]),
+            )
+            .shortcuts(shortcuts)
+            .valid(&valid_cpu[rows])
+            .form()?;
+            is_shortcut.extend_from_slice(&formation.is_shortcut);
+            parts.push(formation.hyperedges);
+        }
+        let incidence = Incidence::block_diagonal(parts.iter());
+        let tensor_incidence = TensorIncidence::new(&incidence.incidence, device)?;
+
+        // Soft relaxation and the STE weights at the entries.
+        let definite =
+            candle_nn::ops::sigmoid(&(c.broadcast_sub(&alpha.unsqueeze(2)?)? / STE_TEMPERATURE)?)?;
+        let eta_t = match &eta {
+            Some(eta) => Some(Tensor::from_vec(eta.clone(), (b, n, s), device)?),
+            None => None,
+        };
+        let soft = match &eta {
+            Some(eta) => {
+                let logit_eta: Vec<f32> = eta.iter().map(|&e| logit(e)).collect();
+                let logit_eta =
+                    Tensor::from_vec(logit_eta, (b, n, s), device)?.to_dtype(fa.dtype())?;
+                let shortcut = candle_nn::ops::sigmoid(
+                    &(logit_beta.unsqueeze(2)?.broadcast_sub(&logit_eta)? / SHORTCUT_TEMPERATURE)?,
+                )?;
+                (&definite + definite.affine(-1.0, 1.0)?.mul(&shortcut)?)?
+            }
+            None => definite,
+        };
+        let flat: Vec<u32> = incidence
+            .incidence
+            .entries()
+            .map(|(v, e, _)| (v * s + e % s) as u32)
+            .collect();
+        let nnz = flat.len();
+        let weights = if nnz == 0 {
+            Tensor::zeros(0, fa.dtype(), device)?
+        } else {
+            let idx = Tensor::from_vec(flat, nnz, device)?;
+            let g = soft.flatten_all()?.index_select(&idx, 0)?;
+            ((&g - g.detach())? + 1.0)?
+        };
+        Ok(Hypergraph {
+            incidence,
+            tensor_incidence,
+            weights,
+            is_shortcut,
+            clustering: c,
+            alpha,
+            beta,
+            eta: eta_t,
+            batch: b,
+            agents: n,
+            hyperedges: s,
+        })
+    }
+
+    /// `C [B, N, s]` before masking.
+    fn clustering(
+        &self,
+        fa: &Tensor,
+        valid: &Tensor,
+        positions: &Tensor,
+        valid_cpu: &[bool],
+        b: usize,
+        n: usize,
+    ) -> Result<Tensor> {
+        let (d, s) = (self.hidden, self.s);
+        match &self.clustering {
+            Clustering::Prototypes {
+                prototypes,
+                proto_attn,
+                w_q,
+                w_k,
+            } => {
+                let p = prototypes
+                    .to_dtype(fa.dtype())?
+                    .unsqueeze(0)?
+                    .broadcast_as((b, s, d))?
+                    .contiguous()?;
+                let p = (&p + proto_attn.forward(&p, fa, fa, Some(valid))?)?;
+                let q = w_q.forward(fa)?;
+                let k = w_k.forward(&p)?;
+                let scores = (q.matmul(&k.t()?.contiguous()?)? / (d as f64).sqrt())?;
+                Ok(candle_nn::ops::sigmoid(&scores)?)
+            }
+            Clustering::Anchored { w_c } => {
+                let z = w_c.forward(fa)?;
+                let norm = (z.sqr()?.sum_keepdim(D::Minus1)? + 1e-12)?.sqrt()?;
+                let zn = z.broadcast_div(&norm)?;
+                let cos = zn.matmul(&zn.t()?.contiguous()?)?; // [B, N, N]
+                let pos = positions.to_dtype(fa.dtype())?;
+                let diff = pos.unsqueeze(2)?.broadcast_sub(&pos.unsqueeze(1)?)?;
+                let dist2 = diff.sqr()?.sum(D::Minus1)?;
+                let kernel = (dist2 / (-2.0 * ANCHOR_SIGMA * ANCHOR_SIGMA))?.exp()?;
+                let affinity = ((cos + 1.0)? * 0.5)?.mul(&kernel)?; // [B, N, N] in [0, 1]
+                let a_cpu = affinity
+                    .to_dtype(DType::F32)?
+                    .flatten_all()?
+                    .to_vec1::<f32>()?;
+                // Group matrix Gᵀ [B, N, s]: column j holds 1/k on the members of group j.
+                let mut groups = vec![0f32; b * n * s];
+                for bi in 0..b {
+                    let valid_idx: Vec<usize> = (0..n).filter(|&i| valid_cpu[bi * n + i]).collect();
+                    for (j, &anchor) in valid_idx.iter().take(s).enumerate() {
+                        let row = &a_cpu[(bi * n + anchor) * n..(bi * n + anchor + 1) * n];
+                        let mut members = valid_idx.clone();
+                        members.sort_by(|&x, &y| row[y].total_cmp(&row[x]).then(x.cmp(&y)));
+                        members.truncate(ANCHOR_TOP_K);
+                        let share = 1.0 / members.len() as f32;
+                        for m in members {
+                            groups[(bi * n + m) * s + j] = share;
+                        }
+                    }
+                }
+                let groups =
+                    Tensor::from_vec(groups, (b, n, s), fa.device())?.to_dtype(fa.dtype())?;
+                Ok(affinity.matmul(&groups)?.clamp(0.0, 1.0)?)
+            }
+        }
+    }
+}
+
+/// `ln(p / (1 − p))` with `p` clamped to `[ε, 1 − ε]`.
+fn logit(p: f32) -> f32 {
+    let p = p.clamp(LOGIT_EPS, 1.0 - LOGIT_EPS);
+    (p / (1.0 - p)).ln()
+}

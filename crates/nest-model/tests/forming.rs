@@ -1,0 +1,387 @@
+//! `HypergraphForming`: shapes and ranges of `C`, `α`, `β`; the straight-through forward equals
+//! `nest_hypergraph::Omega` exactly; padded agents never join; evaluation determinism and
+//! independence of batch composition; ablations A (fixed `α`, `β`) and B (no shortcuts); the
+//! anchored clustering variant.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarMap;
+use common::{Rng, max_abs_diff, vb};
+use nest_hypergraph::{Beta, Omega, Shortcuts};
+use nest_model::{Ablation, ClusteringMode, Hypergraph, HypergraphForming, NestConfig, Sampling};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+struct Scenes {
+    fa: Tensor,
+    valid: Tensor,
+    pos: Tensor,
+    ids: Vec<String>,
+}
+
+/// One scene: `n_valid` real agents then `n_pad` padded ones with garbage features.
+fn scene_parts(
+    rng: &mut Rng,
+    n_valid: usize,
+    n_pad: usize,
+    d: usize,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let n = n_valid + n_pad;
+    let mut fa = rng.vec(n * d);
+    for x in &mut fa[n_valid * d..] {
+        *x *= 100.0;
+    }
+    let valid = (0..n)
+        .map(|i| if i < n_valid { 1.0 } else { 0.0 })
+        .collect();
+    let pos = rng.vec(n * 2).into_iter().map(|p| p * 15.0).collect();
+    (fa, valid, pos)
+}
+
+/// A batch of scenes, each given as `(n_valid, n_pad, seed, id)`, padded to the largest `N`
+/// with further garbage agents.
+fn batch(specs: &[(usize, usize, u64, &str)], d: usize) -> Scenes {
+    let n = specs.iter().map(|s| s.0 + s.1).max().unwrap();
+    let (mut fa, mut valid, mut pos, mut ids) = (vec![], vec![], vec![], vec![]);
+    for &(nv, np, seed, id) in specs {
+        let mut rng = Rng::new(seed);
+        let (f, v, p) = scene_parts(&mut rng, nv, np, d);
+        fa.extend(f);
+        valid.extend(v);
+        pos.extend(p);
+        let extra = n - nv - np;
+        fa.extend(rng.vec(extra * d).into_iter().map(|x| x * 100.0));
+        valid.extend(std::iter::repeat_n(0.0, extra));
+        pos.extend(rng.vec(extra * 2).into_iter().map(|x| x * 500.0));
+        ids.push(id.to_string());
+    }
+    let b = specs.len();
+    Scenes {
+        fa: Tensor::from_vec(fa, (b, n, d), &Device::Cpu).unwrap(),
+        valid: Tensor::from_vec(valid, (b, n), &Device::Cpu).unwrap(),
+        pos: Tensor::from_vec(pos, (b, n, 2), &Device::Cpu).unwrap(),
+        ids,
+    }
+}
+
+fn cfg() -> NestConfig {
+    NestConfig {
+        hidden: 16,
+        heads: 2,
+        hyperedges: 4,
+        ..NestConfig::default()
+    }
+}
+
+fn build(cfg: &NestConfig, mode: ClusteringMode) -> (VarMap, HypergraphForming) {
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(cfg, mode, vb(&varmap)).unwrap();
+    (varmap, f)
+}
+
+fn eval(f: &HypergraphForming, s: &Scenes) -> Hypergraph {
+    f.forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 7 })
+        .unwrap()
+}
+
+fn flat(t: &Tensor) -> Vec<f32> {
+    t.to_dtype(DType::F32)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap()
+}
+
+const MODES: [ClusteringMode; 2] = [ClusteringMode::Prototypes, ClusteringMode::Anchored];
+
+fn specs() -> Vec<(usize, usize, u64, &'static str)> {
+    vec![
+        (5, 2, 1, "scene-a"),
+        (9, 0, 2, "scene-b"),
+        (3, 1, 3, "scene-c"),
+    ]
+}
+
+#[test]
+fn shapes_and_ranges() {
+    let cfg = cfg();
+    for mode in MODES {
+        let (_vm, f) = build(&cfg, mode);
+        assert_eq!(f.mode(), mode);
+        let s = batch(&specs(), cfg.hidden);
+        let g = eval(&f, &s);
+        assert_eq!(g.clustering.dims(), &[3, 9, 4]);
+        assert_eq!(g.alpha.dims(), &[3, 9]);
+        assert_eq!(g.beta.dims(), &[3, 9]);
+        assert_eq!(g.eta.as_ref().unwrap().dims(), &[3, 9, 4]);
+        assert_eq!(g.tensor_incidence.n_vertices(), 27);
+        assert_eq!(g.tensor_incidence.n_edges(), 12);
+        assert_eq!(g.weights.dims(), &[g.tensor_incidence.nnz()]);
+        assert_eq!(g.is_shortcut.len(), g.tensor_incidence.nnz());
+        assert!(g.tensor_incidence.nnz() > 0);
+        assert!(
+            flat(&g.clustering)
+                .iter()
+                .all(|&c| (0.0..=1.0).contains(&c))
+        );
+        assert!(flat(&g.alpha).iter().all(|&a| a > 0.0 && a < 1.0));
+        let v = flat(&s.valid);
+        for (b, valid) in flat(&g.beta).into_iter().zip(&v) {
+            if *valid > 0.5 {
+                assert!(b > 0.0 && b < 1.0, "β = {b}");
+            } else {
+                assert_eq!(b, 0.0);
+            }
+        }
+        assert!(
+            flat(g.eta.as_ref().unwrap())
+                .iter()
+                .all(|&e| e > 0.0 && e <= 1.0)
+        );
+        // The STE forward value is exactly 1.
+        assert!(flat(&g.weights).iter().all(|&w| w == 1.0));
+        // Padded rows of C are zero.
+        let c = flat(&g.clustering);
+        for (k, &x) in c.iter().enumerate() {
+            if v[k / 4] == 0.0 {
+                assert_eq!(x, 0.0);
+            }
+        }
+    }
+}
+
+/// Recomputes `Ω` sample by sample from the returned `C`, `α`, `β`, `η`.
+fn assert_matches_omega(g: &Hypergraph, valid: &Tensor, small_world: bool) {
+    let (b, n, s) = (g.batch, g.agents, g.hyperedges);
+    let c = flat(&g.clustering);
+    let alpha = flat(&g.alpha);
+    let beta = flat(&g.beta);
+    let eta = g.eta.as_ref().map(flat);
+    assert_eq!(eta.is_some(), small_world);
+    let valid: Vec<bool> = flat(valid).into_iter().map(|v| v > 0.5).collect();
+    let mut shortcuts = Vec::new();
+    for bi in 0..b {
+        let cells = bi * n * s..(bi + 1) * n * s;
+        let rows = bi * n..(bi + 1) * n;
+        let sc = match &eta {
+            Some(e) => Shortcuts::Given(&e[cells.clone()]),
+            None => Shortcuts::Off,
+        };
+        let want = Omega::new(
+            &c[cells],
+            n,
+            s,
+            &alpha[rows.clone()],
+            Beta::PerVertex(&beta[rows.clone()]),
+        )
+        .shortcuts(sc)
+        .valid(&valid[rows.clone()])
+        .form()
+        .unwrap();
+        let want_entries: Vec<(usize, usize)> =
+            want.hyperedges.entries().map(|(v, e, _)| (v, e)).collect();
+        let got = g.sample_entries(bi).unwrap();
+        assert_eq!(got, want_entries, "sample {bi}");
+        for &(v, _) in &got {
+            assert!(
+                valid[bi * n + v],
+                "padded agent {v} of sample {bi} joined a hyperedge"
+            );
+        }
+        shortcuts.extend(want.is_shortcut);
+    }
+    assert_eq!(g.is_shortcut, shortcuts);
+}
+
+#[test]
+fn ste_forward_equals_omega_and_padded_agents_never_join() {
+    let cfg = cfg();
+    for mode in MODES {
+        let (_vm, f) = build(&cfg, mode);
+        let s = batch(&specs(), cfg.hidden);
+        let g = eval(&f, &s);
+        assert_matches_omega(&g, &s.valid, true);
+        // Training draws too.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let t = f
+            .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Train(&mut rng))
+            .unwrap();
+        assert_matches_omega(&t, &s.valid, true);
+    }
+}
+
+#[test]
+fn eval_is_deterministic_and_independent_of_batch_composition() {
+    let cfg = cfg();
+    for mode in MODES {
+        let (_vm, f) = build(&cfg, mode);
+        let s = batch(&specs(), cfg.hidden);
+        let (g1, g2) = (eval(&f, &s), eval(&f, &s));
+        assert_eq!(g1.incidence, g2.incidence);
+        assert_eq!(flat(&g1.clustering), flat(&g2.clustering));
+        assert_eq!(flat(&g1.alpha), flat(&g2.alpha));
+        assert_eq!(flat(&g1.beta), flat(&g2.beta));
+        // Sample "scene-a" (7 agents wide) alone vs. inside the batch (9 wide, position 0).
+        let alone = batch(&specs()[..1], cfg.hidden);
+        let ga = eval(&f, &alone);
+        assert_eq!(ga.sample_entries(0).unwrap(), g1.sample_entries(0).unwrap());
+        let c_batch = g1.clustering.get(0).unwrap().narrow(0, 0, 7).unwrap();
+        assert!(max_abs_diff(&ga.clustering.get(0).unwrap(), &c_batch) < 1e-5);
+        // And at another position of a batch.
+        let mut reordered = specs();
+        reordered.swap(0, 2);
+        let gr = eval(&f, &batch(&reordered, cfg.hidden));
+        assert_eq!(gr.sample_entries(2).unwrap(), g1.sample_entries(0).unwrap());
+    }
+}
+
+#[test]
+fn training_draws_follow_the_callers_rng() {
+    let cfg = cfg();
+    let (_vm, f) = build(&cfg, ClusteringMode::Prototypes);
+    let s = batch(&specs(), cfg.hidden);
+    let run = |seed| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        f.forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Train(&mut rng))
+            .unwrap()
+    };
+    let (a, b, c) = (run(1), run(1), run(2));
+    assert_eq!(flat(a.eta.as_ref().unwrap()), flat(b.eta.as_ref().unwrap()));
+    assert_eq!(a.incidence, b.incidence);
+    assert_ne!(flat(a.eta.as_ref().unwrap()), flat(c.eta.as_ref().unwrap()));
+}
+
+#[test]
+fn ablation_a_uses_fixed_alpha_and_beta() {
+    let cfg = NestConfig {
+        ablation: Ablation::NoNeuromodulator,
+        fixed_alpha: 0.6,
+        fixed_beta: 0.2,
+        ..cfg()
+    };
+    for mode in MODES {
+        let (vm, f) = build(&cfg, mode);
+        let names: Vec<String> = vm.data().lock().unwrap().keys().cloned().collect();
+        assert!(names.iter().all(|k| !k.starts_with("pi_")), "{names:?}");
+        let s = batch(&specs(), cfg.hidden);
+        let g = eval(&f, &s);
+        assert!(flat(&g.alpha).iter().all(|&a| a == 0.6));
+        assert!(flat(&g.beta).iter().all(|&b| b == 0.2));
+        assert!(
+            g.is_shortcut.iter().any(|&x| x),
+            "β = 0.2 should add shortcuts"
+        );
+        assert_matches_omega(&g, &s.valid, true);
+    }
+}
+
+#[test]
+fn ablation_b_has_no_shortcuts() {
+    let cfg = NestConfig {
+        ablation: Ablation::NoSmallWorld,
+        ..cfg()
+    };
+    for mode in MODES {
+        let (vm, f) = build(&cfg, mode);
+        assert!(
+            vm.data()
+                .lock()
+                .unwrap()
+                .keys()
+                .all(|k| !k.starts_with("pi_"))
+        );
+        let s = batch(&specs(), cfg.hidden);
+        let g = eval(&f, &s);
+        assert!(g.eta.is_none());
+        assert!(g.is_shortcut.iter().all(|&x| !x));
+        assert!(flat(&g.beta).iter().all(|&b| b == 0.0));
+        assert!(flat(&g.alpha).iter().all(|&a| a == 0.5));
+        assert_matches_omega(&g, &s.valid, false);
+        // Exactly the thresholded set: C ≥ α on valid agents.
+        let c = flat(&g.clustering);
+        let v = flat(&s.valid);
+        let want: usize = c
+            .iter()
+            .enumerate()
+            .filter(|&(k, &x)| v[k / 4] > 0.5 && x >= 0.5)
+            .count();
+        assert_eq!(g.tensor_incidence.nnz(), want);
+    }
+}
+
+#[test]
+fn anchored_hyperedges_without_anchor_are_empty_of_scores() {
+    let cfg = cfg(); // s = 4
+    let (_vm, f) = build(&cfg, ClusteringMode::Anchored);
+    // 3 valid agents: hyperedge 3 has no anchor.
+    let s = batch(&[(3, 2, 5, "small")], cfg.hidden);
+    let g = eval(&f, &s);
+    let c = flat(&g.clustering); // [1, 5, 4]
+    for i in 0..5 {
+        assert_eq!(c[i * 4 + 3], 0.0, "agent {i}");
+    }
+    // Each anchor belongs to its own group with positive affinity.
+    for j in 0..3 {
+        assert!(c[j * 4 + j] > 0.0);
+    }
+}
+
+#[test]
+fn shape_errors_are_reported() {
+    let cfg = cfg();
+    let (_vm, f) = build(&cfg, ClusteringMode::Prototypes);
+    let s = batch(&specs(), cfg.hidden);
+    let err = f
+        .forward(
+            &s.fa,
+            &s.valid,
+            &s.pos,
+            &s.ids[..2],
+            Sampling::Eval { seed: 0 },
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("sample_ids"), "{err}");
+    let bad = Tensor::zeros((3, 9, 3), DType::F32, &Device::Cpu).unwrap();
+    assert!(
+        f.forward(&s.fa, &s.valid, &bad, &s.ids, Sampling::Eval { seed: 0 })
+            .is_err()
+    );
+}
+
+#[test]
+fn forward_batch_reads_positions_validity_and_ids_from_the_batch() {
+    let cfg = cfg();
+    let (_vm, f) = build(&cfg, ClusteringMode::Anchored);
+    let s = batch(&specs(), cfg.hidden);
+    let (b, n) = s.valid.dims2().unwrap();
+    // History of 3 steps; the current (last) step holds the positions at features 0, 1.
+    let mut rng = Rng::new(77);
+    let older = rng.tensor(&[b, n, 2, 8]);
+    let rest = rng.tensor(&[b, n, 1, 6]);
+    let last = Tensor::cat(&[&s.pos.unsqueeze(2).unwrap(), &rest], 3).unwrap();
+    let agents = Tensor::cat(&[&older, &last], 2).unwrap();
+    let zeros = |shape: &[usize]| Tensor::zeros(shape, DType::F32, &Device::Cpu).unwrap();
+    let data = nest_data::Batch {
+        agents,
+        agent_mask: zeros(&[b, n, 3]),
+        agent_valid: s.valid.clone(),
+        agent_class: Tensor::zeros((b, n), DType::U32, &Device::Cpu).unwrap(),
+        lanes: None,
+        lane_valid: None,
+        future: zeros(&[b, 12, 2]),
+        future_mask: zeros(&[b, 12]),
+        sample_ids: s.ids.clone(),
+        transforms: Vec::new(),
+        dt: 0.5,
+    };
+    let via_batch = f
+        .forward_batch(&s.fa, &data, Sampling::Eval { seed: 7 })
+        .unwrap();
+    let direct = eval(&f, &s);
+    assert_eq!(via_batch.incidence, direct.incidence);
+    assert_eq!(flat(&via_batch.clustering), flat(&direct.clustering));
+}
