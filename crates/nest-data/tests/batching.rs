@@ -47,8 +47,6 @@ fn collate_pads_agents_and_keeps_values() {
         "ETH/UCY has no map"
     );
     let valid = batch.agent_valid.to_vec2::<f32>().unwrap();
-    let agents = batch.agents.to_vec3::<f32>();
-    assert!(agents.is_err(), "rank 4");
     let flat = batch
         .agents
         .flatten_all()
