@@ -6,7 +6,7 @@
 //! ([`HypergraphForming`]: the clustering-coefficient matrix `C`, the neuromodulators `Π_α`,
 //! `Π_β`, the small-world formation `Ω` from [`nest_hypergraph`]) and hypergraph pooling
 //! ([`HypergraphPooling`], `F_a → F_i`), which sit between [`AgentEncoder`] (`F_a`) and
-//! [`ContextFusion`] (`F_i → F_c`). The assembled model is not written yet.
+//! [`ContextFusion`] (`F_i → F_c`), all assembled in [`NestModel`].
 //!
 //! | module | paper | maps |
 //! |---|---|---|
@@ -19,6 +19,7 @@
 //! | [`fusion`] | Context Fusion (`F_c`) | `[B, d] × [B, L, d] → [B, d]` |
 //! | [`predictor`] | Multi-modal Predictor | `[B, d] × [B, d] → [B, K, t_f, 2] ×2, [B, K]` |
 //! | [`loss`] | WTA Laplace NLL + CE | scalars |
+//! | [`model`] | the whole network, ablations A–F | [`nest_data::Batch`] → [`Prediction`] (+ [`nest_eval::Predictor`]) |
 //! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
 //!
 //! Every layer is built as `Layer::new(&cfg, vb)` from a [`candle_nn::VarBuilder`]; the
@@ -36,6 +37,7 @@ pub mod forming;
 pub mod fusion;
 pub mod lane;
 pub mod loss;
+pub mod model;
 pub mod norm;
 pub mod pooling;
 pub mod predictor;
@@ -49,6 +51,7 @@ pub use forming::{ClusteringMode, Hypergraph, HypergraphForming, Sampling};
 pub use fusion::ContextFusion;
 pub use lane::LaneEncoder;
 pub use loss::{LossParts, NestLoss};
+pub use model::{ModelOutput, NestModel, PairwiseInteraction};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};

@@ -1,0 +1,349 @@
+//! The assembled NEST network: agent encoder → hypergraph forming → hypergraph pooling →
+//! (lane encoder → context fusion) → multi-modal predictor, and its loss.
+//!
+//! Paper: *Methodology* (Fig. 2): `F_a = Enc(X)`, `E = Ω(V, α, β)`, `F_i = Pool(F_a, E)`,
+//! `F_c = Attn(F_i, F_l, F_l)`, `(Y_k, P_k) = G_k([F_c, F_{a,0}])`.
+//!
+//! Sub-modules and their parameter prefixes (PyTorch `state_dict` style):
+//! `agent_encoder` ([`AgentEncoder`]), `forming` ([`HypergraphForming`]), `pooling`
+//! ([`HypergraphPooling`]), `lane_encoder` ([`LaneEncoder`]), `context_fusion`
+//! ([`ContextFusion`]), `predictor` ([`MultiModalPredictor`]), and `pairwise`
+//! ([`PairwiseInteraction`]) under ablation C.
+//!
+//! Ablations ([`Ablation`], read through the `uses_*` switches):
+//! - A, B: forming uses fixed `α`, `β` (B, C: no shortcuts) — handled inside
+//!   [`HypergraphForming`];
+//! - C: **no hypergraph**. `forming` and `pooling` are not built; [`PairwiseInteraction`]
+//!   (design decision, the paper only says "pairwise graph"): [`PAIRWISE_LAYERS`] post-norm
+//!   residual layers `V ← LN(V + MHA(V, V, V, agent_valid))`, padded rows reset to zero after
+//!   each, then `F_i` = the mean over valid agents. This is graph attention on the complete
+//!   graph of valid agents (every pair is an edge);
+//! - D: no lane encoder and no context fusion (neither is built): `F_c = F_i`;
+//! - E: one generator (handled by [`MultiModalPredictor`]);
+//! - F: everything.
+//!
+//! When the batch has no lanes (`batch.lanes = None`, e.g. ETH/UCY), the lane encoder and
+//! fusion are skipped and `F_c = F_i` (the fusion is residual, so this equals a batch whose
+//! lanes are all padded).
+//!
+//! Randomness comes from a [`Sampling`]: [`Sampling::Eval`] (the hypergraph's `η` from the
+//! seed and the sample id, no Gumbel noise: deterministic, independent of batching and
+//! padding) or [`Sampling::Train`] (`η` and Gumbel noise from the caller's generator).
+//!
+//! # Shapes
+//! A [`Batch`] with `agents [B, N, t_h, 8]`, optional `lanes [B, L, P, 4]` → [`ModelOutput`]:
+//! `F_a [B, N, d]`, `F_i`, `F_c [B, d]`, [`Prediction`] `loc`, `scale [B, K, t_f, 2]` (target
+//! frame), `logits`, `probs [B, K]`, and the [`Hypergraph`] (`None` under ablation C).
+
+use candle_core::Tensor;
+use candle_nn::{Module, VarBuilder};
+use nest_data::Batch;
+
+use crate::attention::MultiHeadAttention;
+use crate::config::{Ablation, NestConfig};
+use crate::encoder::{AgentEncoder, target_feature};
+use crate::error::Result;
+use crate::forming::{Hypergraph, HypergraphForming, Sampling};
+use crate::fusion::ContextFusion;
+use crate::lane::LaneEncoder;
+use crate::loss::{LossParts, NestLoss};
+use crate::norm::{LayerNorm, check_shape};
+use crate::pooling::HypergraphPooling;
+use crate::predictor::{MultiModalPredictor, Prediction};
+
+/// Attention layers of the pairwise interaction module (ablation C).
+pub const PAIRWISE_LAYERS: usize = 2;
+
+/// The evaluation seed of a freshly built [`NestModel`] (see [`NestModel::with_eval_seed`]).
+pub const DEFAULT_EVAL_SEED: u64 = 0;
+
+/// One post-norm residual self-attention layer over agents: keys `attn.*`, `norm.*`.
+#[derive(Debug, Clone)]
+struct PairwiseLayer {
+    attn: MultiHeadAttention,
+    norm: LayerNorm,
+}
+
+/// Ablation C's interaction module: pairwise graph attention among all valid agents, then
+/// their mean (see the module docs). Parameters `layers.{i}.attn.*`, `layers.{i}.norm.*`.
+#[derive(Debug, Clone)]
+pub struct PairwiseInteraction {
+    layers: Vec<PairwiseLayer>,
+    hidden: usize,
+}
+
+impl PairwiseInteraction {
+    /// Builds [`PAIRWISE_LAYERS`] layers under `vb` (the model passes `vb.pp("pairwise")`).
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Config`] for an invalid configuration; [`crate::ModelError::Candle`]
+    /// when the variables cannot be created or loaded.
+    pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.validate()?;
+        let layers = (0..PAIRWISE_LAYERS)
+            .map(|i| {
+                let vb = vb.pp("layers").pp(i);
+                Ok(PairwiseLayer {
+                    attn: MultiHeadAttention::new(cfg.hidden, cfg.heads, vb.pp("attn"))?,
+                    norm: LayerNorm::new(cfg.hidden, vb.pp("norm"))?,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(PairwiseInteraction {
+            layers,
+            hidden: cfg.hidden,
+        })
+    }
+
+    /// The interaction feature `F_i`.
+    ///
+    /// # Shapes
+    /// `fa [B, N, d]`, `agent_valid [B, N]` (f32, 1 = real) → `[B, d]` (zeros for a sample
+    /// without a valid agent).
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Shape`] for inputs of the wrong shape; [`crate::ModelError::Candle`]
+    /// otherwise.
+    pub fn forward(&self, fa: &Tensor, agent_valid: &Tensor) -> Result<Tensor> {
+        check_shape(fa, "fa", "[B, N, d]", &[None, None, Some(self.hidden)])?;
+        let (b, n, _) = fa.dims3()?;
+        check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+        let valid = agent_valid.to_dtype(fa.dtype())?;
+        let row_mask = valid.unsqueeze(2)?; // [B, N, 1]
+        let mut v = fa.broadcast_mul(&row_mask)?;
+        for layer in &self.layers {
+            let attended = layer.attn.forward(&v, &v, &v, Some(&valid))?;
+            v = layer
+                .norm
+                .forward(&(v + attended)?)?
+                .broadcast_mul(&row_mask)?;
+        }
+        let count = valid.sum_keepdim(1)?.maximum(1.0)?; // [B, 1]
+        Ok(v.sum(1)?.broadcast_div(&count)?)
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Interaction {
+    Hypergraph {
+        forming: HypergraphForming,
+        pooling: HypergraphPooling,
+    },
+    Pairwise(PairwiseInteraction),
+}
+
+/// Everything one forward pass computes.
+#[derive(Debug, Clone)]
+pub struct ModelOutput {
+    /// The predictor's output (target frame).
+    pub prediction: Prediction,
+    /// The formed hypergraph (for plots); `None` under ablation C.
+    pub hypergraph: Option<Hypergraph>,
+    /// `F_a [B, N, d]`.
+    pub agent_features: Tensor,
+    /// `F_i [B, d]`.
+    pub interaction: Tensor,
+    /// `F_c [B, d]`.
+    pub context: Tensor,
+}
+
+/// The assembled NEST network (see the module docs).
+#[derive(Debug, Clone)]
+pub struct NestModel {
+    config: NestConfig,
+    agent_encoder: AgentEncoder,
+    interaction: Interaction,
+    context: Option<(LaneEncoder, ContextFusion)>,
+    predictor: MultiModalPredictor,
+    eval_seed: u64,
+}
+
+impl NestModel {
+    /// Builds the model for `cfg` (its ablation decides which sub-modules exist) under `vb`,
+    /// with the evaluation seed [`DEFAULT_EVAL_SEED`].
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Config`] for an invalid configuration; [`crate::ModelError::Candle`]
+    /// when the variables cannot be created or loaded.
+    pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.validate()?;
+        let agent_encoder = AgentEncoder::new(cfg, vb.pp("agent_encoder"))?;
+        let interaction = if cfg.ablation.uses_hypergraph() {
+            Interaction::Hypergraph {
+                forming: HypergraphForming::new(cfg, vb.pp("forming"))?,
+                pooling: HypergraphPooling::new(cfg, vb.pp("pooling"))?,
+            }
+        } else {
+            Interaction::Pairwise(PairwiseInteraction::new(cfg, vb.pp("pairwise"))?)
+        };
+        let context = if cfg.ablation.uses_context_fusion() {
+            Some((
+                LaneEncoder::new(cfg, vb.pp("lane_encoder"))?,
+                ContextFusion::new(cfg, vb.pp("context_fusion"))?,
+            ))
+        } else {
+            None
+        };
+        Ok(NestModel {
+            config: cfg.clone(),
+            agent_encoder,
+            interaction,
+            context,
+            predictor: MultiModalPredictor::new(cfg, vb.pp("predictor"))?,
+            eval_seed: DEFAULT_EVAL_SEED,
+        })
+    }
+
+    /// The same model with another evaluation seed (used by [`nest_eval::Predictor`]).
+    pub fn with_eval_seed(mut self, seed: u64) -> Self {
+        self.eval_seed = seed;
+        self
+    }
+
+    /// The evaluation seed.
+    pub fn eval_seed(&self) -> u64 {
+        self.eval_seed
+    }
+
+    /// The configuration the model was built with.
+    pub fn config(&self) -> &NestConfig {
+        &self.config
+    }
+
+    /// The ablation method.
+    pub fn ablation(&self) -> Ablation {
+        self.config.ablation
+    }
+
+    /// Number of predicted modes `K` (1 under ablation E).
+    pub fn modes(&self) -> usize {
+        self.predictor.modes()
+    }
+
+    /// The full forward pass.
+    ///
+    /// # Shapes
+    /// See the module docs.
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Shape`] when the batch disagrees with the configuration (e.g.
+    /// `t_h`); [`crate::ModelError::Candle`] / [`crate::ModelError::Hypergraph`] otherwise.
+    pub fn forward(&self, batch: &Batch, sampling: Sampling<'_>) -> Result<ModelOutput> {
+        let fa = self.agent_encoder.forward_batch(batch)?;
+        let (interaction, hypergraph) = match &self.interaction {
+            Interaction::Hypergraph { forming, pooling } => match sampling {
+                Sampling::Eval { seed } => {
+                    let graph = forming.forward_batch(&fa, batch, Sampling::Eval { seed })?;
+                    let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
+                    (pooled.interaction, Some(graph))
+                }
+                Sampling::Train(rng) => {
+                    let graph = forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?;
+                    let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, Some(rng))?;
+                    (pooled.interaction, Some(graph))
+                }
+            },
+            Interaction::Pairwise(pairwise) => (pairwise.forward(&fa, &batch.agent_valid)?, None),
+        };
+        let context = match (&self.context, &batch.lanes, &batch.lane_valid) {
+            (Some((lane_encoder, fusion)), Some(lanes), Some(lane_valid)) => {
+                let fl = lane_encoder.forward(lanes, lane_valid)?;
+                fusion.forward(&interaction, Some((&fl, lane_valid)))?
+            }
+            _ => interaction.clone(),
+        };
+        let prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
+        Ok(ModelOutput {
+            prediction,
+            hypergraph,
+            agent_features: fa,
+            interaction,
+            context,
+        })
+    }
+
+    /// The forward pass and the loss against `batch.future`.
+    ///
+    /// # Errors
+    /// As [`NestModel::forward`] and [`NestLoss::forward`].
+    pub fn loss(
+        &self,
+        batch: &Batch,
+        sampling: Sampling<'_>,
+        criterion: &NestLoss,
+    ) -> Result<(ModelOutput, LossParts)> {
+        let output = self.forward(batch, sampling)?;
+        let parts = criterion.forward(&output.prediction, &batch.future, &batch.future_mask)?;
+        Ok((output, parts))
+    }
+}
+
+/// Evaluation with [`Sampling::Eval`] and the model's [`NestModel::eval_seed`]: deterministic,
+/// one mode per generator. Locations are mapped to world coordinates with
+/// `batch.transforms[b].to_world`; **scales are reported as predicted, in the target frame**
+/// (`b_x` along the target's heading, `b_y` across it): the two independent Laplace
+/// coordinates have no axis-aligned equivalent after a rotation, so world-frame NLLs computed
+/// from them are only exact for a target heading of 0 (or a multiple of π/2).
+impl nest_eval::Predictor for NestModel {
+    fn name(&self) -> String {
+        match self.config.ablation {
+            Ablation::Full => "nest".to_string(),
+            other => format!("nest-{}", other.letter()),
+        }
+    }
+
+    fn predict(&self, batch: &Batch) -> nest_eval::Result<Vec<Vec<nest_eval::Mode>>> {
+        let to_eval = |e: crate::ModelError| nest_eval::EvalError::Invalid(format!("nest: {e}"));
+        let horizon = batch.future.dims3()?.1;
+        if horizon != self.config.t_f {
+            return Err(nest_eval::EvalError::Shape(format!(
+                "batch has {horizon} future steps, the model predicts t_f = {}",
+                self.config.t_f
+            )));
+        }
+        let out = self
+            .forward(
+                batch,
+                Sampling::Eval {
+                    seed: self.eval_seed,
+                },
+            )
+            .map_err(to_eval)?;
+        let pred = &out.prediction;
+        let loc = to_vec4(&pred.loc)?;
+        let scale = to_vec4(&pred.scale)?;
+        let probs = pred
+            .probs
+            .to_dtype(candle_core::DType::F64)?
+            .to_vec2::<f64>()?;
+        Ok(loc
+            .iter()
+            .zip(&scale)
+            .zip(&probs)
+            .zip(&batch.transforms)
+            .map(|(((loc_b, scale_b), probs_b), frame)| {
+                loc_b
+                    .iter()
+                    .zip(scale_b)
+                    .zip(probs_b)
+                    .map(|((loc_k, scale_k), &prob)| nest_eval::Mode {
+                        prob,
+                        xy: loc_k.iter().map(|p| frame.to_world([p[0], p[1]])).collect(),
+                        scale: Some(scale_k.iter().map(|s| [s[0], s[1]]).collect()),
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+}
+
+/// A `[B, K, T, C]` tensor as f64 nested vectors.
+fn to_vec4(t: &Tensor) -> candle_core::Result<Vec<Vec<Vec<Vec<f64>>>>> {
+    let (b, k, tt, c) = t.dims4()?;
+    let flat = t
+        .to_dtype(candle_core::DType::F64)?
+        .reshape((b * k, tt, c))?
+        .to_vec3::<f64>()?;
+    let mut it = flat.into_iter();
+    Ok((0..b).map(|_| it.by_ref().take(k).collect()).collect())
+}
