@@ -9,62 +9,15 @@ mod common;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
-use common::{Rng, max_abs_diff, vb};
+use common::{Rng, Scenes, max_abs_diff, scene_batch, vb};
 use nest_hypergraph::{Beta, Omega, Shortcuts};
 use nest_model::{Ablation, ClusteringMode, Hypergraph, HypergraphForming, NestConfig, Sampling};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-struct Scenes {
-    fa: Tensor,
-    valid: Tensor,
-    pos: Tensor,
-    ids: Vec<String>,
-}
-
-/// One scene: `n_valid` real agents then `n_pad` padded ones with garbage features.
-fn scene_parts(
-    rng: &mut Rng,
-    n_valid: usize,
-    n_pad: usize,
-    d: usize,
-) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let n = n_valid + n_pad;
-    let mut fa = rng.vec(n * d);
-    for x in &mut fa[n_valid * d..] {
-        *x *= 100.0;
-    }
-    let valid = (0..n)
-        .map(|i| if i < n_valid { 1.0 } else { 0.0 })
-        .collect();
-    let pos = rng.vec(n * 2).into_iter().map(|p| p * 15.0).collect();
-    (fa, valid, pos)
-}
-
-/// A batch of scenes, each given as `(n_valid, n_pad, seed, id)`, padded to the largest `N`
-/// with further garbage agents.
+/// A batch of scenes, each `(n_valid, n_pad, seed, id)`, padded to the largest `N`.
 fn batch(specs: &[(usize, usize, u64, &str)], d: usize) -> Scenes {
-    let n = specs.iter().map(|s| s.0 + s.1).max().unwrap();
-    let (mut fa, mut valid, mut pos, mut ids) = (vec![], vec![], vec![], vec![]);
-    for &(nv, np, seed, id) in specs {
-        let mut rng = Rng::new(seed);
-        let (f, v, p) = scene_parts(&mut rng, nv, np, d);
-        fa.extend(f);
-        valid.extend(v);
-        pos.extend(p);
-        let extra = n - nv - np;
-        fa.extend(rng.vec(extra * d).into_iter().map(|x| x * 100.0));
-        valid.extend(std::iter::repeat_n(0.0, extra));
-        pos.extend(rng.vec(extra * 2).into_iter().map(|x| x * 500.0));
-        ids.push(id.to_string());
-    }
-    let b = specs.len();
-    Scenes {
-        fa: Tensor::from_vec(fa, (b, n, d), &Device::Cpu).unwrap(),
-        valid: Tensor::from_vec(valid, (b, n), &Device::Cpu).unwrap(),
-        pos: Tensor::from_vec(pos, (b, n, 2), &Device::Cpu).unwrap(),
-        ids,
-    }
+    scene_batch(specs, 0, d)
 }
 
 fn cfg() -> NestConfig {

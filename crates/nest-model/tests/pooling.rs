@@ -9,9 +9,9 @@ mod common;
 
 use std::time::Instant;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Tensor};
 use candle_nn::VarMap;
-use common::{Rng, max_abs_diff, random_scalar, sum_abs, vb};
+use common::{Rng, Scenes, max_abs_diff, random_scalar, scene_batch, sum_abs, vb};
 use nest_model::{
     Ablation, ClusteringMode, Hypergraph, HypergraphForming, HypergraphPooling, NestConfig, Pooled,
     Sampling,
@@ -19,34 +19,13 @@ use nest_model::{
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-struct Scenes {
-    fa: Tensor,
-    valid: Tensor,
-    pos: Tensor,
-    ids: Vec<String>,
-}
-
 /// Scenes `(n_valid, seed, id)`, padded to `n` agents with garbage features.
 fn batch(specs: &[(usize, u64, &str)], n: usize, d: usize) -> Scenes {
-    let (mut fa, mut valid, mut pos, mut ids) = (vec![], vec![], vec![], vec![]);
-    for &(nv, seed, id) in specs {
-        let mut rng = Rng::new(seed);
-        fa.extend(rng.vec(nv * d));
-        pos.extend(rng.vec(nv * 2).into_iter().map(|p| p * 15.0));
-        valid.extend(std::iter::repeat_n(1.0f32, nv));
-        let mut junk = Rng::new(seed ^ 0xdead ^ n as u64);
-        fa.extend(junk.vec((n - nv) * d).into_iter().map(|x| x * 100.0));
-        pos.extend(junk.vec((n - nv) * 2).into_iter().map(|x| x * 500.0));
-        valid.extend(std::iter::repeat_n(0.0f32, n - nv));
-        ids.push(id.to_string());
-    }
-    let b = specs.len();
-    Scenes {
-        fa: Tensor::from_vec(fa, (b, n, d), &Device::Cpu).unwrap(),
-        valid: Tensor::from_vec(valid, (b, n), &Device::Cpu).unwrap(),
-        pos: Tensor::from_vec(pos, (b, n, 2), &Device::Cpu).unwrap(),
-        ids,
-    }
+    let specs: Vec<_> = specs
+        .iter()
+        .map(|&(nv, seed, id)| (nv, 0, seed, id))
+        .collect();
+    scene_batch(&specs, n, d)
 }
 
 fn cfg() -> NestConfig {

@@ -158,3 +158,48 @@ pub fn with_padded_agent(inputs: &AgentInputs, rng: &mut Rng) -> AgentInputs {
         .unwrap(),
     }
 }
+
+/// Agent features, validity, positions and ids of a batch of synthetic scenes, for the
+/// forming and pooling tests.
+pub struct Scenes {
+    /// `[B, N, d]` agent features `F_a`.
+    pub fa: Tensor,
+    /// `[B, N]` agent validity.
+    pub valid: Tensor,
+    /// `[B, N, 2]` current positions.
+    pub pos: Tensor,
+    /// `[B]` sample ids.
+    pub ids: Vec<String>,
+}
+
+/// Scenes given as `(n_valid, n_pad, seed, id)`: `n_valid` real agents drawn from `seed`, then
+/// padded agents with large garbage features and positions up to `N = max(n_min, n_valid +
+/// n_pad over the scenes)`. The garbage comes from a separate stream that also depends on `N`,
+/// so real agents are the same whatever the padding, and the padding differs with `N`.
+pub fn scene_batch(specs: &[(usize, usize, u64, &str)], n_min: usize, d: usize) -> Scenes {
+    let n = specs
+        .iter()
+        .map(|s| s.0 + s.1)
+        .max()
+        .unwrap_or(0)
+        .max(n_min);
+    let (mut fa, mut valid, mut pos, mut ids) = (vec![], vec![], vec![], vec![]);
+    for &(nv, _, seed, id) in specs {
+        let mut rng = Rng::new(seed);
+        fa.extend(rng.vec(nv * d));
+        pos.extend(rng.vec(nv * 2).into_iter().map(|p| p * 15.0));
+        valid.extend(std::iter::repeat_n(1.0f32, nv));
+        let mut junk = Rng::new(seed ^ 0xdead ^ n as u64);
+        fa.extend(junk.vec((n - nv) * d).into_iter().map(|x| x * 100.0));
+        pos.extend(junk.vec((n - nv) * 2).into_iter().map(|x| x * 500.0));
+        valid.extend(std::iter::repeat_n(0.0f32, n - nv));
+        ids.push(id.to_string());
+    }
+    let b = specs.len();
+    Scenes {
+        fa: Tensor::from_vec(fa, (b, n, d), &Device::Cpu).unwrap(),
+        valid: Tensor::from_vec(valid, (b, n), &Device::Cpu).unwrap(),
+        pos: Tensor::from_vec(pos, (b, n, 2), &Device::Cpu).unwrap(),
+        ids,
+    }
+}
