@@ -13,6 +13,7 @@ mod data;
 mod hypergraph;
 mod metrics;
 mod progress;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -34,6 +35,8 @@ enum Task {
     Metrics(metrics::Args),
     /// Write a physics baseline's predictions (cv, ca, ctrv, cv-multi) for a dataset split.
     Baseline(baseline::Args),
+    /// Train NEST (AdamW, warm-up + cosine, clipping, validation every epoch, resumable).
+    Train(train::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -42,5 +45,6 @@ fn main() -> anyhow::Result<()> {
         Task::Data(args) => data::run(&args),
         Task::Metrics(args) => metrics::run(&args),
         Task::Baseline(args) => baseline::run(&args),
+        Task::Train(args) => train::run(&args),
     }
 }

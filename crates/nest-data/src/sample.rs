@@ -128,6 +128,44 @@ impl Sample {
             .collect()
     }
 
+    /// The same sample seen in a local frame rotated by `angle` radians (counter-clockwise):
+    /// every position, velocity, acceleration, heading, future point and lane point `p`
+    /// becomes `R(angle) p`, and the transform's heading becomes `θ − angle`, so that world
+    /// coordinates ([`Sample::future_world`], [`Sample::history_world`]) are unchanged. This is
+    /// the rotation augmentation of the training loop (masked, zero entries stay zero).
+    ///
+    /// # Shapes
+    /// Unchanged: agents `[N, T_h, 8]`, future `[T_f, 2]`, lanes `[L, P, 2]`.
+    pub fn rotated(&self, angle: f64) -> Sample {
+        let (s, c) = angle.sin_cos();
+        let rot = |x: f32, y: f32| -> (f32, f32) {
+            let (x, y) = (f64::from(x), f64::from(y));
+            ((c * x - s * y) as f32, (s * x + c * y) as f32)
+        };
+        let mut out = self.clone();
+        for agent in &mut out.agents {
+            for f in &mut agent.features {
+                for (i, j) in [(FEAT_X, FEAT_Y), (FEAT_VX, FEAT_VY), (FEAT_AX, FEAT_AY), (FEAT_COS, FEAT_SIN)] {
+                    let (a, b) = rot(f[i], f[j]);
+                    f[i] = a;
+                    f[j] = b;
+                }
+            }
+        }
+        for p in &mut out.future {
+            let (a, b) = rot(p[0], p[1]);
+            *p = [a, b];
+        }
+        for lane in &mut out.lanes {
+            for p in &mut lane.points {
+                let (a, b) = rot(p[0], p[1]);
+                *p = [a, b];
+            }
+        }
+        out.transform = Frame2::new(self.transform.origin, self.transform.heading - angle);
+        out
+    }
+
     /// The target's observed positions in world coordinates, `None` at masked steps.
     pub fn history_world(&self) -> Vec<Option<[f64; 2]>> {
         let t = self.target();

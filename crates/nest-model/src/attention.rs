@@ -20,7 +20,9 @@
 //! attention weights `[B, heads, L_q, L_k]`.
 
 use candle_core::{D, Tensor};
-use candle_nn::{Init, Linear, Module, VarBuilder};
+use candle_nn::{Init, Module, VarBuilder};
+
+use crate::linear::Linear;
 
 use crate::error::{ModelError, Result};
 use crate::norm::check_shape;
@@ -137,8 +139,10 @@ impl MultiHeadAttention {
             let w = self.in_proj_weight.narrow(0, part * d, d)?;
             let bias = self.in_proj_bias.narrow(0, part * d, d)?;
             let len = x.dim(1)?;
-            Ok(x.broadcast_matmul(&w.t()?)?
-                .broadcast_add(&bias)?
+            // One 2-D product over the flattened rows: a broadcast matmul's backward would
+            // materialise one weight gradient per batch row (see `crate::linear`).
+            let y = x.reshape((b * len, d))?.matmul(&w.t()?)?;
+            Ok(crate::linear::add_row(&y, &bias)?
                 .reshape((b, len, h, dh))?
                 .transpose(1, 2)?
                 .contiguous()?)

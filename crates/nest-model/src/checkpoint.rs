@@ -89,54 +89,117 @@ fn tensor_bytes(name: &str, t: &Tensor) -> Result<Vec<u8>> {
 /// [`ModelError::Checkpoint`] for an unsupported dtype or a serialisation failure;
 /// [`ModelError::Config`] if the configuration cannot be written.
 pub fn to_bytes(varmap: &VarMap, config: &NestConfig) -> Result<Vec<u8>> {
-    let vars = varmap
-        .data()
-        .lock()
-        .map_err(|_| corrupt(IN_MEMORY, "the VarMap lock is poisoned"))?;
-    let mut stored: BTreeMap<String, (Dtype, Vec<usize>, Vec<u8>)> = BTreeMap::new();
-    for (name, var) in vars.iter() {
-        let t = var.as_tensor();
+    to_bytes_with(varmap, config, &BTreeMap::new())
+}
+
+/// As [`to_bytes`], with extra string metadata (for example `run.seed`, `run.command`); the
+/// keys `format_version` and `config` are always the checkpoint's own.
+///
+/// # Errors
+/// As [`to_bytes`].
+pub fn to_bytes_with(
+    varmap: &VarMap,
+    config: &NestConfig,
+    extra: &BTreeMap<String, String>,
+) -> Result<Vec<u8>> {
+    let tensors: BTreeMap<String, Tensor> = {
+        let vars = varmap
+            .data()
+            .lock()
+            .map_err(|_| corrupt(IN_MEMORY, "the VarMap lock is poisoned"))?;
+        vars.iter()
+            .map(|(name, var)| (name.clone(), var.as_tensor().clone()))
+            .collect()
+    };
+    let mut metadata: HashMap<String, String> =
+        extra.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    metadata.insert(META_FORMAT_VERSION.to_string(), FORMAT_VERSION.to_string());
+    metadata.insert(
+        META_CONFIG.to_string(),
+        serde_json::to_string(config).map_err(|e| ModelError::Config {
+            field: "json",
+            reason: e.to_string(),
+        })?,
+    );
+    tensors_to_bytes(&tensors, metadata)
+}
+
+/// Any named f32 / f64 tensors and string metadata as safetensors bytes (names sorted).
+///
+/// # Errors
+/// [`ModelError::Checkpoint`] for an unsupported dtype or a serialisation failure.
+pub fn tensors_to_bytes(
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: HashMap<String, String>,
+) -> Result<Vec<u8>> {
+    let mut stored: BTreeMap<&str, (Dtype, Vec<usize>, Vec<u8>)> = BTreeMap::new();
+    for (name, t) in tensors {
         let dtype = storage_dtype(t.dtype()).ok_or_else(|| {
             corrupt(
                 IN_MEMORY,
                 format!("{name}: cannot store {:?} (f32 and f64 only)", t.dtype()),
             )
         })?;
-        stored.insert(
-            name.clone(),
-            (dtype, t.dims().to_vec(), tensor_bytes(name, t)?),
-        );
+        stored.insert(name, (dtype, t.dims().to_vec(), tensor_bytes(name, t)?));
     }
-    drop(vars);
     let views = stored
         .iter()
         .map(|(name, (dtype, shape, bytes))| {
             TensorView::new(*dtype, shape.clone(), bytes)
-                .map(|v| (name.clone(), v))
+                .map(|v| (name.to_string(), v))
                 .map_err(|e| corrupt(IN_MEMORY, format!("{name}: {e}")))
         })
         .collect::<Result<Vec<_>>>()?;
-    let metadata = HashMap::from([
-        (META_FORMAT_VERSION.to_string(), FORMAT_VERSION.to_string()),
-        (
-            META_CONFIG.to_string(),
-            serde_json::to_string(config).map_err(|e| ModelError::Config {
-                field: "json",
-                reason: e.to_string(),
-            })?,
-        ),
-    ]);
     safetensors::serialize(views, Some(metadata)).map_err(|e| corrupt(IN_MEMORY, e))
 }
 
-/// Writes the checkpoint of `varmap` and `config` to `path`.
+/// Parses any safetensors bytes into tensors on `device` and the string metadata, without the
+/// checkpoint checks (used for training-resume files). `path` names the source in errors.
+///
+/// # Errors
+/// [`ModelError::Checkpoint`] for a truncated or corrupt file or an unsupported dtype.
+pub fn read_tensors(
+    bytes: &[u8],
+    device: &Device,
+    path: &str,
+) -> Result<(BTreeMap<String, Tensor>, BTreeMap<String, String>)> {
+    let (_, header) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| corrupt(path, format!("not a valid safetensors file: {e}")))?;
+    let meta: BTreeMap<String, String> = header
+        .metadata()
+        .as_ref()
+        .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+        .unwrap_or_default();
+    let st = SafeTensors::deserialize(bytes)
+        .map_err(|e| corrupt(path, format!("not a valid safetensors file: {e}")))?;
+    let mut tensors = BTreeMap::new();
+    for (name, view) in st.tensors() {
+        let dtype = candle_dtype(view.dtype()).ok_or_else(|| {
+            corrupt(
+                path,
+                format!("{name}: unsupported dtype {:?}", view.dtype()),
+            )
+        })?;
+        let t = Tensor::from_raw_buffer(view.data(), dtype, view.shape(), device)
+            .map_err(|e| corrupt(path, format!("{name}: {e}")))?;
+        tensors.insert(name, t);
+    }
+    Ok((tensors, meta))
+}
+
+/// Writes the checkpoint of `varmap` and `config` to `path` (through `<path>.tmp` and a
+/// rename, so a crash never leaves a half-written file under `path`).
 ///
 /// # Errors
 /// As [`to_bytes`], and [`ModelError::Checkpoint`] when the file cannot be written.
 pub fn save(varmap: &VarMap, config: &NestConfig, path: impl AsRef<Path>) -> Result<()> {
     let path = path.as_ref();
     let bytes = to_bytes(varmap, config)?;
-    std::fs::write(path, bytes).map_err(|e| corrupt(&path.display().to_string(), e))
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).map_err(|e| corrupt(&tmp.display().to_string(), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| corrupt(&path.display().to_string(), e))
 }
 
 /// A parsed checkpoint: its configuration and tensors (on a chosen device).
@@ -145,6 +208,7 @@ pub struct Checkpoint {
     /// The configuration the checkpoint was trained with.
     pub config: NestConfig,
     tensors: BTreeMap<String, Tensor>,
+    metadata: BTreeMap<String, String>,
 }
 
 impl Checkpoint {
@@ -190,21 +254,18 @@ impl Checkpoint {
             .ok_or_else(|| corrupt(path, "metadata has no config"))?;
         let config = NestConfig::from_json(config_json)
             .map_err(|e| corrupt(path, format!("metadata config: {e}")))?;
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| corrupt(path, format!("not a valid safetensors file: {e}")))?;
-        let mut tensors = BTreeMap::new();
-        for (name, view) in st.tensors() {
-            let dtype = candle_dtype(view.dtype()).ok_or_else(|| {
-                corrupt(
-                    path,
-                    format!("{name}: unsupported dtype {:?}", view.dtype()),
-                )
-            })?;
-            let t = Tensor::from_raw_buffer(view.data(), dtype, view.shape(), device)
-                .map_err(|e| corrupt(path, format!("{name}: {e}")))?;
-            tensors.insert(name, t);
-        }
-        Ok(Checkpoint { config, tensors })
+        let (tensors, metadata) = read_tensors(bytes, device, path)?;
+        Ok(Checkpoint {
+            config,
+            tensors,
+            metadata,
+        })
+    }
+
+    /// Every string of the file's metadata (`format_version`, `config`, and extras such as
+    /// `run.seed`, `run.command`).
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
     }
 
     /// Tensor names, sorted.
@@ -224,46 +285,55 @@ impl Checkpoint {
     /// [`ModelError::CheckpointMismatch`] listing every missing, unexpected and
     /// shape-mismatched tensor; [`ModelError::Candle`] if a copy fails.
     pub fn load_into(&self, varmap: &VarMap) -> Result<()> {
-        let vars = varmap
-            .data()
-            .lock()
-            .map_err(|_| corrupt(IN_MEMORY, "the VarMap lock is poisoned"))?;
-        let mut missing = Vec::new();
-        let mut mismatched = Vec::new();
-        for (name, var) in vars.iter() {
-            match self.tensors.get(name) {
-                None => missing.push(name.clone()),
-                Some(t) if t.dims() != var.dims() => mismatched.push(format!(
-                    "{name}: file {:?} vs model {:?}",
-                    t.dims(),
-                    var.dims()
-                )),
-                Some(_) => {}
-            }
-        }
-        let mut unexpected: Vec<String> = self
-            .tensors
-            .keys()
-            .filter(|n| !vars.contains_key(*n))
-            .cloned()
-            .collect();
-        if !(missing.is_empty() && unexpected.is_empty() && mismatched.is_empty()) {
-            missing.sort();
-            unexpected.sort();
-            mismatched.sort();
-            return Err(ModelError::CheckpointMismatch {
-                missing,
-                unexpected,
-                mismatched,
-            });
-        }
-        for (name, var) in vars.iter() {
-            if let Some(t) = self.tensors.get(name) {
-                var.set(&t.to_dtype(var.dtype())?.to_device(var.device())?)?;
-            }
-        }
-        Ok(())
+        load_tensors_into(&self.tensors, varmap)
     }
+}
+
+/// Copies `tensors` into the variables of the same names, converting dtypes; nothing is
+/// written unless every name and shape matches.
+///
+/// # Errors
+/// [`ModelError::CheckpointMismatch`] listing every missing, unexpected and shape-mismatched
+/// tensor; [`ModelError::Candle`] if a copy fails.
+pub fn load_tensors_into(tensors: &BTreeMap<String, Tensor>, varmap: &VarMap) -> Result<()> {
+    let vars = varmap
+        .data()
+        .lock()
+        .map_err(|_| corrupt(IN_MEMORY, "the VarMap lock is poisoned"))?;
+    let mut missing = Vec::new();
+    let mut mismatched = Vec::new();
+    for (name, var) in vars.iter() {
+        match tensors.get(name) {
+            None => missing.push(name.clone()),
+            Some(t) if t.dims() != var.dims() => mismatched.push(format!(
+                "{name}: file {:?} vs model {:?}",
+                t.dims(),
+                var.dims()
+            )),
+            Some(_) => {}
+        }
+    }
+    let mut unexpected: Vec<String> = tensors
+        .keys()
+        .filter(|n| !vars.contains_key(*n))
+        .cloned()
+        .collect();
+    if !(missing.is_empty() && unexpected.is_empty() && mismatched.is_empty()) {
+        missing.sort();
+        unexpected.sort();
+        mismatched.sort();
+        return Err(ModelError::CheckpointMismatch {
+            missing,
+            unexpected,
+            mismatched,
+        });
+    }
+    for (name, var) in vars.iter() {
+        if let Some(t) = tensors.get(name) {
+            var.set(&t.to_dtype(var.dtype())?.to_device(var.device())?)?;
+        }
+    }
+    Ok(())
 }
 
 /// Reads `path` and loads it into `varmap`; returns the stored configuration.

@@ -108,6 +108,18 @@ impl Ablation {
     }
 }
 
+/// How the clustering-coefficient matrix `C` is computed (see [`crate::forming`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClusteringMode {
+    /// Scene-adaptive learned prototypes: `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
+    #[default]
+    Prototypes,
+    /// GroupNet-like: hyperedge `j` anchored at agent `j`, its group the anchor's top-k agents
+    /// by feature-cosine × spatial-kernel affinity; `C_ij` = mean affinity to the group.
+    Anchored,
+}
+
 /// Hyper-parameters of the NEST network. Symbols are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -147,6 +159,15 @@ pub struct NestConfig {
     /// The fixed connection probability `β` used when the neuromodulator is ablated but the
     /// small-world network is kept (A). Default 0.1.
     pub fixed_beta: f64,
+    /// `n + 1`: the most agents (target included) a sample may have; the data pipeline keeps
+    /// the target and its nearest neighbours ([`NestConfig::sample_spec`] lowers the dataset
+    /// spec's `max_agents` to this). `None`: the dataset protocol's own limit. A design
+    /// decision for speed: the agent encoder's cost grows linearly with `n`. Default `None`.
+    pub max_agents: Option<usize>,
+    /// How the clustering-coefficient matrix `C` is computed (the paper does not say; see
+    /// [`crate::forming`] and the comparison in the crate README). Default
+    /// [`ClusteringMode::Prototypes`].
+    pub clustering: ClusteringMode,
     /// Which ablation method of the paper this model is.
     pub ablation: Ablation,
 }
@@ -169,6 +190,8 @@ impl Default for NestConfig {
             min_scale: 0.01,
             fixed_alpha: 0.5,
             fixed_beta: 0.1,
+            max_agents: None,
+            clustering: ClusteringMode::Prototypes,
             ablation: Ablation::Full,
         }
     }
@@ -177,10 +200,13 @@ impl Default for NestConfig {
 impl NestConfig {
     /// ETH/UCY pedestrians: best-of-20 (`K = 20`), 8 observed and 12 predicted steps at 2.5 Hz.
     /// The recordings have no HD maps, so the lane branch is skipped by the data (`lanes` is
-    /// `None`) while the configuration stays the full model.
+    /// `None`) while the configuration stays the full model. Each sample keeps the target and
+    /// its 15 nearest pedestrians (`max_agents = 16`; the protocol's windows and targets are
+    /// unchanged, only far neighbours are left out, and counted in `dropped_agents`).
     pub fn eth_ucy() -> Self {
         NestConfig {
             modes: 20,
+            max_agents: Some(16),
             t_h: 8,
             t_f: 12,
             ..NestConfig::default()
@@ -199,14 +225,39 @@ impl NestConfig {
     }
 
     /// highD / MoCAD highway protocol: 3 s history and 5 s future at 5 Hz (`t_h = 16`,
-    /// `t_f = 25`), six modes; no HD maps.
+    /// `t_f = 25`), six modes; no HD maps (lanes come from the recordings' lane markings). The
+    /// target and its 15 nearest vehicles (`max_agents = 16`).
     pub fn highway() -> Self {
         NestConfig {
             modes: 6,
+            max_agents: Some(16),
             t_h: 16,
             t_f: 25,
             ..NestConfig::default()
         }
+    }
+
+    /// The dataset spec this model reads: `base` with `max_agents` lowered to
+    /// [`NestConfig::max_agents`] when that is set.
+    ///
+    /// # Errors
+    /// [`ModelError::Config`] when the spec's history or future length differs from `t_h` /
+    /// `t_f`.
+    pub fn sample_spec(&self, base: &nest_data::SampleSpec) -> Result<nest_data::SampleSpec> {
+        if base.history != self.t_h || base.future != self.t_f {
+            return Err(ModelError::Config {
+                field: "t_h",
+                reason: format!(
+                    "the model reads t_h = {} and predicts t_f = {} steps, the dataset protocol has {} and {}",
+                    self.t_h, self.t_f, base.history, base.future
+                ),
+            });
+        }
+        let mut spec = base.clone();
+        if let Some(n) = self.max_agents {
+            spec.max_agents = spec.max_agents.min(n);
+        }
+        Ok(spec)
     }
 
     /// Generators of the predictor: `K`, or 1 under [`Ablation::SingleMode`].
@@ -271,6 +322,9 @@ impl NestConfig {
             if value == 0 {
                 return fail(field, "must be at least 1".into());
             }
+        }
+        if self.max_agents == Some(0) {
+            return fail("max_agents", "must be at least 1 (the target)".into());
         }
         if self.lane_points == 0 {
             return fail("lane_points", "must be at least 1".into());

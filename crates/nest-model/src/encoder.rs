@@ -24,7 +24,9 @@
 //! `agent_class [B, N]` (u32) → `F_a [B, N, d]`, agent 0 the target.
 
 use candle_core::{DType, Tensor};
-use candle_nn::{Embedding, Linear, Module, VarBuilder};
+use candle_nn::{Embedding, Module, VarBuilder};
+
+use crate::linear::Linear;
 use nest_data::AgentClass;
 use nest_data::Batch;
 
@@ -57,8 +59,8 @@ impl TransformerEncoderLayer {
         let d = cfg.hidden;
         Ok(TransformerEncoderLayer {
             self_attn: MultiHeadAttention::new(d, cfg.heads, vb.pp("self_attn"))?,
-            linear1: candle_nn::linear(d, cfg.ffn_hidden, vb.pp("linear1"))?,
-            linear2: candle_nn::linear(cfg.ffn_hidden, d, vb.pp("linear2"))?,
+            linear1: crate::linear::linear(d, cfg.ffn_hidden, vb.pp("linear1"))?,
+            linear2: crate::linear::linear(cfg.ffn_hidden, d, vb.pp("linear2"))?,
             norm1: LayerNorm::new(d, vb.pp("norm1"))?,
             norm2: LayerNorm::new(d, vb.pp("norm2"))?,
         })
@@ -103,7 +105,7 @@ impl AgentEncoder {
             .map(|i| TransformerEncoderLayer::new(cfg, vb.pp("layers").pp(i)))
             .collect::<Result<Vec<_>>>()?;
         Ok(AgentEncoder {
-            input_proj: candle_nn::linear(AGENT_FEATURES, d, vb.pp("input_proj"))?,
+            input_proj: crate::linear::linear(AGENT_FEATURES, d, vb.pp("input_proj"))?,
             pos_embedding: candle_nn::embedding(cfg.t_h, d, vb.pp("pos_embedding"))?,
             class_embedding: candle_nn::embedding(
                 AgentClass::ALL.len(),
@@ -166,37 +168,66 @@ impl AgentEncoder {
         check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
         check_shape(agent_class, "agent_class", "[B, N]", &[Some(b), Some(n)])?;
         let s = b * n;
-        // A step counts only for a real agent; its values are ignored (NaN-safe) elsewhere.
-        let mask = agent_mask.broadcast_mul(&agent_valid.unsqueeze(2)?)?; // [B, N, T]
-        let mask = mask.reshape((s, th))?;
+        // Only the real agents are encoded (padding is most of a batch of crowded and sparse
+        // scenes): their rows are gathered into `[M, T, ..]`, encoded, and scattered back
+        // into zeros. Sequences are independent in the transformer, so this equals encoding
+        // every row and zeroing the padded ones.
+        let valid_rows: Vec<u32> = agent_valid
+            .to_dtype(DType::F32)?
+            .reshape(s)?
+            .to_vec1::<f32>()?
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v > 0.5)
+            .map(|(i, _)| i as u32)
+            .collect();
+        let dtype = agents.dtype();
+        let device = agents.device();
+        if valid_rows.is_empty() {
+            return Ok(Tensor::zeros((b, n, d), dtype, device)?);
+        }
+        let m = valid_rows.len();
+        let rows = Tensor::from_vec(valid_rows, m, device)?;
+        // A step counts only where annotated; its values are ignored (NaN-safe) elsewhere.
+        let mask = agent_mask.reshape((s, th))?.index_select(&rows, 0)?; // [M, T]
         let keep = mask
             .gt(0.5)?
             .unsqueeze(2)?
-            .broadcast_as((s, th, AGENT_FEATURES))?;
-        let x = agents.reshape((s, th, AGENT_FEATURES))?;
+            .broadcast_as((m, th, AGENT_FEATURES))?;
+        let x = agents
+            .reshape((s, th, AGENT_FEATURES))?
+            .index_select(&rows, 0)?; // [M, T, F]
         let x = keep.where_cond(&x, &x.zeros_like()?)?;
 
-        let positions = Tensor::arange(0u32, th as u32, agents.device())?;
-        let pos = self.pos_embedding.forward(&positions)?; // [T, d]
+        // Position and class embeddings looked up per token (`[M·T]` ids): their backward is
+        // an index-add into the small tables instead of a strided reduction over `[M, T, d]`.
+        let positions = Tensor::arange(0u32, th as u32, device)?
+            .unsqueeze(0)?
+            .broadcast_as((m, th))?
+            .flatten_all()?;
+        let pos = self.pos_embedding.forward(&positions)?.reshape((m, th, d))?; // [M, T, d]
+        let class_ids = agent_class
+            .to_dtype(DType::U32)?
+            .reshape(s)?
+            .index_select(&rows, 0)?
+            .unsqueeze(1)?
+            .broadcast_as((m, th))?
+            .flatten_all()?;
         let class = self
             .class_embedding
-            .forward(&agent_class.to_dtype(DType::U32)?.reshape(s)?)?
-            .unsqueeze(1)?; // [S, 1, d]
-        let mut h = self
-            .input_proj
-            .forward(&x)?
-            .broadcast_add(&pos.unsqueeze(0)?)?
-            .broadcast_add(&class)?;
+            .forward(&class_ids)?
+            .reshape((m, th, d))?; // [M, T, d]
+        let mut h = ((self.input_proj.forward(&x)? + pos)? + class)?;
         for layer in &self.layers {
             h = layer.forward(&h, Some(&mask))?;
         }
         // Masked mean over the observed steps.
-        let w = mask.unsqueeze(2)?; // [S, T, 1]
-        let sum = h.broadcast_mul(&w)?.sum(1)?; // [S, d]
-        let count = mask.sum_keepdim(1)?.clamp(1.0, f64::MAX)?; // [S, 1]
+        let w = mask.unsqueeze(2)?; // [M, T, 1]
+        let sum = h.broadcast_mul(&w)?.sum(1)?; // [M, d]
+        let count = mask.sum_keepdim(1)?.clamp(1.0, f64::MAX)?; // [M, 1]
         let mean = sum.broadcast_div(&count)?;
-        let valid = agent_valid.reshape((s, 1))?;
-        Ok(mean.broadcast_mul(&valid)?.reshape((b, n, d))?)
+        let out = Tensor::zeros((s, d), mean.dtype(), device)?.index_add(&rows, &mean, 0)?;
+        Ok(out.reshape((b, n, d))?)
     }
 
     /// Hidden width `d`.

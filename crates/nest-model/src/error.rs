@@ -36,6 +36,11 @@ pub enum ModelError {
         /// What went wrong.
         reason: String,
     },
+    /// Training cannot go on: a non-finite loss or gradient, an empty split, an inconsistent
+    /// resume state (the message names the epoch and batch, and where the last good checkpoint
+    /// is).
+    #[error("training: {0}")]
+    Train(String),
     /// A checkpoint's tensors do not match the model: every problem is listed at once.
     #[error(
         "checkpoint does not match the model: {}",

@@ -46,7 +46,9 @@
 //! weights `[nnz]` in its vertex-major entry order.
 
 use candle_core::{D, DType, IndexOp, Tensor};
-use candle_nn::{Init, Linear, Module, VarBuilder};
+use candle_nn::{Init, Module, VarBuilder};
+
+use crate::linear::Linear;
 use nest_data::Batch;
 use nest_hypergraph::tensor::TensorIncidence;
 use nest_hypergraph::{Beta, BlockDiagonal, EtaKey, Incidence, Omega, Shortcuts};
@@ -71,16 +73,7 @@ pub const ANCHOR_SIGMA: f64 = 10.0;
 /// `β` and `η` are clamped to `[ε, 1 − ε]` before their logits are taken (soft part only).
 const LOGIT_EPS: f32 = 1e-6;
 
-/// How the clustering-coefficient matrix `C` is computed (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum ClusteringMode {
-    /// Scene-adaptive learned prototypes: `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
-    #[default]
-    Prototypes,
-    /// GroupNet-like: hyperedge `j` anchored at agent `j`, its group the anchor's top-k agents
-    /// by feature-cosine × spatial-kernel affinity; `C_ij` = mean affinity to the group.
-    Anchored,
-}
+pub use crate::config::ClusteringMode;
 
 /// Where the random numbers (`η` here, Gumbel noise in pooling) come from.
 #[derive(Debug)]
@@ -109,8 +102,8 @@ pub(crate) struct Mlp2 {
 impl Mlp2 {
     pub(crate) fn new(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Mlp2 {
-            first: candle_nn::linear(i, h, vb.pp("0"))?,
-            second: candle_nn::linear(h, o, vb.pp("2"))?,
+            first: crate::linear::linear(i, h, vb.pp("0"))?,
+            second: crate::linear::linear(h, o, vb.pp("2"))?,
         })
     }
 
@@ -118,8 +111,8 @@ impl Mlp2 {
     /// score that feeds a softmax, where a bias is unidentifiable and receives no gradient.
     pub(crate) fn new_no_output_bias(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Mlp2 {
-            first: candle_nn::linear(i, h, vb.pp("0"))?,
-            second: candle_nn::linear_no_bias(h, o, vb.pp("2"))?,
+            first: crate::linear::linear(i, h, vb.pp("0"))?,
+            second: crate::linear::linear_no_bias(h, o, vb.pp("2"))?,
         })
     }
 
@@ -204,12 +197,12 @@ pub struct HypergraphForming {
 }
 
 impl HypergraphForming {
-    /// Builds the module with [`ClusteringMode::Prototypes`].
+    /// Builds the module with the configuration's [`NestConfig::clustering`] variant.
     ///
     /// # Errors
     /// As [`HypergraphForming::with_mode`].
     pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
-        Self::with_mode(cfg, ClusteringMode::default(), vb)
+        Self::with_mode(cfg, cfg.clustering, vb)
     }
 
     /// Builds the module. Parameters: `prototypes [s, d]`, `proto_attn.*`, `w_q.*`, `w_k.*`
@@ -233,11 +226,11 @@ impl HypergraphForming {
                     },
                 )?,
                 proto_attn: MultiHeadAttention::new(d, cfg.heads, vb.pp("proto_attn"))?,
-                w_q: candle_nn::linear(d, d, vb.pp("w_q"))?,
-                w_k: candle_nn::linear(d, d, vb.pp("w_k"))?,
+                w_q: crate::linear::linear(d, d, vb.pp("w_q"))?,
+                w_k: crate::linear::linear(d, d, vb.pp("w_k"))?,
             },
             ClusteringMode::Anchored => Clustering::Anchored {
-                w_c: candle_nn::linear(d, d, vb.pp("w_c"))?,
+                w_c: crate::linear::linear(d, d, vb.pp("w_c"))?,
             },
         };
         let neuromodulator = cfg.ablation.uses_neuromodulator();

@@ -17,7 +17,9 @@
 //! `lanes [B, L, P, 4]`, `lane_valid [B, L]` → `F_l [B, L, d]`.
 
 use candle_core::{D, Tensor};
-use candle_nn::{Linear, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
+
+use crate::linear::Linear;
 use nest_data::batch::LANE_FEATURES;
 
 use crate::config::NestConfig;
@@ -33,7 +35,7 @@ struct SubgraphLayer {
 impl SubgraphLayer {
     fn new(input: usize, output: usize, vb: VarBuilder) -> Result<Self> {
         Ok(SubgraphLayer {
-            linear: candle_nn::linear(input, output, vb.pp("linear"))?,
+            linear: crate::linear::linear(input, output, vb.pp("linear"))?,
             norm: LayerNorm::new(output, vb.pp("norm"))?,
         })
     }

@@ -21,6 +21,9 @@
 //! | [`loss`] | WTA Laplace NLL + CE | scalars |
 //! | [`model`] | the whole network, ablations A–F | [`nest_data::Batch`] → [`Prediction`] (+ [`nest_eval::Predictor`]) |
 //! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
+//! | [`linear`] | every `Linear` | `[.., in] → [.., out]` |
+//! | [`init`] | seeded initial weights | `(seed, name)` → tensor |
+//! | [`train`] | AdamW, schedule, resumable training loop | samples → run directory |
 //!
 //! Every layer is built as `Layer::new(&cfg, vb)` from a [`candle_nn::VarBuilder`]; the
 //! `vb.pp(..)` paths equal the `state_dict` keys of a PyTorch module of the same structure
@@ -34,13 +37,16 @@ pub mod config;
 pub mod encoder;
 mod error;
 pub mod forming;
+pub mod init;
 pub mod fusion;
 pub mod lane;
+pub mod linear;
 pub mod loss;
 pub mod model;
 pub mod norm;
 pub mod pooling;
 pub mod predictor;
+pub mod train;
 
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
@@ -55,3 +61,5 @@ pub use model::{ModelOutput, NestModel, PairwiseInteraction};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};
+pub use init::{SeededInit, seeded_var_builder};
+pub use train::{AdamW, EpochRecord, Observer, Schedule, TrainOptions, Trainer};

@@ -45,13 +45,17 @@ impl LayerNorm {
 
 impl Module for LayerNorm {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let d = x.dim(D::Minus1)? as f64;
+        let dims = x.dims().to_vec();
+        let width = x.dim(D::Minus1)?;
+        let d = width as f64;
+        // Rows flattened to `[R, d]`, the affine part through `crate::linear`'s row products
+        // (a fast backward for `weight` and `bias`).
+        let x = x.reshape(((), width))?;
         let centred = x.broadcast_sub(&(x.sum_keepdim(D::Minus1)? / d)?)?;
         let var = (centred.sqr()?.sum_keepdim(D::Minus1)? / d)?;
-        centred
-            .broadcast_div(&(var + self.eps)?.sqrt()?)?
-            .broadcast_mul(&self.weight)?
-            .broadcast_add(&self.bias)
+        let normed = centred.broadcast_div(&(var + self.eps)?.sqrt()?)?;
+        crate::linear::add_row(&crate::linear::mul_row(&normed, &self.weight)?, &self.bias)?
+            .reshape(dims)
     }
 }
 

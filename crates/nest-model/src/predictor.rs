@@ -18,7 +18,9 @@
 //! `logits`, `probs [B, K]`.
 
 use candle_core::{D, Tensor};
-use candle_nn::{Linear, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
+
+use crate::linear::Linear;
 
 use crate::config::NestConfig;
 use crate::error::Result;
@@ -47,9 +49,9 @@ struct Generator {
 impl Generator {
     fn new(d: usize, t_f: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Generator {
-            fc1: candle_nn::linear(2 * d, d, vb.pp("fc1"))?,
-            fc2: candle_nn::linear(d, d, vb.pp("fc2"))?,
-            head: candle_nn::linear(d, 4 * t_f + 1, vb.pp("head"))?,
+            fc1: crate::linear::linear(2 * d, d, vb.pp("fc1"))?,
+            fc2: crate::linear::linear(d, d, vb.pp("fc2"))?,
+            head: crate::linear::linear(d, 4 * t_f + 1, vb.pp("head"))?,
         })
     }
 
