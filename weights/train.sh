@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway (default: all)
-# Every run is seeded; on the same machine and thread count the numbers repeat exactly.
+# Every run is seeded; on the same machine and thread count the numbers repeat exactly. The
+# shipped weights were trained with RAYON_NUM_THREADS=1, the steps `folds` and `highway` in
+# parallel (one core each) on a 2-core machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_TOP_PAD_=268435456
@@ -40,7 +42,7 @@ if has folds; then
   C=$(best_clustering)
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --clustering "$C" --epochs 3 --train-limit 10000 \
+    $X train --dataset eth_ucy --fold $f --clustering "$C" --epochs 3 --train-limit 6000 \
       --val-limit 500 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
@@ -54,7 +56,7 @@ if has highway; then
   for ab in F A B C D E; do
     rm -rf runs/highd-$ab
     $X train --dataset highd --path runs/highd-gen --stride 5 --ablation $ab --clustering "$C" \
-      --epochs 3 --train-limit 6000 --val-limit 500 --seed 0 --out runs/highd-$ab
+      --epochs 2 --train-limit 3000 --val-limit 500 --seed 0 --out runs/highd-$ab
   done
   cp runs/highd-F/best.safetensors weights/highway.safetensors
   for ab in A B C D E; do cp runs/highd-$ab/best.safetensors weights/highway-ablation-$ab.safetensors; done

@@ -3,14 +3,16 @@
 //! One module per task; run through the `.cargo/config.toml` alias
 //! `xtask = "run --release --package xtask --"`, so every task runs optimised.
 //!
-//! Tasks present today: `hypergraph` (Newman-Watts small-world statistics), `data` (inspect,
-//! export, generate-highd), `metrics` (score a predictions file) and `baseline` (a physics
-//! baseline's predictions). The runner issue adds `train`, `eval`, `predict`, `bench` and
-//! `inspect`.
+//! Tasks: `train` (resumable training runs), `eval` (a checkpoint beside the baselines; with no
+//! arguments the shipped ETH/UCY table), `inspect` (a checkpoint's contents), `hypergraph`
+//! (Newman-Watts small-world statistics), `data` (inspect, export, generate-highd), `metrics`
+//! (score a predictions file) and `baseline` (a physics baseline's predictions).
 
 mod baseline;
 mod data;
+mod eval;
 mod hypergraph;
+mod inspect;
 mod metrics;
 mod progress;
 mod train;
@@ -37,6 +39,10 @@ enum Task {
     Baseline(baseline::Args),
     /// Train NEST (AdamW, warm-up + cosine, clipping, validation every epoch, resumable).
     Train(train::Args),
+    /// Evaluate a checkpoint beside the baselines; no arguments: the shipped ETH/UCY folds.
+    Eval(eval::Args),
+    /// Show a checkpoint: format version, configuration, metadata, parameters, tensors.
+    Inspect(inspect::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -46,5 +52,7 @@ fn main() -> anyhow::Result<()> {
         Task::Metrics(args) => metrics::run(&args),
         Task::Baseline(args) => baseline::run(&args),
         Task::Train(args) => train::run(&args),
+        Task::Eval(args) => eval::run(&args),
+        Task::Inspect(args) => inspect::run(&args),
     }
 }

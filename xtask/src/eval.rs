@@ -1,0 +1,389 @@
+//! `cargo xtask eval`: a checkpoint's metrics on a dataset split beside the physics baselines;
+//! with no arguments, the README's main job: the shipped ETH/UCY checkpoints on the bundled
+//! data, all five folds, best-of-20, beside constant velocity and published numbers.
+//!
+//! ```text
+//! cargo xtask eval
+//! cargo xtask eval --checkpoint weights/eth_ucy-zara1.safetensors --predictions zara1.jsonl
+//! cargo xtask eval --checkpoint weights/highway.safetensors --dataset highd --path runs/highd-gen
+//! ```
+//!
+//! Every number is deterministic: the model evaluates with `Sampling::Eval` (η keyed by the
+//! sample id, no Gumbel noise), cv-multi draws with per-sample seeds, and sums are exact
+//! (nest-eval's accumulator), so a checkpoint gives the same table on every run and thread count.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use candle_core::{DType, Device};
+use candle_nn::{VarBuilder, VarMap};
+use nest_data::{Sample, Split};
+use nest_eval::predictions::{PredictionRecord, write_predictions};
+use nest_eval::predictor::predict_dataset;
+use nest_eval::report::{ReportRow, horizon_markdown, metrics_json, metrics_markdown};
+use nest_eval::{Accumulator, Baseline, BaselinePredictor, MetricsConfig, Predictor, Summary};
+use nest_model::checkpoint::Checkpoint;
+use nest_model::NestModel;
+use serde_json::{Value, json};
+
+use crate::progress::Progress;
+use crate::train::DatasetArgs;
+
+/// The five ETH/UCY folds in the conventional table order.
+pub const FOLDS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
+
+/// Published best-of-20 ADE / FDE (metres) per fold (eth, hotel, univ, zara1, zara2) and
+/// average, as printed in each paper's ETH/UCY table.
+pub const PUBLISHED: [(&str, &str, [(f64, f64); 6]); 3] = [
+    (
+        "Social-GAN (20VP20)",
+        "Gupta et al., Social GAN, CVPR 2018, Table 1",
+        [
+            (0.81, 1.52),
+            (0.72, 1.61),
+            (0.60, 1.26),
+            (0.34, 0.69),
+            (0.42, 0.84),
+            (0.58, 1.18),
+        ],
+    ),
+    (
+        "Social-STGCNN",
+        "Mohamed et al., Social-STGCNN, CVPR 2020, Table 1",
+        [
+            (0.64, 1.11),
+            (0.49, 0.85),
+            (0.44, 0.79),
+            (0.34, 0.53),
+            (0.30, 0.48),
+            (0.44, 0.75),
+        ],
+    ),
+    (
+        "GroupNet+CVAE",
+        "Xu et al., GroupNet, CVPR 2022, Table 1",
+        [
+            (0.46, 0.73),
+            (0.15, 0.25),
+            (0.26, 0.49),
+            (0.21, 0.39),
+            (0.17, 0.33),
+            (0.25, 0.44),
+        ],
+    ),
+];
+
+/// Arguments of `cargo xtask eval`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The checkpoint (default: the shipped ETH/UCY folds, weights/eth_ucy-<fold>.safetensors).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// eth_ucy or highd (default: the dataset recorded in the checkpoint).
+    #[arg(long)]
+    dataset: Option<String>,
+    /// Data directory (default for eth_ucy: the bundled copy).
+    #[arg(long)]
+    path: Option<PathBuf>,
+    /// ETH/UCY fold (default: the checkpoint's).
+    #[arg(long)]
+    fold: Option<String>,
+    /// highD: steps between consecutive current frames of a vehicle.
+    #[arg(long, default_value_t = 5)]
+    stride: usize,
+    /// train, val or test.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Where to write the JSON summary.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Where to write the model's predictions (JSON Lines, world coordinates).
+    #[arg(long)]
+    predictions: Option<PathBuf>,
+    /// Directory of the shipped weights (no-argument mode).
+    #[arg(long, default_value = "weights")]
+    weights: PathBuf,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 256)]
+    batch_size: usize,
+}
+
+/// A loaded checkpoint as a model.
+pub fn load_model(path: &Path) -> anyhow::Result<(NestModel, Checkpoint)> {
+    let ckpt = Checkpoint::read(path, &Device::Cpu)
+        .with_context(|| format!("reading checkpoint {}", path.display()))?;
+    let varmap = VarMap::new();
+    let model = NestModel::new(
+        &ckpt.config,
+        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+    )?;
+    ckpt.load_into(&varmap)
+        .with_context(|| format!("loading {}", path.display()))?;
+    Ok((model, ckpt))
+}
+
+/// The metrics of `records` with minADE/minFDE/MR at `ks` and RMSE at 1..5 s.
+fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<Summary> {
+    let dt = records.first().map_or(1.0, |r| r.dt);
+    let mut acc = Accumulator::new(MetricsConfig::new(ks, dt)?);
+    for r in records {
+        acc.push_sample(r.class.as_deref(), &r.gt, &r.modes)
+            .with_context(|| format!("scoring sample {}", r.sample_id))?;
+    }
+    Ok(acc.summary())
+}
+
+/// The model and the baselines on `samples`: rows in table order, and the model's records.
+fn evaluate(
+    model: &NestModel,
+    samples: &Vec<Sample>,
+    batch_size: usize,
+    label: &str,
+) -> anyhow::Result<(Vec<ReportRow>, Vec<PredictionRecord>)> {
+    let k = model.modes();
+    let ks: Vec<usize> = {
+        let mut ks = vec![1, 5.min(k), k];
+        ks.dedup();
+        ks
+    };
+    let progress = Progress::new(label, 3);
+    let records = predict_dataset(model, samples, batch_size)?;
+    progress.step(1, &format!("{} on {} samples", model.name(), records.len()));
+    let mut rows = vec![ReportRow::new(model.name(), summarise(&records, &ks)?)];
+    for (i, name) in ["cv", "cv-multi"].iter().enumerate() {
+        let baseline = BaselinePredictor {
+            baseline: Baseline::parse(name)?,
+            seed: 0,
+        };
+        let recs = predict_dataset(&baseline, samples, batch_size)?;
+        rows.push(ReportRow::new(
+            baseline.name(),
+            summarise(&recs, &[1, 5.min(k), k])?,
+        ));
+        progress.step(2 + i as u64, name);
+    }
+    progress.finish();
+    Ok((rows, records))
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// `"eth_ucy-zara1"` → (`"eth_ucy"`, `Some("zara1")`).
+fn split_dataset(recorded: &str) -> (String, Option<String>) {
+    match recorded.split_once('-') {
+        Some((d, f)) if d == "eth_ucy" => (d.to_string(), Some(f.to_string())),
+        _ => (recorded.to_string(), None),
+    }
+}
+
+/// Runs the task.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    match &args.checkpoint {
+        Some(path) => one(args, path),
+        None => main_job(args),
+    }
+}
+
+fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
+    let (model, ckpt) = load_model(path)?;
+    let recorded = ckpt.metadata().get("run.dataset").cloned();
+    let (rec_dataset, rec_fold) = recorded
+        .as_deref()
+        .map(split_dataset)
+        .unwrap_or_else(|| (String::new(), None));
+    let dataset = match (&args.dataset, rec_dataset.is_empty()) {
+        (Some(d), _) => d.clone(),
+        (None, false) => rec_dataset,
+        (None, true) => bail!("{} records no dataset: pass --dataset", path.display()),
+    };
+    let data = DatasetArgs {
+        dataset: dataset.clone(),
+        path: args.path.clone(),
+        fold: args.fold.clone().or(rec_fold),
+        stride: args.stride,
+    };
+    let split: Split = args.split.parse()?;
+    let samples = data.samples(split, model.config())?;
+    let (rows, records) = evaluate(&model, &samples, args.batch_size, &data.run_name())?;
+    println!(
+        "{} on {} {split} ({} samples)\n",
+        path.display(),
+        data.run_name(),
+        samples.len()
+    );
+    println!("{}", metrics_markdown(&rows));
+    let seconds = [1.0, 2.0, 3.0, 4.0, 5.0];
+    let horizon = samples.first().map_or(0.0, |s| s.dt * s.future.len() as f64);
+    if horizon >= 5.0 - 1e-9 {
+        println!("RMSE of the most probable mode (m)\n");
+        println!("{}", horizon_markdown(&rows, &seconds));
+    }
+    if let Some(out) = &args.predictions {
+        write_predictions(out, &records)?;
+        println!("wrote {} predictions to {}", records.len(), out.display());
+    }
+    if let Some(out) = &args.json {
+        let value = json!({
+            "checkpoint": path.display().to_string(),
+            "dataset": data.run_name(),
+            "split": split.to_string(),
+            "rows": metrics_json(&rows),
+            "rmse": nest_eval::report::horizon_json(&rows, &seconds),
+        });
+        write(out, &(serde_json::to_string_pretty(&value)? + "\n"))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// `(minADE_k, minFDE_k)` of a row.
+fn at(row: &ReportRow, k: usize) -> (Option<f64>, Option<f64>) {
+    row.summary
+        .at(k)
+        .map_or((None, None), |a| (a.min_ade, a.min_fde))
+}
+
+fn main_job(args: &Args) -> anyhow::Result<()> {
+    let mut per_fold: BTreeMap<&str, (u64, (f64, f64), (f64, f64), (f64, f64))> = BTreeMap::new();
+    let mut k = 20;
+    for fold in FOLDS {
+        let path = args.weights.join(format!("eth_ucy-{fold}.safetensors"));
+        if !path.exists() {
+            bail!(
+                "{} is missing: the shipped checkpoints live in weights/ (see weights/README.md)",
+                path.display()
+            );
+        }
+        let (model, _) = load_model(&path)?;
+        k = model.modes();
+        let data = DatasetArgs {
+            dataset: "eth_ucy".into(),
+            path: args.path.clone(),
+            fold: Some(fold.to_string()),
+            stride: 1,
+        };
+        let samples = data.samples(Split::Test, model.config())?;
+        let (rows, _) = evaluate(&model, &samples, args.batch_size, fold)?;
+        let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
+            match rows.get(i).map(|r| at(r, k)) {
+                Some((Some(a), Some(f))) => Ok((a, f)),
+                _ => bail!("fold {fold}: no metrics"),
+            }
+        };
+        per_fold.insert(
+            fold,
+            (
+                rows.first().map_or(0, |r| r.summary.samples),
+                get(0, k)?,
+                get(1, 1)?,
+                get(2, k)?,
+            ),
+        );
+    }
+    let mean = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64)| {
+        let n = per_fold.len().max(1) as f64;
+        let (a, b) = per_fold
+            .values()
+            .map(f)
+            .fold((0.0, 0.0), |acc, v| (acc.0 + v.0, acc.1 + v.1));
+        (a / n, b / n)
+    };
+    let nest_avg = mean(&|v| v.1);
+    let cv_avg = mean(&|v| v.2);
+    let cvm_avg = mean(&|v| v.3);
+    println!(
+        "\nETH/UCY, leave-one-scene-out, best-of-{k} minADE / minFDE (m), test split of each fold\n"
+    );
+    let mut header = String::from("| method |");
+    let mut rule = String::from("|---|");
+    for fold in FOLDS {
+        header.push_str(&format!(" {fold} |"));
+        rule.push_str("---:|");
+    }
+    header.push_str(" average |");
+    rule.push_str("---:|");
+    println!("{header}\n{rule}");
+    let line = |name: &str, values: &[(f64, f64)]| {
+        let cells: Vec<String> = values
+            .iter()
+            .map(|(a, f)| format!(" {a:.2} / {f:.2} |"))
+            .collect();
+        println!("| {name} |{}", cells.concat());
+    };
+    let collect = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64),
+                   avg: (f64, f64)| {
+        let mut v: Vec<(f64, f64)> = FOLDS
+            .iter()
+            .filter_map(|fold| per_fold.get(fold).map(f))
+            .collect();
+        v.push(avg);
+        v
+    };
+    line(&format!("NEST (ours, best-of-{k})"), &collect(&|v| v.1, nest_avg));
+    line("constant velocity (1 mode)", &collect(&|v| v.2, cv_avg));
+    line(
+        &format!("constant velocity, cv-multi (best-of-{k})"),
+        &collect(&|v| v.3, cvm_avg),
+    );
+    for (name, _, values) in PUBLISHED {
+        line(&format!("{name} (published)"), &values);
+    }
+    let samples: Vec<String> = FOLDS
+        .iter()
+        .filter_map(|f| per_fold.get(f).map(|v| format!("{f} {}", v.0)))
+        .collect();
+    println!("\nsamples (targets): {}", samples.join(", "));
+    println!("published numbers as printed in:");
+    for (name, source, _) in PUBLISHED {
+        println!("  {name}: {source}");
+    }
+    if let Some(out) = &args.json {
+        let ade = format!("minADE_{k}");
+        let fde = format!("minFDE_{k}");
+        let mut folds = serde_json::Map::new();
+        for (fold, v) in &per_fold {
+            folds.insert(
+                (*fold).to_string(),
+                json!({ ade.clone(): v.1.0, fde.clone(): v.1.1, "samples": v.0 }),
+            );
+        }
+        let baseline = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64),
+                        avg: (f64, f64),
+                        ade: &str,
+                        fde: &str| {
+            let mut m = serde_json::Map::new();
+            for (fold, v) in &per_fold {
+                let (a, b) = f(v);
+                m.insert((*fold).to_string(), json!({ ade: a, fde: b }));
+            }
+            m.insert("average".into(), json!({ ade: avg.0, fde: avg.1 }));
+            Value::Object(m)
+        };
+        let published: serde_json::Map<String, Value> = PUBLISHED
+            .iter()
+            .map(|(name, source, values)| {
+                let mut m = serde_json::Map::new();
+                for (fold, (a, f)) in FOLDS.iter().chain(["average"].iter()).zip(values) {
+                    m.insert((*fold).to_string(), json!({ "minADE_20": a, "minFDE_20": f }));
+                }
+                m.insert("source".into(), json!(source));
+                ((*name).to_string(), Value::Object(m))
+            })
+            .collect();
+        let value = json!({
+            "folds": folds,
+            "average": { ade.clone(): nest_avg.0, fde.clone(): nest_avg.1 },
+            "baselines": {
+                "cv": baseline(&|v| v.2, cv_avg, "minADE_1", "minFDE_1"),
+                "cv-multi": baseline(&|v| v.3, cvm_avg, &ade, &fde),
+            },
+            "published": published,
+        });
+        write(out, &(serde_json::to_string_pretty(&value)? + "\n"))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
