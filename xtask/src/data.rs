@@ -3,15 +3,18 @@
 //! ```text
 //! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
+//! cargo xtask data inspect --dataset av2 --path crates/nest-data/data/av2/val --split val [--scored]
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
-//! With no `--path`, `eth_ucy` means the bundled copy.
+//! With no `--path`, `eth_ucy` means the bundled copy and `av2` the bundled scenario of the
+//! split; an `av2` `--path` names one scenario folder or a folder of them.
 
 use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use nest_data::av2::Av2Options;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
@@ -79,10 +82,11 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy or highd.
+    /// eth_ucy, highd or av2.
     #[arg(long)]
     dataset: String,
-    /// Data directory (default for eth_ucy: the bundled copy).
+    /// Data directory (default for eth_ucy: the bundled copy; for av2: the bundled scenario
+    /// of the split). av2: one scenario folder or a folder of them.
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -94,6 +98,9 @@ pub struct SourceArgs {
     /// highD: steps between consecutive current frames of a vehicle.
     #[arg(long, default_value_t = 1)]
     stride: usize,
+    /// av2: the scored tracks (category 2) are targets too, besides the focal track.
+    #[arg(long)]
+    scored: bool,
 }
 
 impl SourceArgs {
@@ -107,6 +114,9 @@ impl SourceArgs {
             highd: HighdOptions {
                 stride: self.stride,
                 recordings: None,
+            },
+            av2: Av2Options {
+                scored_targets: self.scored,
             },
         })
     }
@@ -181,6 +191,9 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
         report.dataset, report.split, report.files
     );
     println!("  agents                  {:>10}", report.agents);
+    if let Some(lanes) = report.lanes {
+        println!("  lanes                   {lanes:>10}");
+    }
     println!("  windows                 {:>10}", report.windows);
     println!("  samples                 {:>10}", report.samples);
     println!(
@@ -191,6 +204,9 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
         "  max agents per sample   {:>10}",
         report.max_agents_per_sample
     );
+    if let Some(n) = report.samples_without_future {
+        println!("  samples without future  {n:>10}");
+    }
     for (reason, count) in &report.skipped {
         println!("  skipped {reason:<28} {count:>6}");
     }

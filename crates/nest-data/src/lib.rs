@@ -7,13 +7,15 @@
 //!   [`Sample`], [`Batch`] (`[B, N, T_h, F]` agents, `[B, L, P, F_l]` lanes, `[B, T_f, 2]`
 //!   futures), the [`Dataset`] trait and the seeded parallel [`Loader`], the on-disk
 //!   [`SampleCache`].
-//! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data) and
+//! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data),
 //!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
-//!   traffic).
+//!   traffic) and [`av2`] (Argoverse 2 motion-forecasting Parquet scenarios with their JSON
+//!   vector maps, four real scenarios bundled).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
 
+pub mod av2;
 pub mod batch;
 pub mod cache;
 pub mod dataset;

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::av2::{Av2, Av2Options};
 use crate::cache::{CacheOutcome, SampleCache};
 use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
@@ -18,9 +19,10 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy` or `highd`.
+    /// `eth_ucy`, `highd` or `av2`.
     pub dataset: String,
-    /// The data directory; `None` means the bundled copy (ETH/UCY only).
+    /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
+    /// scenario folder of the split). For `av2` one scenario folder or a folder of them.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -28,6 +30,8 @@ pub struct Source {
     pub split: Split,
     /// highD options.
     pub highd: HighdOptions,
+    /// Argoverse 2 options.
+    pub av2: Av2Options,
 }
 
 /// An opened dataset.
@@ -37,6 +41,8 @@ pub enum Opened {
     EthUcy(EthUcy),
     /// highD samples.
     Highd(Highd),
+    /// Argoverse 2 samples.
+    Av2(Av2),
 }
 
 impl Source {
@@ -74,11 +80,13 @@ impl Source {
                     &self.highd,
                 )?))
             }
-            other => Err(DataError::InvalidConfig {
-                what: "dataset",
-                field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
-            }),
+            "av2" => Ok(Opened::Av2(Av2::load(
+                &self.av2_path(),
+                self.split,
+                spec,
+                &self.av2,
+            )?)),
+            other => Err(unknown(other)),
         }
     }
 }
@@ -118,12 +126,19 @@ impl Source {
                     .flat_map(|id| crate::highd::format::file_names(id).map(|n| dir.join(n)))
                     .collect())
             }
-            other => Err(DataError::InvalidConfig {
-                what: "dataset",
-                field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
-            }),
+            "av2" => Ok(crate::av2::scenario_dirs(&self.av2_path())?
+                .into_iter()
+                .flat_map(|s| std::iter::once(s.parquet).chain(s.map))
+                .collect()),
+            other => Err(unknown(other)),
         }
+    }
+
+    /// The Argoverse 2 folder: `path`, or the bundled scenarios of the split.
+    fn av2_path(&self) -> PathBuf {
+        self.path
+            .clone()
+            .unwrap_or_else(|| crate::av2::bundled_root().join(self.split.name()))
     }
 
     /// Every sample of the selection, read from `cache` when an entry for the same source
@@ -139,14 +154,25 @@ impl Source {
         let Some(cache) = cache else {
             return Ok((build_all(&self.open(spec)?)?, None));
         };
-        let options = format!(
+        let mut options = format!(
             "fold={:?} split={} stride={} recordings={:?}",
             self.fold, self.split, self.highd.stride, self.highd.recordings
         );
+        if self.dataset == "av2" {
+            options += &format!(" scored_targets={}", self.av2.scored_targets);
+        }
         let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
         let (samples, outcome) =
             cache.load_or_build(&self.dataset, key, || build_all(&self.open(spec)?))?;
         Ok((samples, Some(outcome)))
+    }
+}
+
+fn unknown(dataset: &str) -> DataError {
+    DataError::InvalidConfig {
+        what: "dataset",
+        field: "dataset",
+        reason: format!("unknown dataset {dataset:?} (expected eth_ucy, highd or av2)"),
     }
 }
 
@@ -163,6 +189,7 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.len(),
             Opened::Highd(d) => d.len(),
+            Opened::Av2(d) => d.len(),
         }
     }
 
@@ -170,6 +197,7 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.get(i),
             Opened::Highd(d) => d.get(i),
+            Opened::Av2(d) => d.get(i),
         }
     }
 }
@@ -183,9 +211,13 @@ pub struct Inspection {
     pub split: String,
     /// Files read.
     pub files: usize,
-    /// Distinct agents (tracks).
+    /// Distinct agents (tracks; for Argoverse 2 summed over the scenarios).
     pub agents: usize,
-    /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`).
+    /// Lane segments in the maps read (datasets with maps: Argoverse 2).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lanes: Option<usize>,
+    /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`; Argoverse 2:
+    /// the scenarios).
     pub windows: usize,
     /// Samples (targets).
     pub samples: usize,
@@ -193,6 +225,9 @@ pub struct Inspection {
     pub mean_agents_per_sample: f64,
     /// Most agents in one sample.
     pub max_agents_per_sample: usize,
+    /// Samples whose future is entirely masked (Argoverse 2 test split: observed steps only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples_without_future: Option<usize>,
     /// What a filter skipped, by reason.
     pub skipped: BTreeMap<String, usize>,
     /// Traffic statistics (highD).
@@ -217,6 +252,7 @@ impl Opened {
             "lanes_beyond_max_lanes".to_string(),
             samples.iter().map(|s| s.dropped_lanes).sum(),
         );
+        let (mut lanes, mut without_future) = (None, None);
         let (files, agents, windows, traffic) = match self {
             Opened::EthUcy(d) => {
                 let s = d.stats();
@@ -231,12 +267,28 @@ impl Opened {
                 skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
                 (s.files, s.agents, s.samples, Some(s.traffic.clone()))
             }
+            Opened::Av2(d) => {
+                let s = d.stats();
+                skipped.insert("scenarios_without_map".into(), s.scenarios_without_map);
+                skipped.insert(
+                    "scenarios_without_focal_track".into(),
+                    s.scenarios_without_focal_track,
+                );
+                skipped.insert(
+                    "targets_not_at_current_step".into(),
+                    s.targets_not_at_current_step,
+                );
+                lanes = Some(s.lanes);
+                without_future = Some(s.samples_without_future);
+                (s.files, s.agents, s.scenarios, None)
+            }
         };
         Ok(Inspection {
             dataset: dataset.to_string(),
             split: split.name().to_string(),
             files,
             agents,
+            lanes,
             windows,
             samples: samples.len(),
             mean_agents_per_sample: if samples.is_empty() {
@@ -245,6 +297,7 @@ impl Opened {
                 agents_per.iter().sum::<usize>() as f64 / samples.len() as f64
             },
             max_agents_per_sample: agents_per.iter().copied().max().unwrap_or(0),
+            samples_without_future: without_future,
             skipped,
             traffic,
         })
