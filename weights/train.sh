@@ -42,7 +42,7 @@ if has folds; then
   C=$(best_clustering)
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --clustering "$C" --epochs 3 --train-limit 6000 \
+    $X train --dataset eth_ucy --fold $f --clustering "$C" --epochs 2 --train-limit 12000 \
       --val-limit 500 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done

@@ -24,7 +24,7 @@ use crate::progress::Progress;
 /// Which dataset to read (the splits are chosen by the task).
 #[derive(clap::Args, Clone)]
 pub struct DatasetArgs {
-    /// eth_ucy or highd.
+    /// eth_ucy, highd or av2.
     #[arg(long)]
     pub dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy).
@@ -50,6 +50,7 @@ impl DatasetArgs {
                 stride: self.stride,
                 recordings: None,
             },
+            av2: Default::default(),
         })
     }
 

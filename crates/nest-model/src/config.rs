@@ -164,6 +164,13 @@ pub struct NestConfig {
     /// spec's `max_agents` to this). `None`: the dataset protocol's own limit. A design
     /// decision for speed: the agent encoder's cost grows linearly with `n`. Default `None`.
     pub max_agents: Option<usize>,
+    /// Whether the generators predict offsets from the target's constant-velocity
+    /// extrapolation: `μ_{k,t} = g_k(..)_t + v₀ · t · Δt`, `v₀` the target's current velocity
+    /// in its own frame (features `vx`, `vy` of agent 0 at the last observed step). The paper
+    /// does not say what the generators' outputs are relative to; anchoring them to the
+    /// physics prior is a design decision (no parameters; an untrained model then predicts
+    /// constant velocity). Default `true`.
+    pub cv_prior: bool,
     /// How the clustering-coefficient matrix `C` is computed (the paper does not say; see
     /// [`crate::forming`] and the comparison in the crate README). Default
     /// [`ClusteringMode::Prototypes`].
@@ -191,6 +198,7 @@ impl Default for NestConfig {
             fixed_alpha: 0.5,
             fixed_beta: 0.1,
             max_agents: None,
+            cv_prior: true,
             clustering: ClusteringMode::Prototypes,
             ablation: Ablation::Full,
         }

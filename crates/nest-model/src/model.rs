@@ -26,6 +26,9 @@
 //! fusion are skipped and `F_c = F_i` (the fusion is residual, so this equals a batch whose
 //! lanes are all padded).
 //!
+//! With [`NestConfig::cv_prior`] (default) the predicted locations are offsets from the
+//! target's constant-velocity extrapolation ([`cv_prior`]).
+//!
 //! Randomness comes from a [`Sampling`]: [`Sampling::Eval`] (the hypergraph's `η` from the
 //! seed and the sample id, no Gumbel noise: deterministic, independent of batching and
 //! padding) or [`Sampling::Train`] (`η` and Gumbel noise from the caller's generator).
@@ -252,7 +255,10 @@ impl NestModel {
             }
             _ => interaction.clone(),
         };
-        let prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
+        let mut prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
+        if self.config.cv_prior {
+            prediction.loc = prediction.loc.broadcast_add(&cv_prior(batch, self.config.t_f)?)?;
+        }
         Ok(ModelOutput {
             prediction,
             hypergraph,
@@ -335,6 +341,28 @@ impl nest_eval::Predictor for NestModel {
             })
             .collect())
     }
+}
+
+/// The constant-velocity extrapolation of each target in its own frame, `v₀ · t · Δt` for
+/// `t = 1..t_f` ([`NestConfig::cv_prior`]).
+///
+/// # Shapes
+/// `batch.agents [B, N, t_h, 8]` → `[B, 1, t_f, 2]`.
+///
+/// # Errors
+/// [`crate::ModelError::Candle`] on a tensor failure.
+pub fn cv_prior(batch: &Batch, t_f: usize) -> Result<Tensor> {
+    let (b, _, th, _) = batch.agents.dims4()?;
+    let v = batch
+        .agents
+        .narrow(1, 0, 1)?
+        .narrow(2, th.saturating_sub(1), 1)?
+        .narrow(3, nest_data::sample::FEAT_VX, 2)?
+        .reshape((b, 1, 1, 2))?; // [B, 1, 1, 2]
+    let steps: Vec<f32> = (1..=t_f).map(|t| (t as f64 * batch.dt) as f32).collect();
+    let steps = Tensor::from_vec(steps, (1, 1, t_f, 1), batch.agents.device())?
+        .to_dtype(batch.agents.dtype())?;
+    Ok(v.broadcast_mul(&steps)?)
 }
 
 /// A `[B, K, T, C]` tensor as f64 nested vectors.
