@@ -26,6 +26,20 @@ pub enum DataError {
         /// What is wrong with the field.
         message: String,
     },
+    /// A record of a JSON dataset file (a nuScenes table, a map expansion layer) is malformed or
+    /// refers to a record that does not exist.
+    #[error("{}: {record}: field {field}: {message}", path.display())]
+    Record {
+        /// The file holding the record.
+        path: PathBuf,
+        /// Which record: `record 13 (token "…")`, `arcline_path_3 "…" [2]`, or the JSON line and
+        /// column of a syntax error.
+        record: String,
+        /// The bad field (`translation[2]`, `instance_token`, ...).
+        field: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A tensor could not be created on the device.
     #[error("tensor operation failed: {0}")]
     Tensor(#[from] candle_core::Error),

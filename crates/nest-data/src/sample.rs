@@ -8,7 +8,7 @@
 //! - `agents[a].mask`: `[T_h]`, `true` where the agent is annotated at that step;
 //! - `future`: `[T_f, 2]` target positions with `future_mask: [T_f]`;
 //! - `lanes[l].points`: `[P, 2]` centreline points, resampled evenly along the part of the lane
-//!   inside the perception range.
+//!   inside the spec's lane extent (the perception range when it has none).
 //!
 //! # Kinematics
 //! Recorded velocities and accelerations (highD) are rotated into the local frame. Where the
@@ -457,7 +457,8 @@ fn history_of(
     }
 }
 
-/// Lanes with a centreline point inside the range, clipped to it, resampled to `P` points.
+/// Lanes with centreline points inside the spec's lane extent (the `range_m` disc without one),
+/// clipped to their longest run of consecutive points inside it, resampled to `P` points.
 fn nearby_lanes(scene: &Scene, tf: &Frame2, spec: &SampleSpec) -> (Vec<LaneSample>, usize) {
     if spec.max_lanes == 0 {
         return (Vec::new(), 0);
@@ -465,8 +466,11 @@ fn nearby_lanes(scene: &Scene, tf: &Frame2, spec: &SampleSpec) -> (Vec<LaneSampl
     let mut found: Vec<(f64, LaneSample)> = Vec::new();
     for lane in &scene.lanes {
         let local: Vec<[f64; 2]> = lane.centreline.iter().map(|&p| tf.to_local(p)).collect();
-        // The longest run of consecutive points inside the range.
-        let inside = |p: &[f64; 2]| p[0].hypot(p[1]) <= spec.range_m;
+        // The longest run of consecutive points inside the extent (or the range).
+        let inside = |p: &[f64; 2]| match spec.lane_extent {
+            Some([x0, x1, y0, y1]) => (x0..=x1).contains(&p[0]) && (y0..=y1).contains(&p[1]),
+            None => p[0].hypot(p[1]) <= spec.range_m,
+        };
         let mut best: &[[f64; 2]] = &[];
         let mut start = None;
         for (i, p) in local.iter().enumerate() {

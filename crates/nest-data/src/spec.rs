@@ -26,6 +26,11 @@ pub struct SampleSpec {
     pub max_lanes: usize,
     /// Points per lane after resampling, `P`.
     pub lane_points: usize,
+    /// The map extent lanes are clipped to, in the target frame, metres:
+    /// `[x_min, x_max, y_min, y_max]` with x along the target's heading and y to its left.
+    /// `None`: the disc of radius `range_m`.
+    #[serde(default)]
+    pub lane_extent: Option<[f64; 4]>,
 }
 
 impl SampleSpec {
@@ -39,6 +44,7 @@ impl SampleSpec {
             max_agents: 128,
             max_lanes: 0,
             lane_points: 0,
+            lane_extent: None,
         }
     }
 
@@ -53,6 +59,7 @@ impl SampleSpec {
             max_agents: 32,
             max_lanes: 8,
             lane_points: 20,
+            lane_extent: None,
         }
     }
 
@@ -61,7 +68,8 @@ impl SampleSpec {
         Self::highd()
     }
 
-    /// nuScenes prediction: 2 Hz, 4 past + current -> 12 (6 s).
+    /// nuScenes prediction: 2 Hz, 4 past + current -> 12 (6 s); lanes in the common map extent
+    /// of 20 m behind to 80 m ahead and 50 m to either side of the target.
     pub fn nuscenes() -> Self {
         SampleSpec {
             history: 5,
@@ -71,6 +79,7 @@ impl SampleSpec {
             max_agents: 48,
             max_lanes: 64,
             lane_points: 20,
+            lane_extent: Some([-20.0, 80.0, -50.0, 50.0]),
         }
     }
 
@@ -84,6 +93,7 @@ impl SampleSpec {
             max_agents: 64,
             max_lanes: 128,
             lane_points: 20,
+            lane_extent: None,
         }
     }
 
@@ -137,6 +147,17 @@ impl SampleSpec {
         }
         if self.max_lanes > 0 && self.lane_points < 2 {
             return bad("lane_points", "lanes need at least 2 points");
+        }
+        if let Some([x0, x1, y0, y1]) = self.lane_extent {
+            if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite())
+                || x0 >= x1
+                || y0 >= y1
+            {
+                return bad(
+                    "lane_extent",
+                    "must be finite [x_min, x_max, y_min, y_max] with min < max",
+                );
+            }
         }
         Ok(())
     }

@@ -47,6 +47,7 @@ fn constant_acceleration_along_a_heading() {
         max_agents: 4,
         max_lanes: 0,
         lane_points: 0,
+        lane_extent: None,
     };
     let window: Vec<i64> = (0..10).map(|k| 2 * k as i64).collect();
     let sample = SceneIndex::new(scene).build(0, &window, &spec).unwrap();
