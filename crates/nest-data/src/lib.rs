@@ -7,9 +7,9 @@
 //!   [`Sample`], [`Batch`] (`[B, N, T_h, F]` agents, `[B, L, P, F_l]` lanes, `[B, T_f, 2]`
 //!   futures), the [`Dataset`] trait and the seeded parallel [`Loader`], the on-disk
 //!   [`SampleCache`].
-//! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data) and
+//! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data),
 //!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
-//!   traffic).
+//!   traffic) and [`nuscenes`] (v1.0 tables, prediction-challenge split, map-expansion lanes).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
@@ -21,6 +21,7 @@ mod error;
 pub mod eth_ucy;
 pub mod frame;
 pub mod highd;
+pub mod nuscenes;
 pub mod registry;
 pub mod sample;
 pub mod scene;
