@@ -3,10 +3,14 @@
 //! ```text
 //! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
+//! cargo xtask data inspect --dataset nuscenes --path DATAROOT --split test --json nuscenes.json
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
-//! With no `--path`, `eth_ucy` means the bundled copy.
+//! With no `--path`, `eth_ucy` means the bundled copy. For `nuscenes`, `--path` is the dataroot
+//! (the folder holding `v1.0-mini/` or `v1.0-trainval/` and `maps/`); the splits are the
+//! prediction challenge's: train = `train`, val = `train_val`, test = `val` (on v1.0-mini:
+//! train = `mini_train`, test = `mini_val`).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -15,6 +19,7 @@ use anyhow::Context;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
+use nest_data::nuscenes::NuscenesOptions;
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{SampleCache, Split};
 
@@ -27,7 +32,8 @@ pub struct Args {
 
 #[derive(clap::Subcommand)]
 enum Command {
-    /// Count files, agents, windows and samples of a split (and traffic statistics for highD).
+    /// Count files, agents, windows and samples of a split (traffic statistics for highD, lanes
+    /// for datasets with maps).
     Inspect {
         #[command(flatten)]
         source: SourceArgs,
@@ -79,10 +85,10 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy or highd.
+    /// eth_ucy, highd or nuscenes.
     #[arg(long)]
     dataset: String,
-    /// Data directory (default for eth_ucy: the bundled copy).
+    /// Data directory: for nuscenes the dataroot (default for eth_ucy: the bundled copy).
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -94,6 +100,12 @@ pub struct SourceArgs {
     /// highD: steps between consecutive current frames of a vehicle.
     #[arg(long, default_value_t = 1)]
     stride: usize,
+    /// nuScenes: the table folder under the dataroot (default: v1.0-trainval, else v1.0-mini).
+    #[arg(long)]
+    nuscenes_version: Option<String>,
+    /// nuScenes: spacing of the discretised lane centrelines, metres.
+    #[arg(long, default_value_t = 1.0)]
+    lane_resolution: f64,
 }
 
 impl SourceArgs {
@@ -107,6 +119,10 @@ impl SourceArgs {
             highd: HighdOptions {
                 stride: self.stride,
                 recordings: None,
+            },
+            nuscenes: NuscenesOptions {
+                version: self.nuscenes_version.clone(),
+                lane_resolution: self.lane_resolution,
             },
         })
     }
@@ -193,6 +209,12 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
     );
     for (reason, count) in &report.skipped {
         println!("  skipped {reason:<28} {count:>6}");
+    }
+    if let Some(lanes) = report.lanes {
+        println!("  lanes in the maps read   {lanes:>10}");
+    }
+    for file in &report.missing_files {
+        println!("  missing (skipped)       {file}");
     }
     if let Some(t) = &report.traffic {
         println!("  mean speed (m/s)        {:>10.2}", t.mean_speed);

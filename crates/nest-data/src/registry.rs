@@ -11,6 +11,7 @@ use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
 use crate::highd::{Highd, HighdOptions};
+use crate::nuscenes::{Nuscenes, NuscenesOptions};
 use crate::sample::Sample;
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -18,9 +19,10 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy` or `highd`.
+    /// `eth_ucy`, `highd` or `nuscenes`.
     pub dataset: String,
-    /// The data directory; `None` means the bundled copy (ETH/UCY only).
+    /// The data directory (the dataroot for nuScenes); `None` means the bundled copy (ETH/UCY
+    /// only).
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -28,6 +30,8 @@ pub struct Source {
     pub split: Split,
     /// highD options.
     pub highd: HighdOptions,
+    /// nuScenes options.
+    pub nuscenes: NuscenesOptions,
 }
 
 /// An opened dataset.
@@ -37,6 +41,8 @@ pub enum Opened {
     EthUcy(EthUcy),
     /// highD samples.
     Highd(Highd),
+    /// nuScenes prediction-challenge samples.
+    Nuscenes(Nuscenes),
 }
 
 impl Source {
@@ -74,10 +80,22 @@ impl Source {
                     &self.highd,
                 )?))
             }
+            "nuscenes" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
+                Ok(Opened::Nuscenes(Nuscenes::load(
+                    path,
+                    self.split,
+                    spec,
+                    &self.nuscenes,
+                )?))
+            }
             other => Err(DataError::InvalidConfig {
                 what: "dataset",
                 field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
+                reason: format!("unknown dataset {other:?} (expected eth_ucy, highd or nuscenes)"),
             }),
         }
     }
@@ -118,10 +136,17 @@ impl Source {
                     .flat_map(|id| crate::highd::format::file_names(id).map(|n| dir.join(n)))
                     .collect())
             }
+            "nuscenes" => {
+                let dir = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
+                crate::nuscenes::source_files(dir, &self.nuscenes)
+            }
             other => Err(DataError::InvalidConfig {
                 what: "dataset",
                 field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
+                reason: format!("unknown dataset {other:?} (expected eth_ucy, highd or nuscenes)"),
             }),
         }
     }
@@ -140,8 +165,8 @@ impl Source {
             return Ok((build_all(&self.open(spec)?)?, None));
         };
         let options = format!(
-            "fold={:?} split={} stride={} recordings={:?}",
-            self.fold, self.split, self.highd.stride, self.highd.recordings
+            "fold={:?} split={} stride={} recordings={:?} nuscenes={:?}",
+            self.fold, self.split, self.highd.stride, self.highd.recordings, self.nuscenes
         );
         let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
         let (samples, outcome) =
@@ -163,6 +188,7 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.len(),
             Opened::Highd(d) => d.len(),
+            Opened::Nuscenes(d) => d.len(),
         }
     }
 
@@ -170,6 +196,7 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.get(i),
             Opened::Highd(d) => d.get(i),
+            Opened::Nuscenes(d) => d.get(i),
         }
     }
 }
@@ -198,6 +225,12 @@ pub struct Inspection {
     /// Traffic statistics (highD).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub traffic: Option<crate::highd::TrafficStats>,
+    /// Lanes and lane connectors in the maps read (datasets with maps).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lanes: Option<usize>,
+    /// Optional files that were not found (their data is absent from the samples).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub missing_files: Vec<String>,
 }
 
 impl Opened {
@@ -217,6 +250,7 @@ impl Opened {
             "lanes_beyond_max_lanes".to_string(),
             samples.iter().map(|s| s.dropped_lanes).sum(),
         );
+        let (mut lanes, mut missing_files) = (None, Vec::new());
         let (files, agents, windows, traffic) = match self {
             Opened::EthUcy(d) => {
                 let s = d.stats();
@@ -230,6 +264,13 @@ impl Opened {
                 let s = d.stats();
                 skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
                 (s.files, s.agents, s.samples, Some(s.traffic.clone()))
+            }
+            Opened::Nuscenes(d) => {
+                let s = d.stats();
+                skipped.extend(s.skipped.clone());
+                lanes = Some(s.lanes);
+                missing_files.clone_from(&s.missing_files);
+                (s.files, s.agents, s.samples, None)
             }
         };
         Ok(Inspection {
@@ -247,6 +288,8 @@ impl Opened {
             max_agents_per_sample: agents_per.iter().copied().max().unwrap_or(0),
             skipped,
             traffic,
+            lanes,
+            missing_files,
         })
     }
 }
