@@ -4,11 +4,15 @@
 //! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
 //! cargo xtask data inspect --dataset av2 --path crates/nest-data/data/av2/val --split val [--scored]
+//! cargo xtask data inspect --dataset nuscenes --path DATAROOT --split test --json nuscenes.json
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
 //! With no `--path`, `eth_ucy` means the bundled copy and `av2` the bundled scenario of the
-//! split; an `av2` `--path` names one scenario folder or a folder of them.
+//! split; an `av2` `--path` names one scenario folder or a folder of them. For `nuscenes`,
+//! `--path` is the dataroot (the folder holding `v1.0-mini/` or `v1.0-trainval/` and `maps/`);
+//! the splits are the prediction challenge's: train = `train`, val = `train_val`, test = `val`
+//! (on v1.0-mini: train = `mini_train`, test = `mini_val`).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -18,6 +22,7 @@ use nest_data::av2::Av2Options;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
+use nest_data::nuscenes::NuscenesOptions;
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{SampleCache, Split};
 
@@ -30,7 +35,8 @@ pub struct Args {
 
 #[derive(clap::Subcommand)]
 enum Command {
-    /// Count files, agents, windows and samples of a split (and traffic statistics for highD).
+    /// Count files, agents, windows and samples of a split (traffic statistics for highD, lanes
+    /// for datasets with maps).
     Inspect {
         #[command(flatten)]
         source: SourceArgs,
@@ -82,11 +88,11 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy, highd or av2.
+    /// eth_ucy, highd, av2 or nuscenes.
     #[arg(long)]
     dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy; for av2: the bundled scenario
-    /// of the split). av2: one scenario folder or a folder of them.
+    /// of the split). av2: one scenario folder or a folder of them; nuscenes: the dataroot.
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -101,6 +107,12 @@ pub struct SourceArgs {
     /// av2: the scored tracks (category 2) are targets too, besides the focal track.
     #[arg(long)]
     scored: bool,
+    /// nuScenes: the table folder under the dataroot (default: v1.0-trainval, else v1.0-mini).
+    #[arg(long)]
+    nuscenes_version: Option<String>,
+    /// nuScenes: spacing of the discretised lane centrelines, metres.
+    #[arg(long, default_value_t = 1.0)]
+    lane_resolution: f64,
 }
 
 impl SourceArgs {
@@ -117,6 +129,10 @@ impl SourceArgs {
             },
             av2: Av2Options {
                 scored_targets: self.scored,
+            },
+            nuscenes: NuscenesOptions {
+                version: self.nuscenes_version.clone(),
+                lane_resolution: self.lane_resolution,
             },
         })
     }
@@ -209,6 +225,12 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
     }
     for (reason, count) in &report.skipped {
         println!("  skipped {reason:<28} {count:>6}");
+    }
+    if let Some(lanes) = report.lanes {
+        println!("  lanes in the maps read   {lanes:>10}");
+    }
+    for file in &report.missing_files {
+        println!("  missing (skipped)       {file}");
     }
     if let Some(t) = &report.traffic {
         println!("  mean speed (m/s)        {:>10.2}", t.mean_speed);

@@ -51,6 +51,7 @@ impl DatasetArgs {
                 recordings: None,
             },
             av2: Default::default(),
+            nuscenes: Default::default(),
         })
     }
 

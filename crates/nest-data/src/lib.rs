@@ -9,8 +9,9 @@
 //!   [`SampleCache`].
 //! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data),
 //!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
-//!   traffic) and [`av2`] (Argoverse 2 motion-forecasting Parquet scenarios with their JSON
-//!   vector maps, four real scenarios bundled).
+//!   traffic), [`av2`] (Argoverse 2 motion-forecasting Parquet scenarios with their JSON
+//!   vector maps, four real scenarios bundled) and [`nuscenes`] (v1.0 tables,
+//!   prediction-challenge split, map-expansion lanes).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
@@ -23,6 +24,7 @@ mod error;
 pub mod eth_ucy;
 pub mod frame;
 pub mod highd;
+pub mod nuscenes;
 pub mod registry;
 pub mod sample;
 pub mod scene;

@@ -12,6 +12,7 @@ use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
 use crate::highd::{Highd, HighdOptions};
+use crate::nuscenes::{Nuscenes, NuscenesOptions};
 use crate::sample::Sample;
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -19,10 +20,11 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy`, `highd` or `av2`.
+    /// `eth_ucy`, `highd`, `av2` or `nuscenes`.
     pub dataset: String,
     /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
-    /// scenario folder of the split). For `av2` one scenario folder or a folder of them.
+    /// scenario folder of the split). For `av2` one scenario folder or a folder of them; for
+    /// `nuscenes` the dataroot.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -32,6 +34,8 @@ pub struct Source {
     pub highd: HighdOptions,
     /// Argoverse 2 options.
     pub av2: Av2Options,
+    /// nuScenes options.
+    pub nuscenes: NuscenesOptions,
 }
 
 /// An opened dataset.
@@ -43,6 +47,8 @@ pub enum Opened {
     Highd(Highd),
     /// Argoverse 2 samples.
     Av2(Av2),
+    /// nuScenes prediction-challenge samples.
+    Nuscenes(Nuscenes),
 }
 
 impl Source {
@@ -86,6 +92,18 @@ impl Source {
                 spec,
                 &self.av2,
             )?)),
+            "nuscenes" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
+                Ok(Opened::Nuscenes(Nuscenes::load(
+                    path,
+                    self.split,
+                    spec,
+                    &self.nuscenes,
+                )?))
+            }
             other => Err(unknown(other)),
         }
     }
@@ -130,6 +148,13 @@ impl Source {
                 .into_iter()
                 .flat_map(|s| std::iter::once(s.parquet).chain(s.map))
                 .collect()),
+            "nuscenes" => {
+                let dir = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
+                crate::nuscenes::source_files(dir, &self.nuscenes)
+            }
             other => Err(unknown(other)),
         }
     }
@@ -155,8 +180,8 @@ impl Source {
             return Ok((build_all(&self.open(spec)?)?, None));
         };
         let mut options = format!(
-            "fold={:?} split={} stride={} recordings={:?}",
-            self.fold, self.split, self.highd.stride, self.highd.recordings
+            "fold={:?} split={} stride={} recordings={:?} nuscenes={:?}",
+            self.fold, self.split, self.highd.stride, self.highd.recordings, self.nuscenes
         );
         if self.dataset == "av2" {
             options += &format!(" scored_targets={}", self.av2.scored_targets);
@@ -172,7 +197,7 @@ fn unknown(dataset: &str) -> DataError {
     DataError::InvalidConfig {
         what: "dataset",
         field: "dataset",
-        reason: format!("unknown dataset {dataset:?} (expected eth_ucy, highd or av2)"),
+        reason: format!("unknown dataset {dataset:?} (expected eth_ucy, highd, av2 or nuscenes)"),
     }
 }
 
@@ -190,6 +215,7 @@ impl Dataset for Opened {
             Opened::EthUcy(d) => d.len(),
             Opened::Highd(d) => d.len(),
             Opened::Av2(d) => d.len(),
+            Opened::Nuscenes(d) => d.len(),
         }
     }
 
@@ -198,6 +224,7 @@ impl Dataset for Opened {
             Opened::EthUcy(d) => d.get(i),
             Opened::Highd(d) => d.get(i),
             Opened::Av2(d) => d.get(i),
+            Opened::Nuscenes(d) => d.get(i),
         }
     }
 }
@@ -213,7 +240,8 @@ pub struct Inspection {
     pub files: usize,
     /// Distinct agents (tracks; for Argoverse 2 summed over the scenarios).
     pub agents: usize,
-    /// Lane segments in the maps read (datasets with maps: Argoverse 2).
+    /// Lanes in the maps read (datasets with maps: Argoverse 2 lane segments; nuScenes lanes
+    /// and lane connectors).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lanes: Option<usize>,
     /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`; Argoverse 2:
@@ -233,6 +261,9 @@ pub struct Inspection {
     /// Traffic statistics (highD).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub traffic: Option<crate::highd::TrafficStats>,
+    /// Optional files that were not found (their data is absent from the samples).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub missing_files: Vec<String>,
 }
 
 impl Opened {
@@ -252,7 +283,7 @@ impl Opened {
             "lanes_beyond_max_lanes".to_string(),
             samples.iter().map(|s| s.dropped_lanes).sum(),
         );
-        let (mut lanes, mut without_future) = (None, None);
+        let (mut lanes, mut without_future, mut missing_files) = (None, None, Vec::new());
         let (files, agents, windows, traffic) = match self {
             Opened::EthUcy(d) => {
                 let s = d.stats();
@@ -282,6 +313,13 @@ impl Opened {
                 without_future = Some(s.samples_without_future);
                 (s.files, s.agents, s.scenarios, None)
             }
+            Opened::Nuscenes(d) => {
+                let s = d.stats();
+                skipped.extend(s.skipped.clone());
+                lanes = Some(s.lanes);
+                missing_files.clone_from(&s.missing_files);
+                (s.files, s.agents, s.samples, None)
+            }
         };
         Ok(Inspection {
             dataset: dataset.to_string(),
@@ -300,6 +338,7 @@ impl Opened {
             samples_without_future: without_future,
             skipped,
             traffic,
+            missing_files,
         })
     }
 }
