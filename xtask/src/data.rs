@@ -3,10 +3,13 @@
 //! ```text
 //! cargo xtask data inspect --dataset eth_ucy --fold zara1 --split test --json zara1.json
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
+//! cargo xtask data inspect --dataset ngsim-mat --path TestSet.mat --split test
+//! cargo xtask data inspect --dataset ngsim-csv --path DIR --split test [--ngsim-split file]
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
-//! With no `--path`, `eth_ucy` means the bundled copy.
+//! With no `--path`, `eth_ucy` means the bundled copy. For NGSIM, `--path` names one file or a
+//! folder of them (`ngsim-mat`: the folder's `.mat` files whose name contains the split).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -15,6 +18,7 @@ use anyhow::Context;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
+use nest_data::ngsim::{CsvOptions, CsvSplit};
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{SampleCache, Split};
 
@@ -79,10 +83,11 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy or highd.
+    /// eth_ucy, highd, ngsim-mat or ngsim-csv.
     #[arg(long)]
     dataset: String,
-    /// Data directory (default for eth_ucy: the bundled copy).
+    /// Data directory, or for NGSIM one file or a folder (default for eth_ucy: the bundled
+    /// copy).
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -91,9 +96,14 @@ pub struct SourceArgs {
     /// train, val or test.
     #[arg(long, default_value = "test")]
     split: String,
-    /// highD: steps between consecutive current frames of a vehicle.
+    /// Between consecutive current frames of a vehicle: highD 5 Hz steps; ngsim-csv 10 Hz
+    /// frames (1 = every row, as CS-LSTM).
     #[arg(long, default_value_t = 1)]
     stride: usize,
+    /// ngsim-csv split rule: `vehicle` (CS-LSTM's 70/10/20 % by vehicle id in each file) or
+    /// `file`.
+    #[arg(long, default_value = "vehicle")]
+    ngsim_split: String,
 }
 
 impl SourceArgs {
@@ -107,6 +117,10 @@ impl SourceArgs {
             highd: HighdOptions {
                 stride: self.stride,
                 recordings: None,
+            },
+            ngsim: CsvOptions {
+                stride: self.stride,
+                split_by: self.ngsim_split.parse::<CsvSplit>()?,
             },
         })
     }

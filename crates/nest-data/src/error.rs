@@ -26,6 +26,18 @@ pub enum DataError {
         /// What is wrong with the field.
         message: String,
     },
+    /// A binary file (a MATLAB MAT-file) is malformed or of a kind that is not read.
+    #[error("{}: byte {offset}: {element}: {message}", path.display())]
+    Binary {
+        /// The file.
+        path: PathBuf,
+        /// Byte offset of the (top-level) element at fault.
+        offset: u64,
+        /// The element path (`variable "traj" > dimensions`, ...).
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A tensor could not be created on the device.
     #[error("tensor operation failed: {0}")]
     Tensor(#[from] candle_core::Error),

@@ -9,7 +9,8 @@
 //!   [`SampleCache`].
 //! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data) and
 //!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
-//!   traffic).
+//!   traffic), [`ngsim`] (the NGSIM-layout `.mat` files of CS-LSTM / STDAN / BAT, read with a
+//!   MATLAB level-5 reader, and the raw US-101 / I-80 trajectory files).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
@@ -21,6 +22,7 @@ mod error;
 pub mod eth_ucy;
 pub mod frame;
 pub mod highd;
+pub mod ngsim;
 pub mod registry;
 pub mod sample;
 pub mod scene;

@@ -11,6 +11,7 @@ use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
 use crate::highd::{Highd, HighdOptions};
+use crate::ngsim::{CsvOptions, NgsimCsv, NgsimMat};
 use crate::sample::Sample;
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -18,9 +19,10 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy` or `highd`.
+    /// `eth_ucy`, `highd`, `ngsim-mat` or `ngsim-csv`.
     pub dataset: String,
-    /// The data directory; `None` means the bundled copy (ETH/UCY only).
+    /// The data directory (NGSIM: one file or a folder of them); `None` means the bundled
+    /// copy (ETH/UCY only).
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -28,6 +30,8 @@ pub struct Source {
     pub split: Split,
     /// highD options.
     pub highd: HighdOptions,
+    /// NGSIM CSV options (stride in 10 Hz frames, split rule).
+    pub ngsim: CsvOptions,
 }
 
 /// An opened dataset.
@@ -37,6 +41,10 @@ pub enum Opened {
     EthUcy(EthUcy),
     /// highD samples.
     Highd(Highd),
+    /// NGSIM-layout `.mat` samples (one per `traj` row).
+    NgsimMat(NgsimMat),
+    /// Raw NGSIM trajectory-file samples.
+    NgsimCsv(NgsimCsv),
 }
 
 impl Source {
@@ -45,7 +53,10 @@ impl Source {
     /// # Errors
     /// [`DataError::InvalidConfig`] for an unknown dataset.
     pub fn default_spec(&self) -> Result<SampleSpec> {
-        SampleSpec::preset(&self.dataset)
+        match self.dataset.as_str() {
+            "ngsim-mat" | "ngsim-csv" => Ok(SampleSpec::ngsim()),
+            other => SampleSpec::preset(other),
+        }
     }
 
     /// Opens the dataset with `spec`.
@@ -74,11 +85,26 @@ impl Source {
                     &self.highd,
                 )?))
             }
-            other => Err(DataError::InvalidConfig {
-                what: "dataset",
-                field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
-            }),
+            "ngsim-mat" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
+                Ok(Opened::NgsimMat(NgsimMat::load(path, self.split, spec)?))
+            }
+            "ngsim-csv" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
+                Ok(Opened::NgsimCsv(NgsimCsv::load(
+                    path,
+                    self.split,
+                    spec,
+                    &self.ngsim,
+                )?))
+            }
+            other => Err(unknown(other)),
         }
     }
 }
@@ -118,11 +144,25 @@ impl Source {
                     .flat_map(|id| crate::highd::format::file_names(id).map(|n| dir.join(n)))
                     .collect())
             }
-            other => Err(DataError::InvalidConfig {
-                what: "dataset",
-                field: "dataset",
-                reason: format!("unknown dataset {other:?} (expected eth_ucy or highd)"),
-            }),
+            "ngsim-mat" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
+                crate::ngsim::mat::mat_files(path, self.split)
+            }
+            "ngsim-csv" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
+                Ok(crate::ngsim::csv::select_files(
+                    &crate::ngsim::csv::csv_files(path)?,
+                    self.split,
+                    self.ngsim.split_by,
+                ))
+            }
+            other => Err(unknown(other)),
         }
     }
 
@@ -140,13 +180,23 @@ impl Source {
             return Ok((build_all(&self.open(spec)?)?, None));
         };
         let options = format!(
-            "fold={:?} split={} stride={} recordings={:?}",
-            self.fold, self.split, self.highd.stride, self.highd.recordings
+            "fold={:?} split={} stride={} recordings={:?} ngsim={:?}",
+            self.fold, self.split, self.highd.stride, self.highd.recordings, self.ngsim
         );
         let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
         let (samples, outcome) =
             cache.load_or_build(&self.dataset, key, || build_all(&self.open(spec)?))?;
         Ok((samples, Some(outcome)))
+    }
+}
+
+fn unknown(dataset: &str) -> DataError {
+    DataError::InvalidConfig {
+        what: "dataset",
+        field: "dataset",
+        reason: format!(
+            "unknown dataset {dataset:?} (expected eth_ucy, highd, ngsim-mat or ngsim-csv)"
+        ),
     }
 }
 
@@ -163,6 +213,8 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.len(),
             Opened::Highd(d) => d.len(),
+            Opened::NgsimMat(d) => d.len(),
+            Opened::NgsimCsv(d) => d.len(),
         }
     }
 
@@ -170,6 +222,8 @@ impl Dataset for Opened {
         match self {
             Opened::EthUcy(d) => d.get(i),
             Opened::Highd(d) => d.get(i),
+            Opened::NgsimMat(d) => d.get(i),
+            Opened::NgsimCsv(d) => d.get(i),
         }
     }
 }
@@ -185,7 +239,7 @@ pub struct Inspection {
     pub files: usize,
     /// Distinct agents (tracks).
     pub agents: usize,
-    /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`).
+    /// Windows kept (ETH/UCY), or target windows (highD, NGSIM: equal to `samples`).
     pub windows: usize,
     /// Samples (targets).
     pub samples: usize,
@@ -195,7 +249,7 @@ pub struct Inspection {
     pub max_agents_per_sample: usize,
     /// What a filter skipped, by reason.
     pub skipped: BTreeMap<String, usize>,
-    /// Traffic statistics (highD).
+    /// Traffic statistics (highD, NGSIM CSV).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub traffic: Option<crate::highd::TrafficStats>,
 }
@@ -229,6 +283,23 @@ impl Opened {
             Opened::Highd(d) => {
                 let s = d.stats();
                 skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
+                (s.files, s.agents, s.samples, Some(s.traffic.clone()))
+            }
+            Opened::NgsimMat(d) => {
+                let s = d.stats();
+                skipped.insert("traj_rows_without_track".into(), s.rows_without_track);
+                skipped.insert(
+                    "traj_rows_frame_not_in_track".into(),
+                    s.rows_frame_not_in_track,
+                );
+                // Reported, not fatal: the tracks were rebuilt from `traj`.
+                skipped.insert("files_without_tracks_table".into(), s.files_without_tracks);
+                (s.files, s.agents, s.samples, None)
+            }
+            Opened::NgsimCsv(d) => {
+                let s = d.stats();
+                skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
+                skipped.insert("duplicate_rows".into(), s.duplicate_rows);
                 (s.files, s.agents, s.samples, Some(s.traffic.clone()))
             }
         };

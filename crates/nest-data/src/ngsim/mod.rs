@@ -1,0 +1,139 @@
+//! NGSIM (US-101, I-80): the two forms the trajectory-prediction literature reads it in.
+//!
+//! - [`mat`]: the **NGSIM-layout `.mat`** files of CS-LSTM's `preprocess_data.m`
+//!   (`TrainSet.mat`, `ValSet.mat`, `TestSet.mat`, with a `traj` matrix and a `tracks` cell
+//!   array) and of the models built on its loader (STDAN, BAT, and BAT's MoCAD files), read
+//!   with a small MATLAB level-5 reader ([`mat5`]);
+//! - [`csv`]: the **raw public NGSIM trajectory files**, the per-period US-101 / I-80 files
+//!   (`Vehicle_ID, Frame_ID, ..., Time_Headway`), comma-separated with a header or
+//!   whitespace-separated without one.
+//!
+//! # Units and coordinates
+//! NGSIM records at 10 Hz, in feet: `Local_X` is the lateral position of the *front centre*
+//! of the vehicle from the left edge of the section (in the direction of travel), `Local_Y`
+//! its longitudinal position along the section. Both adapters keep the front-centre reference
+//! point (as CS-LSTM and its descendants do) and map to one right-handed world frame in
+//! metres in which traffic drives towards +x and the left edge (the median) is towards +y:
+//! `x = 0.3048 · Local_Y`, `y = −0.3048 · Local_X` ([`to_world`]). This is the highD
+//! adapter's convention, so the two highway datasets look alike to the model.
+//!
+//! # Samples
+//! [`SampleSpec::ngsim`] (5 Hz, 16 observed steps including the current one = 3 s, 25 future
+//! steps = 5 s), i.e. CS-LSTM's `t_h = 30`, `t_f = 50`, `d_s = 2`: every 2nd frame. Nothing is
+//! interpolated: a step whose frame is not annotated is masked. Surrounding agents are every
+//! vehicle of the same scene (NGSIM dataset id / file) annotated at some observed step within
+//! `range_m` of the target, nearest first up to `max_agents` (the shared rule of
+//! [`SceneIndex::build`]), not only the vehicles of CS-LSTM's 13 × 3 grid (at most 90 ft ahead
+//! or behind, in the target's and the adjacent lanes, at the current frame). The grid's
+//! vehicles that have a track are in this set unless the `max_agents` cap drops them (the
+//! drops are counted in `dropped_agents`; the tests check the grid against it). NGSIM files
+//! carry no lane geometry, so samples have no lanes.
+
+pub mod csv;
+pub mod mat;
+pub mod mat5;
+
+pub use self::csv::{CsvOptions, CsvSplit, NgsimCsv, NgsimCsvStats, NgsimRecording, parse_csv};
+pub use self::mat::{NgsimMat, NgsimMatFile, NgsimMatStats, TrajLayout, TrajRow, parse_mat};
+
+use crate::dataset::out_of_range;
+use crate::error::{DataError, Result};
+use crate::sample::{Sample, SceneIndex};
+use crate::spec::SampleSpec;
+
+/// Metres per foot.
+pub const FOOT: f64 = 0.3048;
+/// NGSIM's frame rate, Hz.
+pub const FRAME_RATE: f64 = 10.0;
+
+/// NGSIM `(Local_X, Local_Y)` in feet to world metres (traffic towards +x, left edge towards
+/// +y).
+pub fn to_world(local_x_ft: f64, local_y_ft: f64) -> [f64; 2] {
+    [FOOT * local_y_ft, -FOOT * local_x_ft]
+}
+
+/// Frames between two steps of `spec` at NGSIM's 10 Hz.
+///
+/// # Errors
+/// [`DataError::InvalidConfig`] for an invalid spec or a rate that does not divide 10 Hz.
+pub(crate) fn frame_step(spec: &SampleSpec, what: &'static str) -> Result<i64> {
+    spec.validate()?;
+    let ratio = FRAME_RATE / spec.rate_hz;
+    if (ratio - ratio.round()).abs() > 1e-9 || ratio < 1.0 {
+        return Err(DataError::InvalidConfig {
+            what,
+            field: "rate_hz",
+            reason: format!("{FRAME_RATE} Hz is not a multiple of {} Hz", spec.rate_hz),
+        });
+    }
+    Ok(ratio.round() as i64)
+}
+
+/// Indexed scenes and their targets `(scene, track, current frame)`.
+#[derive(Debug, Clone)]
+pub(crate) struct Windows {
+    pub(crate) scenes: Vec<SceneIndex>,
+    pub(crate) entries: Vec<(usize, usize, i64)>,
+    pub(crate) step: i64,
+    pub(crate) spec: SampleSpec,
+}
+
+impl Windows {
+    pub(crate) fn get(&self, i: usize) -> Result<Sample> {
+        let &(si, ti, c) = self
+            .entries
+            .get(i)
+            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
+        let th = self.spec.history as i64;
+        let frames: Vec<i64> = (0..th + self.spec.future as i64)
+            .map(|k| c + (k - (th - 1)) * self.step)
+            .collect();
+        let scene = self
+            .scenes
+            .get(si)
+            .ok_or_else(|| out_of_range(si, self.scenes.len()))?;
+        scene.build(ti, &frames, &self.spec)
+    }
+}
+
+/// The files of `path`: the file itself, or the files of the folder that `keep` accepts,
+/// sorted by name.
+pub(crate) fn files_of(
+    path: &std::path::Path,
+    keep: impl Fn(&std::path::Path) -> bool,
+) -> Result<Vec<std::path::PathBuf>> {
+    if !path.is_dir() {
+        if !path.exists() {
+            return Err(DataError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
+            });
+        }
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut files: Vec<std::path::PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && keep(p))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Reads a whole file.
+pub(crate) fn read_bytes(path: &std::path::Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| DataError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The file stem as text (for scene ids).
+pub(crate) fn stem(path: &std::path::Path) -> String {
+    path.file_stem()
+        .map_or_else(|| "file".into(), |s| s.to_string_lossy().into_owned())
+}
