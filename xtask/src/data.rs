@@ -5,6 +5,8 @@
 //! cargo xtask data inspect --dataset highd --path DIR --split test --json highd.json
 //! cargo xtask data inspect --dataset av2 --path crates/nest-data/data/av2/val --split val [--scored]
 //! cargo xtask data inspect --dataset nuscenes --path DATAROOT --split test --json nuscenes.json
+//! cargo xtask data inspect --dataset ngsim-mat --path TestSet.mat --split test
+//! cargo xtask data inspect --dataset ngsim-csv --path DIR --split test [--ngsim-split file]
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
@@ -12,7 +14,8 @@
 //! split; an `av2` `--path` names one scenario folder or a folder of them. For `nuscenes`,
 //! `--path` is the dataroot (the folder holding `v1.0-mini/` or `v1.0-trainval/` and `maps/`);
 //! the splits are the prediction challenge's: train = `train`, val = `train_val`, test = `val`
-//! (on v1.0-mini: train = `mini_train`, test = `mini_val`).
+//! (on v1.0-mini: train = `mini_train`, test = `mini_val`). For NGSIM, `--path` names one file
+//! or a folder of them (`ngsim-mat`: the folder's `.mat` files whose name contains the split).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -23,6 +26,7 @@ use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
 use nest_data::nuscenes::NuscenesOptions;
+use nest_data::ngsim::{CsvOptions, CsvSplit};
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{SampleCache, Split};
 
@@ -88,11 +92,12 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy, highd, av2 or nuscenes.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
     #[arg(long)]
     dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy; for av2: the bundled scenario
-    /// of the split). av2: one scenario folder or a folder of them; nuscenes: the dataroot.
+    /// of the split). av2: one scenario folder or a folder of them; nuscenes: the dataroot;
+    /// NGSIM: one file or a folder of them.
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -101,7 +106,8 @@ pub struct SourceArgs {
     /// train, val or test.
     #[arg(long, default_value = "test")]
     split: String,
-    /// highD: steps between consecutive current frames of a vehicle.
+    /// Between consecutive current frames of a vehicle: highD 5 Hz steps; ngsim-csv 10 Hz
+    /// frames (1 = every row, as CS-LSTM).
     #[arg(long, default_value_t = 1)]
     stride: usize,
     /// av2: the scored tracks (category 2) are targets too, besides the focal track.
@@ -113,6 +119,10 @@ pub struct SourceArgs {
     /// nuScenes: spacing of the discretised lane centrelines, metres.
     #[arg(long, default_value_t = 1.0)]
     lane_resolution: f64,
+    /// ngsim-csv split rule: `vehicle` (CS-LSTM's 70/10/20 % by vehicle id in each file) or
+    /// `file`.
+    #[arg(long, default_value = "vehicle")]
+    ngsim_split: String,
 }
 
 impl SourceArgs {
@@ -133,6 +143,10 @@ impl SourceArgs {
             nuscenes: NuscenesOptions {
                 version: self.nuscenes_version.clone(),
                 lane_resolution: self.lane_resolution,
+            },
+            ngsim: CsvOptions {
+                stride: self.stride,
+                split_by: self.ngsim_split.parse::<CsvSplit>()?,
             },
         })
     }

@@ -52,6 +52,7 @@ impl DatasetArgs {
             },
             av2: Default::default(),
             nuscenes: Default::default(),
+            ngsim: Default::default(),
         })
     }
 

@@ -10,8 +10,10 @@
 //! - Adapters: [`eth_ucy`] (leave-one-out folds, Social-GAN windows, bundled data),
 //!   [`highd`] (highD / inD / rounD / exiD CSV triples, plus a generator of highD-format
 //!   traffic), [`av2`] (Argoverse 2 motion-forecasting Parquet scenarios with their JSON
-//!   vector maps, four real scenarios bundled) and [`nuscenes`] (v1.0 tables,
-//!   prediction-challenge split, map-expansion lanes).
+//!   vector maps, four real scenarios bundled), [`nuscenes`] (v1.0 tables,
+//!   prediction-challenge split, map-expansion lanes) and [`ngsim`] (the NGSIM-layout `.mat`
+//!   files of CS-LSTM / STDAN / BAT, read with a MATLAB level-5 reader, and the raw US-101 /
+//!   I-80 trajectory files).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
@@ -24,6 +26,7 @@ mod error;
 pub mod eth_ucy;
 pub mod frame;
 pub mod highd;
+pub mod ngsim;
 pub mod nuscenes;
 pub mod registry;
 pub mod sample;

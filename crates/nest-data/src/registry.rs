@@ -13,6 +13,7 @@ use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
 use crate::highd::{Highd, HighdOptions};
 use crate::nuscenes::{Nuscenes, NuscenesOptions};
+use crate::ngsim::{CsvOptions, NgsimCsv, NgsimMat};
 use crate::sample::Sample;
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -20,11 +21,11 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy`, `highd`, `av2` or `nuscenes`.
+    /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat` or `ngsim-csv`.
     pub dataset: String,
     /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
     /// scenario folder of the split). For `av2` one scenario folder or a folder of them; for
-    /// `nuscenes` the dataroot.
+    /// `nuscenes` the dataroot; for NGSIM one file or a folder of them.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -36,6 +37,8 @@ pub struct Source {
     pub av2: Av2Options,
     /// nuScenes options.
     pub nuscenes: NuscenesOptions,
+    /// NGSIM CSV options (stride in 10 Hz frames, split rule).
+    pub ngsim: CsvOptions,
 }
 
 /// An opened dataset.
@@ -49,6 +52,10 @@ pub enum Opened {
     Av2(Av2),
     /// nuScenes prediction-challenge samples.
     Nuscenes(Nuscenes),
+    /// NGSIM-layout `.mat` samples (one per `traj` row).
+    NgsimMat(NgsimMat),
+    /// Raw NGSIM trajectory-file samples.
+    NgsimCsv(NgsimCsv),
 }
 
 impl Source {
@@ -57,7 +64,10 @@ impl Source {
     /// # Errors
     /// [`DataError::InvalidConfig`] for an unknown dataset.
     pub fn default_spec(&self) -> Result<SampleSpec> {
-        SampleSpec::preset(&self.dataset)
+        match self.dataset.as_str() {
+            "ngsim-mat" | "ngsim-csv" => Ok(SampleSpec::ngsim()),
+            other => SampleSpec::preset(other),
+        }
     }
 
     /// Opens the dataset with `spec`.
@@ -102,6 +112,25 @@ impl Source {
                     self.split,
                     spec,
                     &self.nuscenes,
+                )?))
+            }
+            "ngsim-mat" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
+                Ok(Opened::NgsimMat(NgsimMat::load(path, self.split, spec)?))
+            }
+            "ngsim-csv" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
+                Ok(Opened::NgsimCsv(NgsimCsv::load(
+                    path,
+                    self.split,
+                    spec,
+                    &self.ngsim,
                 )?))
             }
             other => Err(unknown(other)),
@@ -155,6 +184,24 @@ impl Source {
                     .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
                 crate::nuscenes::source_files(dir, &self.nuscenes)
             }
+            "ngsim-mat" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
+                crate::ngsim::mat::mat_files(path, self.split)
+            }
+            "ngsim-csv" => {
+                let path = self
+                    .path
+                    .as_deref()
+                    .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
+                Ok(crate::ngsim::csv::select_files(
+                    &crate::ngsim::csv::csv_files(path)?,
+                    self.split,
+                    self.ngsim.split_by,
+                ))
+            }
             other => Err(unknown(other)),
         }
     }
@@ -180,8 +227,13 @@ impl Source {
             return Ok((build_all(&self.open(spec)?)?, None));
         };
         let mut options = format!(
-            "fold={:?} split={} stride={} recordings={:?} nuscenes={:?}",
-            self.fold, self.split, self.highd.stride, self.highd.recordings, self.nuscenes
+            "fold={:?} split={} stride={} recordings={:?} nuscenes={:?} ngsim={:?}",
+            self.fold,
+            self.split,
+            self.highd.stride,
+            self.highd.recordings,
+            self.nuscenes,
+            self.ngsim
         );
         if self.dataset == "av2" {
             options += &format!(" scored_targets={}", self.av2.scored_targets);
@@ -197,7 +249,9 @@ fn unknown(dataset: &str) -> DataError {
     DataError::InvalidConfig {
         what: "dataset",
         field: "dataset",
-        reason: format!("unknown dataset {dataset:?} (expected eth_ucy, highd, av2 or nuscenes)"),
+        reason: format!(
+            "unknown dataset {dataset:?} (expected eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv)"
+        ),
     }
 }
 
@@ -216,6 +270,8 @@ impl Dataset for Opened {
             Opened::Highd(d) => d.len(),
             Opened::Av2(d) => d.len(),
             Opened::Nuscenes(d) => d.len(),
+            Opened::NgsimMat(d) => d.len(),
+            Opened::NgsimCsv(d) => d.len(),
         }
     }
 
@@ -225,6 +281,8 @@ impl Dataset for Opened {
             Opened::Highd(d) => d.get(i),
             Opened::Av2(d) => d.get(i),
             Opened::Nuscenes(d) => d.get(i),
+            Opened::NgsimMat(d) => d.get(i),
+            Opened::NgsimCsv(d) => d.get(i),
         }
     }
 }
@@ -244,8 +302,8 @@ pub struct Inspection {
     /// and lane connectors).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lanes: Option<usize>,
-    /// Windows kept (ETH/UCY), or target windows (highD: equal to `samples`; Argoverse 2:
-    /// the scenarios).
+    /// Windows kept (ETH/UCY), or target windows (highD, NGSIM: equal to `samples`;
+    /// Argoverse 2: the scenarios).
     pub windows: usize,
     /// Samples (targets).
     pub samples: usize,
@@ -258,7 +316,7 @@ pub struct Inspection {
     pub samples_without_future: Option<usize>,
     /// What a filter skipped, by reason.
     pub skipped: BTreeMap<String, usize>,
-    /// Traffic statistics (highD).
+    /// Traffic statistics (highD, NGSIM CSV).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub traffic: Option<crate::highd::TrafficStats>,
     /// Optional files that were not found (their data is absent from the samples).
@@ -319,6 +377,23 @@ impl Opened {
                 lanes = Some(s.lanes);
                 missing_files.clone_from(&s.missing_files);
                 (s.files, s.agents, s.samples, None)
+            }
+            Opened::NgsimMat(d) => {
+                let s = d.stats();
+                skipped.insert("traj_rows_without_track".into(), s.rows_without_track);
+                skipped.insert(
+                    "traj_rows_frame_not_in_track".into(),
+                    s.rows_frame_not_in_track,
+                );
+                // Reported, not fatal: the tracks were rebuilt from `traj`.
+                skipped.insert("files_without_tracks_table".into(), s.files_without_tracks);
+                (s.files, s.agents, s.samples, None)
+            }
+            Opened::NgsimCsv(d) => {
+                let s = d.stats();
+                skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
+                skipped.insert("duplicate_rows".into(), s.duplicate_rows);
+                (s.files, s.agents, s.samples, Some(s.traffic.clone()))
             }
         };
         Ok(Inspection {
