@@ -9,9 +9,11 @@
 //! `inspect`.
 
 mod baseline;
+mod bench;
 mod data;
 mod hypergraph;
 mod metrics;
+mod predict;
 mod progress;
 mod train;
 
@@ -37,6 +39,12 @@ enum Task {
     Baseline(baseline::Args),
     /// Train NEST (AdamW, warm-up + cosine, clipping, validation every epoch, resumable).
     Train(train::Args),
+    /// Draw one sample's prediction: lanes, histories, ground truth, the K modes and the
+    /// target's hyperedges (PNG or SVG).
+    Predict(predict::Args),
+    /// Time inference (12-agent scene, batch throughput), a training step, and the forward
+    /// pass against the number of agents (full model vs pairwise ablation C).
+    Bench(bench::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -46,5 +54,7 @@ fn main() -> anyhow::Result<()> {
         Task::Metrics(args) => metrics::run(&args),
         Task::Baseline(args) => baseline::run(&args),
         Task::Train(args) => train::run(&args),
+        Task::Predict(args) => predict::run(&args),
+        Task::Bench(args) => bench::run(&args),
     }
 }
