@@ -6,14 +6,17 @@
 //! Tasks: `train` (resumable training runs), `eval` (a checkpoint beside the baselines; with no
 //! arguments the shipped ETH/UCY table), `inspect` (a checkpoint's contents), `hypergraph`
 //! (Newman-Watts small-world statistics), `data` (inspect, export, generate-highd), `metrics`
-//! (score a predictions file) and `baseline` (a physics baseline's predictions).
+//! (score a predictions file), `baseline` (a physics baseline's predictions), `predict` (one
+//! sample's scene figure) and `bench` (latency, throughput, scaling with the number of agents).
 
 mod baseline;
+mod bench;
 mod data;
 mod eval;
 mod hypergraph;
 mod inspect;
 mod metrics;
+mod predict;
 mod progress;
 mod train;
 
@@ -43,6 +46,12 @@ enum Task {
     Eval(eval::Args),
     /// Show a checkpoint: format version, configuration, metadata, parameters, tensors.
     Inspect(inspect::Args),
+    /// Draw one sample's prediction: lanes, histories, ground truth, the K modes and the
+    /// target's hyperedges (PNG or SVG).
+    Predict(predict::Args),
+    /// Time inference (12-agent scene, batch throughput), a training step, and the forward
+    /// pass against the number of agents (full model vs pairwise ablation C).
+    Bench(bench::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -54,5 +63,7 @@ fn main() -> anyhow::Result<()> {
         Task::Train(args) => train::run(&args),
         Task::Eval(args) => eval::run(&args),
         Task::Inspect(args) => inspect::run(&args),
+        Task::Predict(args) => predict::run(&args),
+        Task::Bench(args) => bench::run(&args),
     }
 }
