@@ -249,6 +249,7 @@ pub fn synthetic_samples(
         max_agents: n,
         max_lanes: 0,
         lane_points: 0,
+        lane_extent: None,
     };
     let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
     targets

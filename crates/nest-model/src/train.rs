@@ -700,6 +700,27 @@ impl Trainer {
         val: &[Sample],
         observer: &mut dyn Observer,
     ) -> Result<TrainSummary> {
+        self.run_for(train, val, usize::MAX, observer)
+    }
+
+    /// As [`Trainer::run`], but stops after at most `epochs` more epochs (the schedule still
+    /// spans all planned epochs): what a run killed at an epoch boundary has done, so that
+    /// [`Trainer::resume`] can continue it.
+    ///
+    /// # Errors
+    /// As [`Trainer::run`].
+    pub fn run_for(
+        &mut self,
+        train: &[Sample],
+        val: &[Sample],
+        epochs: usize,
+        observer: &mut dyn Observer,
+    ) -> Result<TrainSummary> {
+        let stop_at = self
+            .state
+            .epochs_done
+            .saturating_add(epochs)
+            .min(self.options.epochs);
         if train.is_empty() {
             return Err(ModelError::Train("the training split has no sample".into()));
         }
@@ -732,7 +753,7 @@ impl Trainer {
         }
         let criterion = NestLoss::default();
         let max_angle = self.options.rotation_deg.to_radians();
-        while self.state.epochs_done < self.options.epochs {
+        while self.state.epochs_done < stop_at {
             let epoch = self.state.epochs_done + 1;
             let started = Instant::now();
             let mut rng = epoch_rng(self.options.seed, epoch);
