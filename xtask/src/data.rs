@@ -25,8 +25,8 @@ use nest_data::av2::Av2Options;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
-use nest_data::nuscenes::NuscenesOptions;
 use nest_data::ngsim::{CsvOptions, CsvSplit};
+use nest_data::nuscenes::NuscenesOptions;
 use nest_data::registry::{ExportedSample, Source};
 use nest_data::{SampleCache, Split};
 

@@ -23,19 +23,33 @@ use nest_eval::predictions::{PredictionRecord, write_predictions};
 use nest_eval::predictor::predict_dataset;
 use nest_eval::report::{ReportRow, horizon_markdown, metrics_json, metrics_markdown};
 use nest_eval::{Accumulator, Baseline, BaselinePredictor, MetricsConfig, Predictor, Summary};
-use nest_model::checkpoint::Checkpoint;
 use nest_model::NestModel;
+use nest_model::checkpoint::Checkpoint;
 use serde_json::{Value, json};
 
 use crate::progress::Progress;
 use crate::train::DatasetArgs;
+
+/// A published method: name, source, and (ADE, FDE) for eth, hotel, univ, zara1, zara2 and
+/// the average.
+pub type Published = (&'static str, &'static str, [(f64, f64); 6]);
+
+/// One fold's numbers in the main job: samples, then (minADE, minFDE) of NEST (best-of-K),
+/// constant velocity (one mode) and cv-multi (best-of-K).
+#[derive(Clone, Copy)]
+struct FoldRow {
+    samples: u64,
+    nest: (f64, f64),
+    cv: (f64, f64),
+    cvm: (f64, f64),
+}
 
 /// The five ETH/UCY folds in the conventional table order.
 pub const FOLDS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
 
 /// Published best-of-20 ADE / FDE (metres) per fold (eth, hotel, univ, zara1, zara2) and
 /// average, as printed in each paper's ETH/UCY table.
-pub const PUBLISHED: [(&str, &str, [(f64, f64); 6]); 3] = [
+pub const PUBLISHED: [Published; 3] = [
     (
         "Social-GAN (20VP20)",
         "Gupta et al., Social GAN, CVPR 2018, Table 1",
@@ -216,7 +230,9 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     );
     println!("{}", metrics_markdown(&rows));
     let seconds = [1.0, 2.0, 3.0, 4.0, 5.0];
-    let horizon = samples.first().map_or(0.0, |s| s.dt * s.future.len() as f64);
+    let horizon = samples
+        .first()
+        .map_or(0.0, |s| s.dt * s.future.len() as f64);
     if horizon >= 5.0 - 1e-9 {
         println!("RMSE of the most probable mode (m)\n");
         println!("{}", horizon_markdown(&rows, &seconds));
@@ -247,7 +263,7 @@ fn at(row: &ReportRow, k: usize) -> (Option<f64>, Option<f64>) {
 }
 
 fn main_job(args: &Args) -> anyhow::Result<()> {
-    let mut per_fold: BTreeMap<&str, (u64, (f64, f64), (f64, f64), (f64, f64))> = BTreeMap::new();
+    let mut per_fold: BTreeMap<&str, FoldRow> = BTreeMap::new();
     let mut k = 20;
     for fold in FOLDS {
         let path = args.weights.join(format!("eth_ucy-{fold}.safetensors"));
@@ -275,15 +291,15 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         };
         per_fold.insert(
             fold,
-            (
-                rows.first().map_or(0, |r| r.summary.samples),
-                get(0, k)?,
-                get(1, 1)?,
-                get(2, k)?,
-            ),
+            FoldRow {
+                samples: rows.first().map_or(0, |r| r.summary.samples),
+                nest: get(0, k)?,
+                cv: get(1, 1)?,
+                cvm: get(2, k)?,
+            },
         );
     }
-    let mean = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64)| {
+    let mean = |f: &dyn Fn(&FoldRow) -> (f64, f64)| {
         let n = per_fold.len().max(1) as f64;
         let (a, b) = per_fold
             .values()
@@ -291,9 +307,9 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             .fold((0.0, 0.0), |acc, v| (acc.0 + v.0, acc.1 + v.1));
         (a / n, b / n)
     };
-    let nest_avg = mean(&|v| v.1);
-    let cv_avg = mean(&|v| v.2);
-    let cvm_avg = mean(&|v| v.3);
+    let nest_avg = mean(&|v| v.nest);
+    let cv_avg = mean(&|v| v.cv);
+    let cvm_avg = mean(&|v| v.cvm);
     println!(
         "\nETH/UCY, leave-one-scene-out, best-of-{k} minADE / minFDE (m), test split of each fold\n"
     );
@@ -313,8 +329,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             .collect();
         println!("| {name} |{}", cells.concat());
     };
-    let collect = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64),
-                   avg: (f64, f64)| {
+    let collect = |f: &dyn Fn(&FoldRow) -> (f64, f64), avg: (f64, f64)| {
         let mut v: Vec<(f64, f64)> = FOLDS
             .iter()
             .filter_map(|fold| per_fold.get(fold).map(f))
@@ -322,18 +337,21 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         v.push(avg);
         v
     };
-    line(&format!("NEST (ours, best-of-{k})"), &collect(&|v| v.1, nest_avg));
-    line("constant velocity (1 mode)", &collect(&|v| v.2, cv_avg));
+    line(
+        &format!("NEST (ours, best-of-{k})"),
+        &collect(&|v| v.nest, nest_avg),
+    );
+    line("constant velocity (1 mode)", &collect(&|v| v.cv, cv_avg));
     line(
         &format!("constant velocity, cv-multi (best-of-{k})"),
-        &collect(&|v| v.3, cvm_avg),
+        &collect(&|v| v.cvm, cvm_avg),
     );
     for (name, _, values) in PUBLISHED {
         line(&format!("{name} (published)"), &values);
     }
     let samples: Vec<String> = FOLDS
         .iter()
-        .filter_map(|f| per_fold.get(f).map(|v| format!("{f} {}", v.0)))
+        .filter_map(|f| per_fold.get(f).map(|v| format!("{f} {}", v.samples)))
         .collect();
     println!("\nsamples (targets): {}", samples.join(", "));
     println!("published numbers as printed in:");
@@ -347,27 +365,28 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         for (fold, v) in &per_fold {
             folds.insert(
                 (*fold).to_string(),
-                json!({ ade.clone(): v.1.0, fde.clone(): v.1.1, "samples": v.0 }),
+                json!({ ade.clone(): v.nest.0, fde.clone(): v.nest.1, "samples": v.samples }),
             );
         }
-        let baseline = |f: &dyn Fn(&(u64, (f64, f64), (f64, f64), (f64, f64))) -> (f64, f64),
-                        avg: (f64, f64),
-                        ade: &str,
-                        fde: &str| {
-            let mut m = serde_json::Map::new();
-            for (fold, v) in &per_fold {
-                let (a, b) = f(v);
-                m.insert((*fold).to_string(), json!({ ade: a, fde: b }));
-            }
-            m.insert("average".into(), json!({ ade: avg.0, fde: avg.1 }));
-            Value::Object(m)
-        };
+        let baseline =
+            |f: &dyn Fn(&FoldRow) -> (f64, f64), avg: (f64, f64), ade: &str, fde: &str| {
+                let mut m = serde_json::Map::new();
+                for (fold, v) in &per_fold {
+                    let (a, b) = f(v);
+                    m.insert((*fold).to_string(), json!({ ade: a, fde: b }));
+                }
+                m.insert("average".into(), json!({ ade: avg.0, fde: avg.1 }));
+                Value::Object(m)
+            };
         let published: serde_json::Map<String, Value> = PUBLISHED
             .iter()
             .map(|(name, source, values)| {
                 let mut m = serde_json::Map::new();
                 for (fold, (a, f)) in FOLDS.iter().chain(["average"].iter()).zip(values) {
-                    m.insert((*fold).to_string(), json!({ "minADE_20": a, "minFDE_20": f }));
+                    m.insert(
+                        (*fold).to_string(),
+                        json!({ "minADE_20": a, "minFDE_20": f }),
+                    );
                 }
                 m.insert("source".into(), json!(source));
                 ((*name).to_string(), Value::Object(m))
@@ -377,8 +396,8 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             "folds": folds,
             "average": { ade.clone(): nest_avg.0, fde.clone(): nest_avg.1 },
             "baselines": {
-                "cv": baseline(&|v| v.2, cv_avg, "minADE_1", "minFDE_1"),
-                "cv-multi": baseline(&|v| v.3, cvm_avg, &ade, &fde),
+                "cv": baseline(&|v| v.cv, cv_avg, "minADE_1", "minFDE_1"),
+                "cv-multi": baseline(&|v| v.cvm, cvm_avg, &ade, &fde),
             },
             "published": published,
         });

@@ -31,7 +31,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(t) = ckpt.get(name) {
             let n = t.elem_count();
             total += n;
-            rows.push((name.to_string(), t.dims().to_vec(), format!("{:?}", t.dtype()), n));
+            rows.push((
+                name.to_string(),
+                t.dims().to_vec(),
+                format!("{:?}", t.dtype()),
+                n,
+            ));
         }
     }
     let meta: Vec<(&String, &String)> = ckpt
@@ -56,7 +61,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     println!("  parameters       {total} ({} tensors)", rows.len());
     println!("\nconfig\n{}", ckpt.config.to_json()?);
-    println!("\n{:<64} {:<16} {:<6} {:>9}", "tensor", "shape", "dtype", "numel");
+    println!(
+        "\n{:<64} {:<16} {:<6} {:>9}",
+        "tensor", "shape", "dtype", "numel"
+    );
     for (name, shape, dtype, n) in &rows {
         println!("{name:<64} {:<16} {dtype:<6} {n:>9}", format!("{shape:?}"));
     }

@@ -191,7 +191,10 @@ impl Observer for Bars {
             ));
         }
         if let Some(bar) = &self.bar {
-            if done == total || done % 10 == 0 || std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            if done == total
+                || done % 10 == 0
+                || std::io::IsTerminal::is_terminal(&std::io::stderr())
+            {
                 bar.step(done as u64, &format!("loss {loss:.4}"));
             }
         }
@@ -311,7 +314,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         val.len(),
         started.elapsed().as_secs_f64()
     );
-    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    let threads = candle_core::utils::get_num_threads();
     eprintln!(
         "training {} ({}), {} epochs, batch {}, lr {}, seed {}, device {}, {threads} threads",
         trainer.model.config().ablation.letter(),

@@ -145,7 +145,12 @@ impl Sample {
         let mut out = self.clone();
         for agent in &mut out.agents {
             for f in &mut agent.features {
-                for (i, j) in [(FEAT_X, FEAT_Y), (FEAT_VX, FEAT_VY), (FEAT_AX, FEAT_AY), (FEAT_COS, FEAT_SIN)] {
+                for (i, j) in [
+                    (FEAT_X, FEAT_Y),
+                    (FEAT_VX, FEAT_VY),
+                    (FEAT_AX, FEAT_AY),
+                    (FEAT_COS, FEAT_SIN),
+                ] {
                     let (a, b) = rot(f[i], f[j]);
                     f[i] = a;
                     f[j] = b;

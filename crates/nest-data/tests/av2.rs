@@ -254,6 +254,8 @@ fn a_folder_of_scenarios_and_the_inspect_summary() {
             split: split.parse().unwrap(),
             highd: Default::default(),
             av2: Av2Options::default(),
+            nuscenes: Default::default(),
+            ngsim: Default::default(),
         };
         let spec = source.default_spec().unwrap();
         let report = source

@@ -171,6 +171,8 @@ fn a_file_without_tracks_is_reported_and_its_tracks_rebuilt_from_traj() {
         fold: None,
         split: Split::Test,
         highd: Default::default(),
+        av2: Default::default(),
+        nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
     };
     let report = source
@@ -202,6 +204,8 @@ fn folders_select_the_split_by_file_name() {
         fold: None,
         split: Split::Train,
         highd: Default::default(),
+        av2: Default::default(),
+        nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
     };
     assert_eq!(

@@ -106,6 +106,7 @@ fn synthetic_sample(n: usize, cfg: &NestConfig) -> Res<Sample> {
         max_agents: n,
         max_lanes: 0,
         lane_points: 0,
+        lane_extent: None,
     };
     let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
     Ok(index.build(0, &frames, &spec)?)

@@ -205,7 +205,10 @@ impl AgentEncoder {
             .unsqueeze(0)?
             .broadcast_as((m, th))?
             .flatten_all()?;
-        let pos = self.pos_embedding.forward(&positions)?.reshape((m, th, d))?; // [M, T, d]
+        let pos = self
+            .pos_embedding
+            .forward(&positions)?
+            .reshape((m, th, d))?; // [M, T, d]
         let class_ids = agent_class
             .to_dtype(DType::U32)?
             .reshape(s)?

@@ -46,7 +46,9 @@ pub fn parameter_seed(seed: u64, name: &str) -> u64 {
 fn draw(init: Init, shape: &Shape, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let n = shape.elem_count();
     let uniform = |rng: &mut ChaCha8Rng, lo: f64, up: f64| -> Vec<f64> {
-        (0..n).map(|_| lo + (up - lo) * rng.random::<f64>()).collect()
+        (0..n)
+            .map(|_| lo + (up - lo) * rng.random::<f64>())
+            .collect()
     };
     let normal = |rng: &mut ChaCha8Rng, mean: f64, stdev: f64| -> Vec<f64> {
         (0..n)
@@ -154,7 +156,12 @@ impl SimpleBackend for SeededInit {
         Ok(tensor)
     }
 
-    fn get_unchecked(&self, name: &str, dtype: DType, _dev: &Device) -> candle_core::Result<Tensor> {
+    fn get_unchecked(
+        &self,
+        name: &str,
+        dtype: DType,
+        _dev: &Device,
+    ) -> candle_core::Result<Tensor> {
         let data = self
             .varmap
             .data()

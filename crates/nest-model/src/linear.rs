@@ -46,7 +46,9 @@ impl Module for Linear {
         let (lead, last) = dims.split_at(dims.len().saturating_sub(1));
         let in_dim = last.first().copied().unwrap_or(1);
         let rows: usize = lead.iter().product();
-        let y = x.reshape((rows, in_dim))?.matmul(&self.inner.weight().t()?)?;
+        let y = x
+            .reshape((rows, in_dim))?
+            .matmul(&self.inner.weight().t()?)?;
         let y = match self.inner.bias() {
             Some(b) => add_row(&y, b)?,
             None => y,
@@ -117,7 +119,11 @@ fn torch_uniform(fan_in: usize) -> Init {
 ///
 /// # Errors
 /// A candle error if the variable cannot be created or loaded.
-pub fn linear_no_bias(in_dim: usize, out_dim: usize, vb: VarBuilder) -> candle_core::Result<Linear> {
+pub fn linear_no_bias(
+    in_dim: usize,
+    out_dim: usize,
+    vb: VarBuilder,
+) -> candle_core::Result<Linear> {
     let weight = vb.get_with_hints((out_dim, in_dim), "weight", torch_uniform(in_dim))?;
     Ok(Linear::new(weight, None))
 }

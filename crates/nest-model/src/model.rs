@@ -257,7 +257,9 @@ impl NestModel {
         };
         let mut prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
         if self.config.cv_prior {
-            prediction.loc = prediction.loc.broadcast_add(&cv_prior(batch, self.config.t_f)?)?;
+            prediction.loc = prediction
+                .loc
+                .broadcast_add(&cv_prior(batch, self.config.t_f)?)?;
         }
         Ok(ModelOutput {
             prediction,

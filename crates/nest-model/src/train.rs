@@ -230,9 +230,7 @@ impl AdamW {
                         slot.var.dims()
                     )));
                 }
-                *target = t
-                    .to_dtype(slot.var.dtype())?
-                    .to_device(slot.var.device())?;
+                *target = t.to_dtype(slot.var.dtype())?.to_device(slot.var.device())?;
             }
         }
         self.step = step;
@@ -329,7 +327,10 @@ impl TrainOptions {
             return fail("lr", format!("must be finite and > 0, got {}", self.lr));
         }
         if !(0.0..=1.0).contains(&self.min_lr_ratio) {
-            return fail("min_lr_ratio", format!("must lie in [0, 1], got {}", self.min_lr_ratio));
+            return fail(
+                "min_lr_ratio",
+                format!("must lie in [0, 1], got {}", self.min_lr_ratio),
+            );
         }
         if !(0.0..1.0).contains(&self.warmup_fraction) {
             return fail(
@@ -338,7 +339,10 @@ impl TrainOptions {
             );
         }
         if !(self.clip_norm.is_finite() && self.clip_norm > 0.0) {
-            return fail("clip_norm", format!("must be finite and > 0, got {}", self.clip_norm));
+            return fail(
+                "clip_norm",
+                format!("must be finite and > 0, got {}", self.clip_norm),
+            );
         }
         if !(self.rotation_deg.is_finite() && self.rotation_deg >= 0.0) {
             return fail(
@@ -592,12 +596,13 @@ impl Trainer {
         let run = RunDir(run.into());
         let path = run.resume();
         let bytes = std::fs::read(&path).map_err(|e| io_err(&path, e))?;
-        let (tensors, meta) = checkpoint::read_tensors(&bytes, device, &path.display().to_string())?;
+        let (tensors, meta) =
+            checkpoint::read_tensors(&bytes, device, &path.display().to_string())?;
         let state_json = meta
             .get("train_state")
             .ok_or_else(|| io_err(&path, "metadata has no train_state"))?;
-        let mut state: TrainState =
-            serde_json::from_str(state_json).map_err(|e| io_err(&path, format!("train_state: {e}")))?;
+        let mut state: TrainState = serde_json::from_str(state_json)
+            .map_err(|e| io_err(&path, format!("train_state: {e}")))?;
         let config_json = meta
             .get(checkpoint::META_CONFIG)
             .ok_or_else(|| io_err(&path, "metadata has no config"))?;
@@ -682,7 +687,9 @@ impl Trainer {
         write_atomic(&self.run.resume(), &bytes)?;
         let mut log = String::new();
         for rec in &self.state.log {
-            log.push_str(&serde_json::to_string(rec).map_err(|e| ModelError::Train(e.to_string()))?);
+            log.push_str(
+                &serde_json::to_string(rec).map_err(|e| ModelError::Train(e.to_string()))?,
+            );
             log.push('\n');
         }
         write_atomic(&self.run.log(), log.as_bytes())
@@ -725,12 +732,18 @@ impl Trainer {
             return Err(ModelError::Train("the training split has no sample".into()));
         }
         std::fs::create_dir_all(&self.run.0).map_err(|e| io_err(&self.run.0, e))?;
-        write_atomic(&self.run.config(), self.model.config().to_json()?.as_bytes())?;
+        write_atomic(
+            &self.run.config(),
+            self.model.config().to_json()?.as_bytes(),
+        )?;
         let options_json = serde_json::to_string_pretty(&self.options)
             .map_err(|e| ModelError::Train(e.to_string()))?;
         write_atomic(&self.run.options(), options_json.as_bytes())?;
         let val_idx = spaced(val.len(), self.options.val_limit);
-        let val: Vec<Sample> = val_idx.iter().filter_map(|&i| val.get(i).cloned()).collect();
+        let val: Vec<Sample> = val_idx
+            .iter()
+            .filter_map(|&i| val.get(i).cloned())
+            .collect();
         let data: Vec<Sample> = train.to_vec();
         let loader = Loader::new(&data, self.options.batch_size)
             .map_err(|e| ModelError::Train(e.to_string()))?
@@ -764,7 +777,9 @@ impl Trainer {
                 (0f64, 0f64, 0f64, 0f64, 0f64);
             let mut lr = schedule.lr(self.state.step);
             for bi in 0..n_batches {
-                let idx = order.get(bi * bs..((bi + 1) * bs).min(order.len())).unwrap_or(&[]);
+                let idx = order
+                    .get(bi * bs..((bi + 1) * bs).min(order.len()))
+                    .unwrap_or(&[]);
                 let samples: Vec<Sample> = idx
                     .iter()
                     .filter_map(|&i| data.as_slice().get(i))

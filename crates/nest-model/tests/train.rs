@@ -49,7 +49,12 @@ fn weights(varmap: &VarMap) -> Vec<(String, Vec<f32>)> {
     let data = varmap.data().lock().unwrap();
     let mut out: Vec<(String, Vec<f32>)> = data
         .iter()
-        .map(|(k, v)| (k.clone(), v.flatten_all().unwrap().to_vec1::<f32>().unwrap()))
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                v.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            )
+        })
         .collect();
     out.sort_by(|a, b| a.0.cmp(&b.0));
     out
@@ -86,7 +91,10 @@ fn adamw_first_steps_follow_the_closed_form() {
         let grads = loss.backward().unwrap();
         let norm = opt.grad_norm(&grads).unwrap();
         let expected_norm = gp.iter().chain(&gq).map(|g| g * g).sum::<f64>().sqrt();
-        assert!((norm - expected_norm).abs() < 1e-5, "{norm} vs {expected_norm}");
+        assert!(
+            (norm - expected_norm).abs() < 1e-5,
+            "{norm} vs {expected_norm}"
+        );
         opt.step(&grads, lr, 1.0).unwrap();
         for (x, g) in expect_p.iter_mut().zip(&gp) {
             *x = *x * (1.0 - lr * 0.1) - lr * g / (g.abs() + 1e-8);
@@ -97,7 +105,11 @@ fn adamw_first_steps_follow_the_closed_form() {
     }
     let got_p = p.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     let got_q = q.to_vec1::<f32>().unwrap();
-    for (a, b) in got_p.iter().zip(&expect_p).chain(got_q.iter().zip(&expect_q)) {
+    for (a, b) in got_p
+        .iter()
+        .zip(&expect_p)
+        .chain(got_q.iter().zip(&expect_q))
+    {
         assert!((f64::from(*a) - b).abs() < 1e-5, "{a} vs {b}");
     }
     assert_eq!(opt.steps(), 3);
@@ -125,7 +137,11 @@ fn seeded_initialisation_is_reproducible_and_order_independent() {
     let cfg = small_config();
     let build = |seed: u64| {
         let varmap = VarMap::new();
-        NestModel::new(&cfg, seeded_var_builder(&varmap, seed, DType::F32, &Device::Cpu)).unwrap();
+        NestModel::new(
+            &cfg,
+            seeded_var_builder(&varmap, seed, DType::F32, &Device::Cpu),
+        )
+        .unwrap();
         weights(&varmap)
     };
     assert_eq!(build(3), build(3));
@@ -195,7 +211,10 @@ fn resuming_equals_an_uninterrupted_run() {
     assert_eq!(weights(&resumed.varmap), weights(&straight.varmap));
     assert_eq!(sa.best, sb.best);
     assert_eq!(
-        std::fs::read_to_string(a.join("log.jsonl")).unwrap().lines().count(),
+        std::fs::read_to_string(a.join("log.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
         3
     );
     let strip = |path: std::path::PathBuf| -> Vec<serde_json::Value> {
@@ -212,11 +231,21 @@ fn resuming_equals_an_uninterrupted_run() {
     assert_eq!(strip(a.join("log.jsonl")), strip(b.join("log.jsonl")));
     assert!(b.join("best.safetensors").exists());
     let ckpt = nest_model::Checkpoint::read(b.join("last.safetensors"), &Device::Cpu).unwrap();
-    assert_eq!(ckpt.metadata().get("run.seed").map(String::as_str), Some("5"));
-    assert_eq!(ckpt.metadata().get("run.epochs_done").map(String::as_str), Some("3"));
+    assert_eq!(
+        ckpt.metadata().get("run.seed").map(String::as_str),
+        Some("5")
+    );
+    assert_eq!(
+        ckpt.metadata().get("run.epochs_done").map(String::as_str),
+        Some("3")
+    );
     // The last checkpoint loads into a fresh model and equals the trainer's weights.
     let varmap = VarMap::new();
-    NestModel::new(&cfg, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
+    NestModel::new(
+        &cfg,
+        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+    )
+    .unwrap();
     nest_model::checkpoint::load(&varmap, b.join("last.safetensors")).unwrap();
     assert_eq!(weights(&varmap), weights(&resumed.varmap));
     let _ = std::fs::remove_dir_all(&dir);
@@ -255,7 +284,13 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_epoch() {
     let err = resumed.run(&bad, &[], &mut Silent).unwrap_err();
     assert!(matches!(err, ModelError::Train(_)), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains("non-finite") && msg.contains("epoch 2"), "{msg}");
-    assert_eq!(std::fs::read(dir.join("resume.safetensors")).unwrap(), before);
+    assert!(
+        msg.contains("non-finite") && msg.contains("epoch 2"),
+        "{msg}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("resume.safetensors")).unwrap(),
+        before
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
