@@ -94,7 +94,8 @@ pub struct Args {
     /// The checkpoint (default: the shipped ETH/UCY folds, weights/eth_ucy-<fold>.safetensors).
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// eth_ucy or highd (default: the dataset recorded in the checkpoint).
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
+    /// checkpoint).
     #[arg(long)]
     dataset: Option<String>,
     /// Data directory (default for eth_ucy: the bundled copy).

@@ -24,7 +24,7 @@ use crate::progress::Progress;
 /// Which dataset to read (the splits are chosen by the task).
 #[derive(clap::Args, Clone)]
 pub struct DatasetArgs {
-    /// eth_ucy, highd or av2.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
     #[arg(long)]
     pub dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy).
@@ -141,6 +141,8 @@ pub fn preset_config(dataset: &str) -> NestConfig {
     match dataset {
         "eth_ucy" => NestConfig::eth_ucy(),
         "nuscenes" => NestConfig::nuscenes(),
+        "av2" => NestConfig::argoverse2(),
+        // highd, ngsim-mat, ngsim-csv: the highway protocol (3 s / 5 s at 5 Hz).
         _ => NestConfig::highway(),
     }
 }

@@ -245,6 +245,19 @@ impl NestConfig {
         }
     }
 
+    /// Argoverse 2 motion forecasting: six modes (the benchmark's K), 5 s history and 6 s
+    /// future at 10 Hz (`t_h = 50`, `t_f = 60`), lanes from the scenario's map. The target
+    /// and its 31 nearest agents (`max_agents = 32`).
+    pub fn argoverse2() -> Self {
+        NestConfig {
+            modes: 6,
+            max_agents: Some(32),
+            t_h: 50,
+            t_f: 60,
+            ..NestConfig::default()
+        }
+    }
+
     /// The dataset spec this model reads: `base` with `max_agents` lowered to
     /// [`NestConfig::max_agents`] when that is set.
     ///

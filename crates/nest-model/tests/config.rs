@@ -3,6 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use nest_data::SampleSpec;
 use nest_model::{Ablation, ModelError, NestConfig};
 
 #[test]
@@ -11,6 +12,7 @@ fn json_round_trip_is_identity() {
         NestConfig::default(),
         NestConfig::eth_ucy(),
         NestConfig::nuscenes(),
+        NestConfig::argoverse2(),
         NestConfig {
             ablation: Ablation::PairwiseGraph,
             tau: 0.25,
@@ -49,7 +51,23 @@ fn presets_match_the_protocols() {
     assert_eq!((n.modes, n.t_h, n.t_f), (10, 5, 12));
     let h = NestConfig::highway();
     assert_eq!((h.modes, h.t_h, h.t_f), (6, 16, 25));
-    for cfg in [e, n, h, NestConfig::default()] {
+    let a = NestConfig::argoverse2();
+    assert_eq!((a.modes, a.t_h, a.t_f), (6, 50, 60));
+    // Each preset reads its dataset protocol's windows (nest-data's specs, written from the
+    // protocols independently of these presets).
+    for (cfg, spec) in [
+        (&e, SampleSpec::eth_ucy()),
+        (&n, SampleSpec::nuscenes()),
+        (&h, SampleSpec::highd()),
+        (&h, SampleSpec::ngsim()),
+        (&a, SampleSpec::av2()),
+    ] {
+        let s = cfg.sample_spec(&spec).unwrap();
+        assert_eq!((s.history, s.future), (spec.history, spec.future));
+        assert!(s.max_agents <= spec.max_agents);
+    }
+    assert!(e.sample_spec(&SampleSpec::highd()).is_err());
+    for cfg in [e, n, h, a, NestConfig::default()] {
         cfg.validate().unwrap();
     }
 }
