@@ -307,8 +307,29 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         t
     };
     let config = trainer.model.config().clone();
-    let train = subset(args.data.samples(Split::Train, &config)?, args.train_limit);
+    let all_train = args.data.samples(Split::Train, &config)?;
     let val = args.data.samples(Split::Val, &config)?;
+    // Leak check: no validation or test sample may also be a training sample.
+    let test = match args.data.samples(Split::Test, &config) {
+        Ok(test) => test,
+        Err(e) => {
+            eprintln!("note: no leak check against the test split, it could not be read: {e:#}");
+            Vec::new()
+        }
+    };
+    for (name, other) in [("validation", &val), ("test", &test)] {
+        let shared = nest_data::split::shared_samples(&all_train, other);
+        if let Some(first) = shared.first() {
+            bail!(
+                "{} {name} samples are also training samples (first: {first}): the splits \
+                 of {} leak; give --path the dataset root whose splits are separate",
+                shared.len(),
+                args.data.run_name()
+            );
+        }
+    }
+    drop(test);
+    let train = subset(all_train, args.train_limit);
     eprintln!(
         "{}: {} training and {} validation samples ({:.1} s to build)",
         args.data.run_name(),

@@ -24,7 +24,8 @@ pub struct Source {
     /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat` or `ngsim-csv`.
     pub dataset: String,
     /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
-    /// scenario folder of the split). For `av2` one scenario folder or a folder of them; for
+    /// scenario folder of the split). For `av2` the dataset root with `train/`, `val/`,
+    /// `test/` (the split's folder is read), or one scenario folder or a folder of them; for
     /// `nuscenes` the dataroot; for NGSIM one file or a folder of them.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
@@ -207,10 +208,15 @@ impl Source {
     }
 
     /// The Argoverse 2 folder: `path`, or the bundled scenarios of the split.
+    /// The Argoverse 2 folder of the split: the bundled one, or `path/<split>` when `path`
+    /// holds the dataset's `train/`, `val/`, `test/` layout, else `path` itself (one scenario
+    /// folder or a folder of them, read as the requested split).
     fn av2_path(&self) -> PathBuf {
-        self.path
-            .clone()
-            .unwrap_or_else(|| crate::av2::bundled_root().join(self.split.name()))
+        match &self.path {
+            None => crate::av2::bundled_root().join(self.split.name()),
+            Some(p) if p.join(self.split.name()).is_dir() => p.join(self.split.name()),
+            Some(p) => p.clone(),
+        }
     }
 
     /// Every sample of the selection, read from `cache` when an entry for the same source

@@ -53,3 +53,16 @@ impl std::str::FromStr for Split {
         }
     }
 }
+
+/// The ids of `b`'s samples that also occur in `a` (in `b`'s order): empty for splits that do
+/// not leak. Two splits of one dataset must never share a sample (`<scene>/<frame>/<target>`).
+///
+/// # Shapes
+/// `a [N_a]`, `b [N_b]` samples → at most `N_b` ids; `O(N_a + N_b)`.
+pub fn shared_samples<'b>(a: &[crate::Sample], b: &'b [crate::Sample]) -> Vec<&'b str> {
+    let ids: std::collections::HashSet<&str> = a.iter().map(|s| s.id.as_str()).collect();
+    b.iter()
+        .map(|s| s.id.as_str())
+        .filter(|id| ids.contains(id))
+        .collect()
+}

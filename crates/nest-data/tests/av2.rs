@@ -282,6 +282,24 @@ fn a_folder_of_scenarios_and_the_inspect_summary() {
         let json = serde_json::to_value(&report).unwrap();
         assert!(json["lanes"].is_u64() && json["agents"].is_u64());
         assert_eq!(source.source_files().unwrap().len(), 2);
+        // The dataset root with train/ val/ test/: each split reads its own folder only,
+        // so a training run given the root never validates on its training scenarios.
+        let root = Source {
+            path: Some(bundled_root()),
+            ..source.clone()
+        };
+        assert_eq!(
+            root.source_files().unwrap(),
+            source.source_files().unwrap(),
+            "{split}"
+        );
+        assert!(
+            root.source_files()
+                .unwrap()
+                .iter()
+                .all(|f| f.starts_with(bundled_root().join(split))),
+            "{split}"
+        );
     }
 }
 

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root, fold_files, parse_str};
 use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_X, FEAT_Y};
+use nest_data::split::shared_samples;
 use nest_data::{DataError, Dataset, SampleSpec, Split};
 
 fn golden() -> serde_json::Value {
@@ -78,6 +79,26 @@ fn folds_are_leave_one_scene_out_without_leaks() {
         fold_files(Fold::Univ, Split::Test),
         vec!["students001.txt", "students003.txt"]
     );
+}
+
+#[test]
+fn the_splits_of_a_fold_share_no_sample_and_the_check_sees_a_leak() {
+    let spec = SampleSpec::eth_ucy();
+    let load = |split| {
+        let ds = EthUcy::load(&bundled_root(), Fold::Zara1, split, &spec).unwrap();
+        (0..ds.len())
+            .map(|i| ds.get(i).unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (train, val, test) = (load(Split::Train), load(Split::Val), load(Split::Test));
+    assert!(shared_samples(&train, &val).is_empty());
+    assert!(shared_samples(&train, &test).is_empty());
+    assert!(shared_samples(&val, &test).is_empty());
+    // A leak is seen: the val split appended to the training samples.
+    let leaky: Vec<_> = train.iter().chain(&val[..3]).cloned().collect();
+    let shared = shared_samples(&leaky, &val);
+    let expected: Vec<&str> = val[..3].iter().map(|s| s.id.as_str()).collect();
+    assert_eq!(shared, expected);
 }
 
 #[test]
