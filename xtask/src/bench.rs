@@ -28,7 +28,7 @@
 //!    neighbours) for `n` in `--agents`, with `s` fixed by the configuration, for the full model
 //!    and ablation C, and the interaction module alone on the same `F_a` (hypergraph forming +
 //!    pooling vs pairwise attention). The sample comes from a synthetic pedestrian scene built
-//!    with nest-data's public types ([`synthetic_scene`]): ETH/UCY has no window with 1024
+//!    with nest-data's [`nest_data::synthetic`] crowd: ETH/UCY has no window with 1024
 //!    agents. The growth exponent is the least-squares slope of `log t` over `log n`.
 //!
 //! When the configuration's `t_h` / `t_f` are not ETH/UCY's (8 / 12), items 1–3 use synthetic
@@ -49,15 +49,13 @@ use anyhow::{Context, bail};
 use candle_core::{DType, Device};
 use candle_nn::VarMap;
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
-use nest_data::{
-    AgentClass, Batch, Dataset, Sample, SampleSpec, Scene, SceneIndex, SceneMeta, Split, Track,
-};
+use nest_data::{Batch, Dataset, Sample, SampleSpec, Split};
 use nest_model::train::{AdamW, OptimConfig};
 use nest_model::{
     Ablation, Checkpoint, HypergraphForming, HypergraphPooling, NestConfig, NestLoss, NestModel,
     PairwiseInteraction, Sampling, seeded_var_builder,
 };
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
@@ -172,89 +170,21 @@ fn measure(
     Ok(Timing::of(&ms))
 }
 
-/// Pedestrians per square metre of [`synthetic_scene`].
-pub const SYNTHETIC_DENSITY: f64 = 0.05;
-
-/// A synthetic pedestrian scene of `n` tracks over `steps` frames (ETH/UCY's frame counter:
-/// step 10 at 25 frames per second, i.e. 2.5 Hz), for the scaling measurement: track 0 starts at
-/// the origin, the others uniformly in a square of side `sqrt(n / SYNTHETIC_DENSITY)` metres
-/// centred on it (a constant crowd density), each walking at 0.8–1.6 m/s in a random
-/// direction with a small random turn per step. Every track is annotated at every frame.
-/// Deterministic in `seed`.
-pub fn synthetic_scene(n: usize, steps: usize, seed: u64) -> Scene {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (n as u64).wrapping_mul(0x9e37_79b9));
-    let side = (n as f64 / SYNTHETIC_DENSITY).sqrt();
-    let dt = 0.4;
-    let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
-    let tracks = (0..n)
-        .map(|a| {
-            let (mut x, mut y) = if a == 0 {
-                (0.0, 0.0)
-            } else {
-                (
-                    rng.random_range(-0.5..0.5) * side,
-                    rng.random_range(-0.5..0.5) * side,
-                )
-            };
-            let speed: f64 = rng.random_range(0.8..1.6);
-            let mut heading: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-            let (mut xs, mut ys) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
-            for _ in 0..steps {
-                xs.push(x);
-                ys.push(y);
-                heading += rng.random_range(-0.1..0.1);
-                x += speed * dt * heading.cos();
-                y += speed * dt * heading.sin();
-            }
-            Track::from_positions(
-                format!("p{a}"),
-                AgentClass::Pedestrian,
-                frames.clone(),
-                xs,
-                ys,
-            )
-        })
-        .collect();
-    Scene {
-        meta: SceneMeta {
-            dataset: "synthetic".into(),
-            split: Split::Test,
-            scene_id: format!("synthetic-{n}"),
-            file: "synthetic".into(),
-            frame_rate: nest_data::eth_ucy::FRAME_RATE,
-        },
-        tracks,
-        lanes: Vec::new(),
-    }
-}
-
-/// The samples of `targets` of a [`synthetic_scene`] of `n` agents, every other agent a
-/// neighbour (`max_agents = n`, unlimited range).
+/// The samples of `targets` of nest-data's synthetic crowd of `n` pedestrians
+/// ([`nest_data::synthetic::crowd_samples`]) over the configuration's `t_h + t_f` steps, every
+/// other agent a neighbour.
 ///
 /// # Errors
-/// As [`SceneIndex::build`].
+/// As [`nest_data::synthetic::crowd_samples`].
 pub fn synthetic_samples(
     n: usize,
     targets: std::ops::Range<usize>,
     config: &NestConfig,
     seed: u64,
 ) -> anyhow::Result<Vec<Sample>> {
-    let steps = config.t_h + config.t_f;
-    let index = SceneIndex::new(synthetic_scene(n, steps, seed));
-    let spec = SampleSpec {
-        history: config.t_h,
-        future: config.t_f,
-        rate_hz: 2.5,
-        range_m: 1e9,
-        max_agents: n,
-        max_lanes: 0,
-        lane_points: 0,
-        lane_extent: None,
-    };
-    let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
-    targets
-        .map(|t| Ok(index.build(t, &frames, &spec)?))
-        .collect()
+    Ok(nest_data::synthetic::crowd_samples(
+        n, targets, config.t_h, config.t_f, seed,
+    )?)
 }
 
 /// The 12 samples of the ETH/UCY test window with exactly 12 targets whose samples have the

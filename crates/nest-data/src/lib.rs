@@ -33,6 +33,7 @@ pub mod sample;
 pub mod scene;
 pub mod spec;
 pub mod split;
+pub mod synthetic;
 pub mod track;
 
 pub use batch::Batch;

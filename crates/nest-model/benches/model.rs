@@ -30,86 +30,22 @@ use candle_nn::VarMap;
 use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
 };
-use nest_data::eth_ucy::{EthUcy, FRAME_RATE, Fold, bundled_root};
-use nest_data::{
-    AgentClass, Batch, Dataset, Sample, SampleSpec, Scene, SceneIndex, SceneMeta, Split, Track,
-};
+use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
+use nest_data::{Batch, Dataset, Sample, SampleSpec, Split};
 use nest_model::{
     Ablation, HypergraphForming, HypergraphPooling, NestConfig, NestModel, PairwiseInteraction,
     Sampling, seeded_var_builder,
 };
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 type Res<T> = Result<T, Box<dyn Error>>;
 
 const AGENTS: [usize; 4] = [12, 64, 256, 1024];
 
-/// A synthetic crowd of `n` pedestrians (0.05 per m², track 0 at the origin), `steps` frames at
-/// 2.5 Hz, constant speed 0.8–1.6 m/s with small random turns; the same scene as
-/// `cargo xtask bench` draws for the same seed.
-fn synthetic_scene(n: usize, steps: usize, seed: u64) -> Scene {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (n as u64).wrapping_mul(0x9e37_79b9));
-    let side = (n as f64 / 0.05).sqrt();
-    let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
-    let tracks = (0..n)
-        .map(|a| {
-            let (mut x, mut y) = if a == 0 {
-                (0.0, 0.0)
-            } else {
-                (
-                    rng.random_range(-0.5..0.5) * side,
-                    rng.random_range(-0.5..0.5) * side,
-                )
-            };
-            let speed: f64 = rng.random_range(0.8..1.6);
-            let mut heading: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-            let (mut xs, mut ys) = (Vec::new(), Vec::new());
-            for _ in 0..steps {
-                xs.push(x);
-                ys.push(y);
-                heading += rng.random_range(-0.1..0.1);
-                x += speed * 0.4 * heading.cos();
-                y += speed * 0.4 * heading.sin();
-            }
-            Track::from_positions(
-                format!("p{a}"),
-                AgentClass::Pedestrian,
-                frames.clone(),
-                xs,
-                ys,
-            )
-        })
-        .collect();
-    Scene {
-        meta: SceneMeta {
-            dataset: "synthetic".into(),
-            split: Split::Test,
-            scene_id: format!("synthetic-{n}"),
-            file: "synthetic".into(),
-            frame_rate: FRAME_RATE,
-        },
-        tracks,
-        lanes: Vec::new(),
-    }
-}
-
-/// The sample of track 0 of a synthetic scene of `n` agents, every agent a neighbour.
+/// The sample of track 0 of nest-data's synthetic crowd of `n` pedestrians (the scene
+/// `cargo xtask bench` uses for the same seed), every agent a neighbour.
 fn synthetic_sample(n: usize, cfg: &NestConfig) -> Res<Sample> {
-    let steps = cfg.t_h + cfg.t_f;
-    let index = SceneIndex::new(synthetic_scene(n, steps, 0));
-    let spec = SampleSpec {
-        history: cfg.t_h,
-        future: cfg.t_f,
-        rate_hz: 2.5,
-        range_m: 1e9,
-        max_agents: n,
-        max_lanes: 0,
-        lane_points: 0,
-        lane_extent: None,
-    };
-    let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
-    Ok(index.build(0, &frames, &spec)?)
+    let mut samples = nest_data::synthetic::crowd_samples(n, 0..1, cfg.t_h, cfg.t_f, 0)?;
+    Ok(samples.remove(0))
 }
 
 /// The zara1 test samples and, among its windows with exactly 12 targets, the one whose samples
