@@ -6,6 +6,7 @@
 use candle_core::Device;
 use nest_data::cache::CacheOutcome;
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
+use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_VX, FEAT_VY, FEAT_X, FEAT_Y};
 use nest_data::{Batch, Dataset, Frame2, Loader, SampleCache, SampleSpec, Split};
 use proptest::prelude::*;
 
@@ -21,6 +22,55 @@ proptest! {
         let v = f.vec_to_local([px, py]);
         prop_assert!((v[0].hypot(v[1]) - px.hypot(py)).abs() < 1e-8);
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// The rotation augmentation changes the local frame only: the world coordinates of the
+    /// history and the future stay put, speeds and distances are preserved, the heading
+    /// feature turns by the angle, and rotating back restores the sample.
+    #[test]
+    fn rotation_keeps_world_coordinates(i in 0usize..2253, angle in -3.2f64..3.2) {
+        let s = zara1_sample(i);
+        let r = s.rotated(angle);
+        let close = |a: &[Option<[f64; 2]>], b: &[Option<[f64; 2]>]| {
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(p, q)| match (p, q) {
+                    (Some(p), Some(q)) => (p[0] - q[0]).abs() < 1e-4 && (p[1] - q[1]).abs() < 1e-4,
+                    (None, None) => true,
+                    _ => false,
+                })
+        };
+        prop_assert!(close(&s.future_world(), &r.future_world()));
+        prop_assert!(close(&s.history_world(), &r.history_world()));
+        for (a, b) in s.agents.iter().zip(&r.agents) {
+            prop_assert_eq!(&a.mask, &b.mask);
+            for (f, g) in a.features.iter().zip(&b.features) {
+                for (x, y) in [(FEAT_X, FEAT_Y), (FEAT_VX, FEAT_VY)] {
+                    let n0 = f[x].hypot(f[y]);
+                    prop_assert!((n0 - g[x].hypot(g[y])).abs() < 1e-4);
+                }
+                if f[FEAT_COS] != 0.0 || f[FEAT_SIN] != 0.0 {
+                    let h0 = f64::from(f[FEAT_SIN]).atan2(f64::from(f[FEAT_COS]));
+                    let h1 = f64::from(g[FEAT_SIN]).atan2(f64::from(g[FEAT_COS]));
+                    prop_assert!((h1 - h0 - angle).sin().abs() < 1e-4);
+                }
+            }
+        }
+        let back = r.rotated(-angle);
+        for (a, b) in s.agents.iter().zip(&back.agents) {
+            for (f, g) in a.features.iter().zip(&b.features) {
+                prop_assert!(f.iter().zip(g).all(|(x, y)| (x - y).abs() < 1e-4));
+            }
+        }
+    }
+}
+
+fn zara1_sample(i: usize) -> nest_data::Sample {
+    use std::sync::OnceLock;
+    static DATA: OnceLock<EthUcy> = OnceLock::new();
+    let d = DATA.get_or_init(zara1);
+    d.get(i % d.len()).unwrap()
 }
 
 fn zara1() -> EthUcy {
