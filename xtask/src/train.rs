@@ -309,26 +309,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let config = trainer.model.config().clone();
     let all_train = args.data.samples(Split::Train, &config)?;
     let val = args.data.samples(Split::Val, &config)?;
-    // Leak check: no validation or test sample may also be a training sample.
-    let test = match args.data.samples(Split::Test, &config) {
-        Ok(test) => test,
-        Err(e) => {
-            eprintln!("note: no leak check against the test split, it could not be read: {e:#}");
-            Vec::new()
-        }
-    };
-    for (name, other) in [("validation", &val), ("test", &test)] {
-        let shared = nest_data::split::shared_samples(&all_train, other);
-        if let Some(first) = shared.first() {
-            bail!(
-                "{} {name} samples are also training samples (first: {first}): the splits \
-                 of {} leak; give --path the dataset root whose splits are separate",
-                shared.len(),
-                args.data.run_name()
-            );
-        }
+    // Leak check: no validation sample may also be a training sample. (The test split is not
+    // read: building it would double the memory of a large dataset; a path that merges the
+    // splits, the usual cause of a leak, merges validation and training alike.)
+    let shared = nest_data::split::shared_samples(&all_train, &val);
+    if let Some(first) = shared.first() {
+        bail!(
+            "{} validation samples are also training samples (first: {first}): the splits of {} \
+             leak; give --path the dataset root whose splits are separate",
+            shared.len(),
+            args.data.run_name()
+        );
     }
-    drop(test);
     let train = subset(all_train, args.train_limit);
     eprintln!(
         "{}: {} training and {} validation samples ({:.1} s to build)",
