@@ -56,7 +56,7 @@ if has highway; then
   for ab in F A B C D E; do
     rm -rf runs/highd-$ab
     $X train --dataset highd --path runs/highd-gen --stride 5 --ablation $ab --clustering "$C" \
-      --epochs 3 --train-limit 8000 --val-limit 500 --seed 0 --out runs/highd-$ab
+      --epochs 6 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab
   done
   cp runs/highd-F/best.safetensors weights/highway.safetensors
   for ab in A B C D E; do cp runs/highd-$ab/best.safetensors weights/highway-ablation-$ab.safetensors; done
