@@ -199,16 +199,7 @@ fn twelve_agent_scene(config: &NestConfig) -> anyhow::Result<Option<(Vec<Sample>
             .map(|i| data.get(i))
             .collect::<nest_data::Result<_>>()?;
         // Samples of one window are consecutive (one entry per target of the window).
-        let mut start = 0;
-        while start < samples.len() {
-            let key = |s: &Sample| (s.scene_id.clone(), s.frame);
-            let k = key(&samples[start]);
-            let end = samples[start..]
-                .iter()
-                .position(|s| key(s) != k)
-                .map_or(samples.len(), |p| start + p);
-            let group = &samples[start..end];
-            start = end;
+        for group in samples.chunk_by(|a, b| a.scene_id == b.scene_id && a.frame == b.frame) {
             if group.len() != 12 {
                 continue;
             }
@@ -217,8 +208,8 @@ fn twelve_agent_scene(config: &NestConfig) -> anyhow::Result<Option<(Vec<Sample>
                 let what = format!(
                     "eth_ucy {} test, {} frame {}: 12 targets, {}..={} agents per sample",
                     fold.name(),
-                    k.0,
-                    k.1,
+                    group[0].scene_id,
+                    group[0].frame,
                     group.iter().map(|s| s.agents.len()).min().unwrap_or(0),
                     most
                 );
@@ -371,6 +362,33 @@ fn batch_timing(
 }
 
 /// Runs the task.
+/// `--batch-size` samples for the throughput (`Split::Test`) and training-step (`Split::Val`)
+/// timings: evenly spaced zara1 samples of that split, or, for a configuration with other
+/// `t_h` / `t_f`, a synthetic scene; with a description of the source.
+fn batch_samples(
+    config: &NestConfig,
+    args: &Args,
+    eth_ucy_sizes: bool,
+    split: Split,
+) -> anyhow::Result<(Vec<Sample>, String)> {
+    Ok(if eth_ucy_sizes {
+        (
+            spaced_samples(config, Fold::Zara1, split, args.batch_size)?,
+            format!("eth_ucy zara1 {split}, evenly spaced"),
+        )
+    } else {
+        (
+            synthetic_samples(
+                args.batch_size.max(16),
+                0..args.batch_size,
+                config,
+                args.seed,
+            )?,
+            "synthetic scene".to_string(),
+        )
+    })
+}
+
 pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.runs < 100 {
         eprintln!(
@@ -473,22 +491,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
 
     // (2) Throughput.
-    let (samples, source) = if eth_ucy_sizes {
-        (
-            spaced_samples(&config, Fold::Zara1, Split::Test, args.batch_size)?,
-            "eth_ucy zara1 test, evenly spaced".to_string(),
-        )
-    } else {
-        (
-            synthetic_samples(
-                args.batch_size.max(16),
-                0..args.batch_size,
-                &config,
-                args.seed,
-            )?,
-            "synthetic scene".to_string(),
-        )
-    };
+    let (samples, source) = batch_samples(&config, args, eth_ucy_sizes, Split::Test)?;
     let batch = Batch::collate(&samples, &device)?;
     let n_pad = batch.agents.dims4()?.1;
     let timing = measure("throughput", args.warmup, args.runs, &device, || {
@@ -501,22 +504,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
 
     // (3) Training step.
-    let (samples, source) = if eth_ucy_sizes {
-        (
-            spaced_samples(&config, Fold::Zara1, Split::Val, args.batch_size)?,
-            "eth_ucy zara1 val, evenly spaced".to_string(),
-        )
-    } else {
-        (
-            synthetic_samples(
-                args.batch_size.max(16),
-                0..args.batch_size,
-                &config,
-                args.seed,
-            )?,
-            "synthetic scene".to_string(),
-        )
-    };
+    let (samples, source) = batch_samples(&config, args, eth_ucy_sizes, Split::Val)?;
     let batch = Batch::collate(&samples, &device)?;
     let n_pad = batch.agents.dims4()?.1;
     let train_map = VarMap::new();

@@ -57,16 +57,8 @@ fn zara1(cfg: &NestConfig) -> Res<(Vec<Sample>, Vec<Sample>)> {
         .map(|i| data.get(i))
         .collect::<nest_data::Result<_>>()?;
     let mut best: Option<(usize, &[Sample])> = None;
-    let mut start = 0;
-    while start < samples.len() {
-        let key = |s: &Sample| (s.scene_id.clone(), s.frame);
-        let k = key(&samples[start]);
-        let end = samples[start..]
-            .iter()
-            .position(|s| key(s) != k)
-            .map_or(samples.len(), |p| start + p);
-        let group = &samples[start..end];
-        start = end;
+    // Samples of one window are consecutive (one entry per target of the window).
+    for group in samples.chunk_by(|a, b| a.scene_id == b.scene_id && a.frame == b.frame) {
         let most = group.iter().map(|s| s.agents.len()).max().unwrap_or(0);
         if group.len() == 12 && best.is_none_or(|b| most < b.0) {
             best = Some((most, group));
