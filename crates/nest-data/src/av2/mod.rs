@@ -33,9 +33,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, out_of_range};
+use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
-use crate::sample::{Sample, SceneIndex};
+use crate::sample::{Sample, SceneIndex, Windows};
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -201,10 +201,8 @@ pub struct Av2Stats {
 /// An Argoverse 2 selection as a dataset of samples.
 #[derive(Debug, Clone)]
 pub struct Av2 {
-    scenes: Vec<SceneIndex>,
-    /// `(scene, target track, current step)`.
-    entries: Vec<(usize, usize, i64)>,
-    spec: SampleSpec,
+    /// Scenes and `(scene, target track, current step)` entries (one step per 10 Hz frame).
+    windows: Windows,
     stats: Av2Stats,
     summaries: Vec<ScenarioSummary>,
 }
@@ -272,16 +270,19 @@ impl Av2 {
             });
         }
         let mut out = Av2 {
-            scenes: Vec::with_capacity(paths.len()),
-            entries: Vec::new(),
-            spec: spec.clone(),
+            windows: Windows {
+                scenes: Vec::with_capacity(paths.len()),
+                entries: Vec::new(),
+                step: 1,
+                spec: spec.clone(),
+            },
             stats: Av2Stats::default(),
             summaries: Vec::with_capacity(paths.len()),
         };
         let s = &mut out.stats;
         for p in paths {
             let (scene, scenario, map) = read_scene(p, split)?;
-            let si = out.scenes.len();
+            let si = out.windows.scenes.len();
             s.scenarios += 1;
             s.files += 1 + usize::from(map.is_some());
             s.agents += scenario.tracks.len();
@@ -317,7 +318,7 @@ impl Av2 {
                         if last <= current {
                             s.samples_without_future += 1;
                         }
-                        out.entries.push((si, ti, current));
+                        out.windows.entries.push((si, ti, current));
                     }
                 }
                 _ => s.scenarios_without_focal_track += 1,
@@ -345,9 +346,9 @@ impl Av2 {
                     .map(|(_, l)| l)
                     .max(),
             });
-            out.scenes.push(SceneIndex::new(scene));
+            out.windows.scenes.push(SceneIndex::new(scene));
         }
-        out.stats.samples = out.entries.len();
+        out.stats.samples = out.windows.entries.len();
         Ok(out)
     }
 
@@ -363,27 +364,16 @@ impl Av2 {
 
     /// The scenes, one per scenario.
     pub fn scenes(&self) -> impl Iterator<Item = &Scene> {
-        self.scenes.iter().map(|s| &s.scene)
+        self.windows.scenes()
     }
 }
 
 impl Dataset for Av2 {
     fn len(&self) -> usize {
-        self.entries.len()
+        self.windows.entries.len()
     }
 
     fn get(&self, i: usize) -> Result<Sample> {
-        let &(si, ti, c) = self
-            .entries
-            .get(i)
-            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
-        let th = self.spec.history as i64;
-        let frames: Vec<i64> = (0..th + self.spec.future as i64)
-            .map(|k| c + k - (th - 1))
-            .collect();
-        self.scenes
-            .get(si)
-            .ok_or_else(|| out_of_range(i, self.entries.len()))?
-            .build(ti, &frames, &self.spec)
+        self.windows.get(i)
     }
 }

@@ -32,10 +32,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, out_of_range};
+use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::highd::format;
-use crate::sample::{Sample, SceneIndex};
+use crate::sample::{Sample, SceneIndex, Windows};
 use crate::scene::{MapLane, Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -642,11 +642,8 @@ pub struct HighdStats {
 /// A highD split as a dataset of samples.
 #[derive(Debug, Clone)]
 pub struct Highd {
-    scenes: Vec<SceneIndex>,
-    /// `(scene, target track, current frame)`.
-    entries: Vec<(usize, usize, i64)>,
-    step: i64,
-    spec: SampleSpec,
+    /// Scenes and `(scene, target track, current frame)` entries, `step` 25 Hz frames apart.
+    windows: Windows,
     stats: HighdStats,
 }
 
@@ -743,10 +740,12 @@ impl Highd {
         }
         stats.samples = entries.len();
         Ok(Highd {
-            scenes,
-            entries,
-            step,
-            spec: spec.clone(),
+            windows: Windows {
+                scenes,
+                entries,
+                step,
+                spec: spec.clone(),
+            },
             stats,
         })
     }
@@ -758,24 +757,16 @@ impl Highd {
 
     /// The scenes (two per recording).
     pub fn scenes(&self) -> impl Iterator<Item = &Scene> {
-        self.scenes.iter().map(|s| &s.scene)
+        self.windows.scenes()
     }
 }
 
 impl Dataset for Highd {
     fn len(&self) -> usize {
-        self.entries.len()
+        self.windows.entries.len()
     }
 
     fn get(&self, i: usize) -> Result<Sample> {
-        let &(si, ti, c) = self
-            .entries
-            .get(i)
-            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
-        let th = self.spec.history as i64;
-        let frames: Vec<i64> = (0..th + self.spec.future as i64)
-            .map(|k| c + (k - (th - 1)) * self.step)
-            .collect();
-        self.scenes[si].build(ti, &frames, &self.spec)
+        self.windows.get(i)
     }
 }

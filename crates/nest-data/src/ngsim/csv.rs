@@ -662,7 +662,7 @@ impl NgsimCsv {
 
     /// The scenes (one per file and location).
     pub fn scenes(&self) -> impl Iterator<Item = &Scene> {
-        self.windows.scenes.iter().map(|s| &s.scene)
+        self.windows.scenes()
     }
 }
 

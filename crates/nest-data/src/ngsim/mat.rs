@@ -662,7 +662,7 @@ impl NgsimMat {
 
     /// The scenes (one per file and dataset id).
     pub fn scenes(&self) -> impl Iterator<Item = &Scene> {
-        self.windows.scenes.iter().map(|s| &s.scene)
+        self.windows.scenes()
     }
 }
 

@@ -36,9 +36,8 @@ pub mod mat5;
 pub use self::csv::{CsvOptions, CsvSplit, NgsimCsv, NgsimCsvStats, NgsimRecording, parse_csv};
 pub use self::mat::{NgsimMat, NgsimMatFile, NgsimMatStats, TrajLayout, TrajRow, parse_mat};
 
-use crate::dataset::out_of_range;
 use crate::error::{DataError, Result};
-use crate::sample::{Sample, SceneIndex};
+pub(crate) use crate::sample::Windows;
 use crate::spec::SampleSpec;
 
 /// Metres per foot.
@@ -67,33 +66,6 @@ pub(crate) fn frame_step(spec: &SampleSpec, what: &'static str) -> Result<i64> {
         });
     }
     Ok(ratio.round() as i64)
-}
-
-/// Indexed scenes and their targets `(scene, track, current frame)`.
-#[derive(Debug, Clone)]
-pub(crate) struct Windows {
-    pub(crate) scenes: Vec<SceneIndex>,
-    pub(crate) entries: Vec<(usize, usize, i64)>,
-    pub(crate) step: i64,
-    pub(crate) spec: SampleSpec,
-}
-
-impl Windows {
-    pub(crate) fn get(&self, i: usize) -> Result<Sample> {
-        let &(si, ti, c) = self
-            .entries
-            .get(i)
-            .ok_or_else(|| out_of_range(i, self.entries.len()))?;
-        let th = self.spec.history as i64;
-        let frames: Vec<i64> = (0..th + self.spec.future as i64)
-            .map(|k| c + (k - (th - 1)) * self.step)
-            .collect();
-        let scene = self
-            .scenes
-            .get(si)
-            .ok_or_else(|| out_of_range(si, self.scenes.len()))?;
-        scene.build(ti, &frames, &self.spec)
-    }
 }
 
 /// The files of `path`: the file itself, or the files of the folder that `keep` accepts,
