@@ -48,6 +48,8 @@ pub struct Batch {
     pub future_mask: Tensor,
     /// The samples' ids, `[B]`.
     pub sample_ids: Vec<String>,
+    /// The dataset's ids of each sample's real agents in row order (target first), `[B][n_b]`.
+    pub agent_ids: Vec<Vec<String>>,
     /// Each sample's target frame, `[B]`.
     pub transforms: Vec<Frame2>,
     /// Seconds between steps (shared by every sample of the batch).
@@ -186,6 +188,10 @@ impl Batch {
             future: Tensor::from_vec(future, (b, tf, 2), device)?,
             future_mask: Tensor::from_vec(future_mask, (b, tf), device)?,
             sample_ids: samples.iter().map(|s| s.id.clone()).collect(),
+            agent_ids: samples
+                .iter()
+                .map(|s| s.agents.iter().map(|a| a.id.clone()).collect())
+                .collect(),
             transforms: samples.iter().map(|s| s.transform).collect(),
             dt: first.dt,
         })

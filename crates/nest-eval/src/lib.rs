@@ -13,6 +13,11 @@
 //! * [`baselines`]: constant velocity / acceleration, CTRV and multi-modal constant velocity.
 //! * [`predictor`]: the [`Predictor`] interface (batch in, world-frame modes out) that the
 //!   baselines and the model implement, and [`predictor::predict_dataset`].
+//! * [`hypergraph`]: a sample's interaction hypergraph as plain data (members, shortcuts, `C`,
+//!   `α`, `β`), as a model reports it and the predictions file stores it.
+//! * [`diagnose`]: hypergraph statistics (group sizes, shortcuts, `C`, `α`, `β`, small-world
+//!   `σ` of the clique expansion) and mode statistics (generator win rates, dead generators,
+//!   implausible modes, smoothness) of a set of records.
 //! * [`report`] and [`plot`]: Markdown / JSON tables and the per-horizon error plot (PNG, SVG).
 //!
 //! The numbers are cross-checked against golden vectors from nuscenes-devkit, a NumPy
@@ -20,8 +25,10 @@
 
 pub mod accumulate;
 pub mod baselines;
+pub mod diagnose;
 mod error;
 pub mod exact_sum;
+pub mod hypergraph;
 pub mod metrics;
 pub mod plot;
 pub mod predictions;
@@ -31,7 +38,8 @@ pub mod report;
 pub use accumulate::{Accumulator, AtK, Evaluation, MetricsConfig, RmseAt, StepStats, Summary};
 pub use baselines::{Baseline, History, MultiModalCv};
 pub use error::{EvalError, Result};
+pub use hypergraph::{HyperedgeRecord, SampleHypergraph};
 pub use metrics::{Mode, SampleMetrics, rank_modes};
 pub use predictions::{PredictionRecord, ScoreOptions, score_file};
-pub use predictor::{BaselinePredictor, Predictor};
+pub use predictor::{BaselinePredictor, Predicted, Predictor};
 pub use report::ReportRow;

@@ -35,6 +35,10 @@ pub struct Mode {
     /// Laplace scales `[b_x, b_y]` per step (> 0), for the NLL; optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<Vec<[f64; 2]>>,
+    /// Index of the generator (decoder head) that produced the mode, for models with `K`
+    /// generators; not scored (win rates per generator: [`crate::diagnose`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<usize>,
 }
 
 impl Mode {
@@ -44,6 +48,7 @@ impl Mode {
             prob,
             xy,
             scale: None,
+            generator: None,
         }
     }
 }
@@ -375,6 +380,7 @@ mod tests {
             prob: 1.0,
             xy: vec![[0.0, 0.0]],
             scale: Some(vec![[0.5, 2.0]]),
+            generator: None,
         };
         let nll = laplace_mixture_nll(&gt, &[mode]).unwrap();
         let expected = (2.0f64 * 0.5).ln() + 1.0 / 0.5 + (2.0f64 * 2.0).ln() + 2.0 / 2.0;

@@ -20,6 +20,13 @@
 //! * `history` (optional): past positions at the same `dt`, oldest first, the last one the
 //!   present, `null` where missing; not scored, used to run the physics baselines on the same
 //!   samples.
+//! * `generator` (optional, per mode): the index of the model's generator that produced the
+//!   mode; NEST writes its `K` modes in generator order. Not scored.
+//! * `agents`, `hyperedges`, `alpha`, `beta` (optional, together; `xtask eval
+//!   --with-hypergraph`): the ids of every agent of the sample (the target first), and for
+//!   every hyperedge `{"members": [ids], "shortcuts": [ids of members that joined by a
+//!   shortcut], "clustering": [C of every agent, in agents order]}`, with each agent's `α` and
+//!   `β`. Not scored; [`crate::diagnose`] recomputes the hypergraph statistics from them.
 //!
 //! Unknown fields are rejected (a typo like `"scales"` must not silently drop the NLL). Any
 //! malformed line is an [`EvalError::Line`] naming the file, the 1-based line and what is wrong.
@@ -32,6 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::accumulate::{Accumulator, Evaluation, MetricsConfig};
 use crate::error::{EvalError, Result};
+use crate::hypergraph::{HyperedgeRecord, SampleHypergraph};
 use crate::metrics::{Mode, SampleMetrics, validate};
 
 /// One line of a predictions file.
@@ -54,6 +62,19 @@ pub struct PredictionRecord {
     /// Observed past (optional), oldest first, at `dt`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<Option<[f64; 2]>>>,
+    /// Ids of every agent of the sample as in the source data, the target first (optional,
+    /// with `hyperedges`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agents: Option<Vec<String>>,
+    /// The sample's hyperedges (optional; requires `agents`, `alpha`, `beta`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hyperedges: Option<Vec<HyperedgeRecord>>,
+    /// `α` of every agent, in the order of `agents` (with `hyperedges`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<Vec<f32>>,
+    /// `β` of every agent, in the order of `agents` (with `hyperedges`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta: Option<Vec<f32>>,
 }
 
 impl PredictionRecord {
@@ -91,7 +112,46 @@ impl PredictionRecord {
         {
             return Err(EvalError::Invalid(format!("history[{t}] is not finite")));
         }
+        self.hypergraph()?;
         Ok(())
+    }
+
+    /// The sample's hypergraph, when the record carries one.
+    ///
+    /// # Errors
+    /// [`EvalError::Invalid`] when `hyperedges` comes without `agents`, `alpha` or `beta`, or
+    /// when they disagree ([`SampleHypergraph::from_records`]).
+    pub fn hypergraph(&self) -> Result<Option<SampleHypergraph>> {
+        let Some(edges) = &self.hyperedges else {
+            if self.alpha.is_some() || self.beta.is_some() {
+                return Err(EvalError::Invalid(
+                    "alpha / beta given without hyperedges".into(),
+                ));
+            }
+            return Ok(None);
+        };
+        match (&self.agents, &self.alpha, &self.beta) {
+            (Some(agents), Some(alpha), Some(beta)) => {
+                if agents.first() != Some(&self.agent_id) {
+                    return Err(EvalError::Invalid(format!(
+                        "agents[0] must be the target {:?}",
+                        self.agent_id
+                    )));
+                }
+                SampleHypergraph::from_records(agents, edges, alpha, beta).map(Some)
+            }
+            _ => Err(EvalError::Invalid(
+                "hyperedges need agents, alpha and beta".into(),
+            )),
+        }
+    }
+
+    /// Stores `h` in the record's `agents`, `hyperedges`, `alpha` and `beta`.
+    pub fn set_hypergraph(&mut self, h: &SampleHypergraph) {
+        self.agents = Some(h.agents.clone());
+        self.hyperedges = Some(h.to_records());
+        self.alpha = Some(h.alpha.clone());
+        self.beta = Some(h.beta.clone());
     }
 
     /// The record as one JSON line (without the newline).

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 
 use crate::baselines::{Baseline, History};
 use crate::error::{EvalError, Result};
+use crate::hypergraph::SampleHypergraph;
 use crate::metrics::Mode;
 use crate::predictions::PredictionRecord;
 
@@ -25,6 +26,32 @@ pub trait Predictor: Sync {
     /// # Errors
     /// Whatever the predictor fails with (shapes, tensors).
     fn predict(&self, batch: &Batch) -> Result<Vec<Vec<Mode>>>;
+
+    /// [`Predictor::predict`] with each sample's interaction hypergraph, for predictors that
+    /// form one (the default has none).
+    ///
+    /// # Errors
+    /// As [`Predictor::predict`].
+    fn predict_detailed(&self, batch: &Batch) -> Result<Vec<Predicted>> {
+        Ok(self
+            .predict(batch)?
+            .into_iter()
+            .map(|modes| Predicted {
+                modes,
+                hypergraph: None,
+            })
+            .collect())
+    }
+}
+
+/// One sample's prediction with what the model formed on the way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predicted {
+    /// World-frame modes, `T_f` points each (in generator order for a multi-generator model).
+    pub modes: Vec<Mode>,
+    /// The sample's hypergraph (agents, hyperedges, `C`, `α`, `β`), when the predictor forms
+    /// one.
+    pub hypergraph: Option<SampleHypergraph>,
 }
 
 /// A physics baseline behind the [`Predictor`] interface: it reads the target's observed
@@ -70,6 +97,7 @@ impl Predictor for BaselinePredictor {
                         prob: mode.prob,
                         xy: mode.xy.iter().map(|&p| frame.to_world(p)).collect(),
                         scale: mode.scale,
+                        generator: None,
                     })
                     .collect())
             })
@@ -97,6 +125,10 @@ pub fn record(sample: &Sample, modes: Vec<Mode>) -> PredictionRecord {
         gt: sample.future_world(),
         modes,
         history: Some(sample.history_world()),
+        agents: None,
+        hyperedges: None,
+        alpha: None,
+        beta: None,
     }
 }
 
@@ -111,6 +143,22 @@ pub fn predict_dataset<D: Dataset + ?Sized>(
     dataset: &D,
     batch_size: usize,
 ) -> Result<Vec<PredictionRecord>> {
+    predict_dataset_with(predictor, dataset, batch_size, false)
+}
+
+/// [`predict_dataset`]; with `hypergraphs`, through [`Predictor::predict_detailed`], and each
+/// record carries its sample's hypergraph ([`PredictionRecord::set_hypergraph`]) when the
+/// predictor forms one.
+///
+/// # Errors
+/// As [`predict_dataset`], and [`EvalError::Shape`] when a hypergraph's agents are not the
+/// sample's (another count or another target).
+pub fn predict_dataset_with<D: Dataset + ?Sized>(
+    predictor: &dyn Predictor,
+    dataset: &D,
+    batch_size: usize,
+    hypergraphs: bool,
+) -> Result<Vec<PredictionRecord>> {
     if batch_size == 0 {
         return Err(EvalError::Config("batch size must be at least 1".into()));
     }
@@ -123,16 +171,40 @@ pub fn predict_dataset<D: Dataset + ?Sized>(
             .map(|i| dataset.get(i))
             .collect::<std::result::Result<_, _>>()?;
         let batch = Batch::collate(&samples, &device)?;
-        let modes = predictor.predict(&batch)?;
-        if modes.len() != samples.len() {
+        let predicted = if hypergraphs {
+            predictor.predict_detailed(&batch)?
+        } else {
+            predictor
+                .predict(&batch)?
+                .into_iter()
+                .map(|modes| Predicted {
+                    modes,
+                    hypergraph: None,
+                })
+                .collect()
+        };
+        if predicted.len() != samples.len() {
             return Err(EvalError::Shape(format!(
                 "{} returned {} predictions for {} samples",
                 predictor.name(),
-                modes.len(),
+                predicted.len(),
                 samples.len()
             )));
         }
-        records.extend(samples.iter().zip(modes).map(|(s, m)| record(s, m)));
+        for (s, p) in samples.iter().zip(predicted) {
+            let mut r = record(s, p.modes);
+            if let Some(h) = &p.hypergraph {
+                let ids: Vec<&str> = s.agents.iter().map(|a| a.id.as_str()).collect();
+                if h.agents.iter().map(String::as_str).ne(ids.iter().copied()) {
+                    return Err(EvalError::Shape(format!(
+                        "sample {}: the hypergraph's agents {:?} are not the sample's {ids:?}",
+                        s.id, h.agents
+                    )));
+                }
+                r.set_hypergraph(h);
+            }
+            records.push(r);
+        }
     }
     Ok(records)
 }

@@ -16,7 +16,9 @@
 //!   machine and thread count.
 //! - [`newman_watts()`] and [`stats`]: the classic Newman-Watts graph and small-world statistics
 //!   (average clustering, transitivity, characteristic path length) on a [`Graph`] or a
-//!   hypergraph's clique expansion.
+//!   hypergraph's clique expansion; [`gnm()`] (Erdős-Rényi `G(n, m)`) and
+//!   [`stats::small_world_sigma`], the small-world coefficient `σ` against random graphs of
+//!   equal density.
 //!
 //! ## Guide
 //! ```
@@ -60,6 +62,7 @@
 //! are bit-identical from run to run and independent of the thread count.
 
 pub mod aggregate;
+pub mod erdos_renyi;
 mod error;
 pub mod eta;
 pub mod graph;
@@ -71,10 +74,11 @@ pub mod stats;
 pub mod tensor;
 
 pub use aggregate::Aggregation;
+pub use erdos_renyi::gnm;
 pub use error::{HypergraphError, Result};
 pub use eta::EtaKey;
 pub use graph::Graph;
 pub use incidence::{BlockDiagonal, Incidence};
 pub use newman_watts::newman_watts;
 pub use omega::{Beta, Formation, Omega, Shortcuts};
-pub use stats::SmallWorldStats;
+pub use stats::{SmallWorldSigma, SmallWorldStats};

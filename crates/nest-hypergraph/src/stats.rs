@@ -199,3 +199,57 @@ pub fn small_world_stats(g: &Graph) -> SmallWorldStats {
         path_length: path_length(g),
     }
 }
+
+/// The small-world coefficient of a graph against Erdős-Rényi graphs of equal density.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SmallWorldSigma {
+    /// Average clustering `C̄` of the graph.
+    pub clustering: f64,
+    /// Characteristic path length `L` of the graph (connected pairs).
+    pub path_length: f64,
+    /// Mean average clustering `C̄_r` of the reference graphs.
+    pub random_clustering: f64,
+    /// Mean characteristic path length `L_r` of the reference graphs (connected pairs).
+    pub random_path_length: f64,
+    /// `σ = (C̄ / C̄_r) / (L / L_r)`; `None` when a denominator is 0 (no edge, or references
+    /// without a triangle).
+    pub sigma: Option<f64>,
+}
+
+/// The small-world coefficient `σ = (C̄ / C̄_r) / (L / L_r)` (Humphries & Gurney 2008; the
+/// formula of networkx's `sigma`), with `C̄_r`, `L_r` the means over `references` graphs
+/// `G(n, m)` ([`crate::gnm`]) of the graph's own `n` and edge count `m`: reference `r` is drawn
+/// with seed `seed + r` (wrapping). `σ > 1` means more clustering than chance at a comparable
+/// path length. Unlike networkx's `sigma`, which rewires the graph keeping its degrees, the
+/// reference here is the Erdős-Rényi graph of equal density; every statistic follows
+/// [`average_clustering`] and [`path_length`] (connected pairs).
+///
+/// A complete graph is its own only reference, so its `σ` is exactly 1.
+///
+/// # Complexity
+/// `(references + 1)` times [`small_world_stats`].
+pub fn small_world_sigma(g: &Graph, references: usize, seed: u64) -> SmallWorldSigma {
+    let (n, m) = (g.n_vertices(), g.n_edges());
+    let own = small_world_stats(g);
+    let (mut c_sum, mut l_sum) = (0.0, 0.0);
+    for r in 0..references {
+        // `m` is the edge count of a simple graph on `n` vertices, so `gnm` cannot fail.
+        if let Ok(reference) = crate::erdos_renyi::gnm(n, m, seed.wrapping_add(r as u64)) {
+            let s = small_world_stats(&reference);
+            c_sum += s.avg_clustering;
+            l_sum += s.path_length.mean;
+        }
+    }
+    let count = references.max(1) as f64;
+    let (c_r, l_r) = (c_sum / count, l_sum / count);
+    let (c, l) = (own.avg_clustering, own.path_length.mean);
+    let sigma =
+        (references > 0 && c_r > 0.0 && l > 0.0 && l_r > 0.0).then(|| (c / c_r) / (l / l_r));
+    SmallWorldSigma {
+        clustering: c,
+        path_length: l,
+        random_clustering: c_r,
+        random_path_length: l_r,
+        sigma,
+    }
+}

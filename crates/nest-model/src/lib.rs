@@ -34,6 +34,7 @@
 pub mod attention;
 pub mod checkpoint;
 pub mod config;
+pub mod diagnostics;
 pub mod encoder;
 mod error;
 pub mod forming;
@@ -51,6 +52,7 @@ pub mod train;
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
 pub use config::{Ablation, NestConfig};
+pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
 pub use forming::{ClusteringMode, Hypergraph, HypergraphForming, Sampling};

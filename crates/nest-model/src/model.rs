@@ -44,6 +44,7 @@ use nest_data::Batch;
 
 use crate::attention::MultiHeadAttention;
 use crate::config::{Ablation, NestConfig};
+use crate::diagnostics::{HypergraphMode, counterfactual, sample_hypergraphs};
 use crate::encoder::{AgentEncoder, target_feature};
 use crate::error::Result;
 use crate::forming::{Hypergraph, HypergraphForming, Sampling};
@@ -159,6 +160,7 @@ pub struct NestModel {
     context: Option<(LaneEncoder, ContextFusion)>,
     predictor: MultiModalPredictor,
     eval_seed: u64,
+    hypergraph_mode: HypergraphMode,
 }
 
 impl NestModel {
@@ -194,6 +196,7 @@ impl NestModel {
             context,
             predictor: MultiModalPredictor::new(cfg, vb.pp("predictor"))?,
             eval_seed: DEFAULT_EVAL_SEED,
+            hypergraph_mode: HypergraphMode::Learned,
         })
     }
 
@@ -206,6 +209,19 @@ impl NestModel {
     /// The evaluation seed.
     pub fn eval_seed(&self) -> u64 {
         self.eval_seed
+    }
+
+    /// The same model evaluating with the learned hypergraph replaced as `mode` says
+    /// ([`crate::diagnostics::counterfactual`]); applies to [`Sampling::Eval`] only, training
+    /// always uses the formed hypergraph. No effect under ablation C (no hypergraph).
+    pub fn with_hypergraph_mode(mut self, mode: HypergraphMode) -> Self {
+        self.hypergraph_mode = mode;
+        self
+    }
+
+    /// The hypergraph used in evaluation.
+    pub fn hypergraph_mode(&self) -> HypergraphMode {
+        self.hypergraph_mode
     }
 
     /// The configuration the model was built with.
@@ -236,7 +252,12 @@ impl NestModel {
         let (interaction, hypergraph) = match &self.interaction {
             Interaction::Hypergraph { forming, pooling } => match sampling {
                 Sampling::Eval { seed } => {
-                    let graph = forming.forward_batch(&fa, batch, Sampling::Eval { seed })?;
+                    let graph = counterfactual(
+                        forming.forward_batch(&fa, batch, Sampling::Eval { seed })?,
+                        self.hypergraph_mode,
+                        &batch.agent_valid,
+                        &batch.sample_ids,
+                    )?;
                     let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
                     (pooled.interaction, Some(graph))
                 }
@@ -301,6 +322,34 @@ impl nest_eval::Predictor for NestModel {
     }
 
     fn predict(&self, batch: &Batch) -> nest_eval::Result<Vec<Vec<nest_eval::Mode>>> {
+        Ok(self.evaluate(batch, false)?.0)
+    }
+
+    fn predict_detailed(&self, batch: &Batch) -> nest_eval::Result<Vec<nest_eval::Predicted>> {
+        let (modes, graphs) = self.evaluate(batch, true)?;
+        let mut graphs = graphs.map(Vec::into_iter);
+        Ok(modes
+            .into_iter()
+            .map(|modes| nest_eval::Predicted {
+                modes,
+                hypergraph: graphs.as_mut().and_then(Iterator::next),
+            })
+            .collect())
+    }
+}
+
+impl NestModel {
+    /// The world-frame modes of every sample (in generator order, `generator` set) and, with
+    /// `hypergraphs`, each sample's hypergraph (`None` under ablation C).
+    #[allow(clippy::type_complexity)]
+    fn evaluate(
+        &self,
+        batch: &Batch,
+        hypergraphs: bool,
+    ) -> nest_eval::Result<(
+        Vec<Vec<nest_eval::Mode>>,
+        Option<Vec<nest_eval::SampleHypergraph>>,
+    )> {
         let to_eval = |e: crate::ModelError| nest_eval::EvalError::Invalid(format!("nest: {e}"));
         let horizon = batch.future.dims3()?.1;
         if horizon != self.config.t_f {
@@ -317,6 +366,12 @@ impl nest_eval::Predictor for NestModel {
                 },
             )
             .map_err(to_eval)?;
+        let graphs = match (&out.hypergraph, hypergraphs) {
+            (Some(graph), true) => Some(
+                sample_hypergraphs(graph, &batch.agent_valid, &batch.agent_ids).map_err(to_eval)?,
+            ),
+            _ => None,
+        };
         let pred = &out.prediction;
         let loc = to_vec4(&pred.loc)?;
         let scale = to_vec4(&pred.scale)?;
@@ -324,7 +379,7 @@ impl nest_eval::Predictor for NestModel {
             .probs
             .to_dtype(candle_core::DType::F64)?
             .to_vec2::<f64>()?;
-        Ok(loc
+        let modes = loc
             .iter()
             .zip(&scale)
             .zip(&probs)
@@ -334,14 +389,17 @@ impl nest_eval::Predictor for NestModel {
                     .iter()
                     .zip(scale_b)
                     .zip(probs_b)
-                    .map(|((loc_k, scale_k), &prob)| nest_eval::Mode {
+                    .enumerate()
+                    .map(|(generator, ((loc_k, scale_k), &prob))| nest_eval::Mode {
                         prob,
+                        generator: Some(generator),
                         xy: loc_k.iter().map(|p| frame.to_world([p[0], p[1]])).collect(),
                         scale: Some(scale_k.iter().map(|s| [s[0], s[1]]).collect()),
                     })
                     .collect()
             })
-            .collect())
+            .collect();
+        Ok((modes, graphs))
     }
 }
 

@@ -328,6 +328,7 @@ fn forward_batch_reads_positions_validity_and_ids_from_the_batch() {
         future: zeros(&[b, 12, 2]),
         future_mask: zeros(&[b, 12]),
         sample_ids: s.ids.clone(),
+        agent_ids: Vec::new(),
         transforms: Vec::new(),
         dt: 0.5,
     };
