@@ -20,11 +20,11 @@ use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use nest_data::{Sample, Split};
 use nest_eval::predictions::{PredictionRecord, write_predictions};
-use nest_eval::predictor::predict_dataset;
+use nest_eval::predictor::{predict_dataset, predict_dataset_with};
 use nest_eval::report::{ReportRow, horizon_markdown, metrics_json, metrics_markdown};
 use nest_eval::{Accumulator, Baseline, BaselinePredictor, MetricsConfig, Predictor, Summary};
-use nest_model::NestModel;
 use nest_model::checkpoint::Checkpoint;
+use nest_model::{HypergraphMode, NestModel};
 use serde_json::{Value, json};
 
 use crate::progress::Progress;
@@ -122,6 +122,14 @@ pub struct Args {
     /// Samples per batch.
     #[arg(long, default_value_t = 256)]
     batch_size: usize,
+    /// The hypergraph the model pools over: learned (as formed), empty (no memberships) or
+    /// random[:SEED] (each hyperedge's members redrawn among the sample's agents, same sizes).
+    #[arg(long, default_value = "learned")]
+    hypergraph: HypergraphMode,
+    /// Write each sample's agents and hyperedges (members, shortcuts, C, alpha, beta) into the
+    /// predictions file.
+    #[arg(long)]
+    with_hypergraph: bool,
 }
 
 /// A loaded checkpoint as a model.
@@ -155,6 +163,7 @@ fn evaluate(
     samples: &Vec<Sample>,
     batch_size: usize,
     label: &str,
+    with_hypergraph: bool,
 ) -> anyhow::Result<(Vec<ReportRow>, Vec<PredictionRecord>)> {
     let k = model.modes();
     let ks: Vec<usize> = {
@@ -163,9 +172,13 @@ fn evaluate(
         ks
     };
     let progress = Progress::new(label, 3);
-    let records = predict_dataset(model, samples, batch_size)?;
+    let records = predict_dataset_with(model, samples, batch_size, with_hypergraph)?;
     progress.step(1, &format!("{} on {} samples", model.name(), records.len()));
-    let mut rows = vec![ReportRow::new(model.name(), summarise(&records, &ks)?)];
+    let name = match model.hypergraph_mode() {
+        HypergraphMode::Learned => model.name(),
+        mode => format!("{} (hypergraph {})", model.name(), mode.name()),
+    };
+    let mut rows = vec![ReportRow::new(name, summarise(&records, &ks)?)];
     for (i, name) in ["cv", "cv-multi"].iter().enumerate() {
         let baseline = BaselinePredictor {
             baseline: Baseline::parse(name)?,
@@ -202,32 +215,60 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
 }
 
-fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
-    let (model, ckpt) = load_model(path)?;
+/// The dataset a checkpoint is evaluated on: `dataset` / `fold` when given, else the ones its
+/// metadata records (`run.dataset`, e.g. `eth_ucy-zara1`).
+pub fn checkpoint_data(
+    ckpt: &Checkpoint,
+    path: &Path,
+    dataset: Option<&str>,
+    data_path: Option<&Path>,
+    fold: Option<&str>,
+    stride: usize,
+) -> anyhow::Result<DatasetArgs> {
     let recorded = ckpt.metadata().get("run.dataset").cloned();
     let (rec_dataset, rec_fold) = recorded
         .as_deref()
         .map(split_dataset)
         .unwrap_or_else(|| (String::new(), None));
-    let dataset = match (&args.dataset, rec_dataset.is_empty()) {
-        (Some(d), _) => d.clone(),
+    let dataset = match (dataset, rec_dataset.is_empty()) {
+        (Some(d), _) => d.to_string(),
         (None, false) => rec_dataset,
         (None, true) => bail!("{} records no dataset: pass --dataset", path.display()),
     };
-    let data = DatasetArgs {
-        dataset: dataset.clone(),
-        path: args.path.clone(),
-        fold: args.fold.clone().or(rec_fold),
-        stride: args.stride,
-    };
+    Ok(DatasetArgs {
+        dataset,
+        path: data_path.map(Path::to_path_buf),
+        fold: fold.map(str::to_string).or(rec_fold),
+        stride,
+    })
+}
+
+fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
+    let (model, ckpt) = load_model(path)?;
+    let model = model.with_hypergraph_mode(args.hypergraph);
+    let data = checkpoint_data(
+        &ckpt,
+        path,
+        args.dataset.as_deref(),
+        args.path.as_deref(),
+        args.fold.as_deref(),
+        args.stride,
+    )?;
     let split: Split = args.split.parse()?;
     let samples = data.samples(split, model.config())?;
-    let (rows, records) = evaluate(&model, &samples, args.batch_size, &data.run_name())?;
+    let (rows, records) = evaluate(
+        &model,
+        &samples,
+        args.batch_size,
+        &data.run_name(),
+        args.with_hypergraph,
+    )?;
     println!(
-        "{} on {} {split} ({} samples)\n",
+        "{} on {} {split} ({} samples, hypergraph {})\n",
         path.display(),
         data.run_name(),
-        samples.len()
+        samples.len(),
+        args.hypergraph.name()
     );
     println!("{}", metrics_markdown(&rows));
     let seconds = [1.0, 2.0, 3.0, 4.0, 5.0];
@@ -247,6 +288,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
             "checkpoint": path.display().to_string(),
             "dataset": data.run_name(),
             "split": split.to_string(),
+            "hypergraph": args.hypergraph.name(),
             "rows": metrics_json(&rows),
             "rmse": nest_eval::report::horizon_json(&rows, &seconds),
         });
@@ -275,6 +317,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             );
         }
         let (model, _) = load_model(&path)?;
+        let model = model.with_hypergraph_mode(args.hypergraph);
         k = model.modes();
         let data = DatasetArgs {
             dataset: "eth_ucy".into(),
@@ -283,7 +326,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             stride: 1,
         };
         let samples = data.samples(Split::Test, model.config())?;
-        let (rows, _) = evaluate(&model, &samples, args.batch_size, fold)?;
+        let (rows, _) = evaluate(&model, &samples, args.batch_size, fold, false)?;
         let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
             match rows.get(i).map(|r| at(r, k)) {
                 Some((Some(a), Some(f))) => Ok((a, f)),
@@ -339,7 +382,10 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         v
     };
     line(
-        &format!("NEST (ours, best-of-{k})"),
+        &match args.hypergraph {
+            HypergraphMode::Learned => format!("NEST (ours, best-of-{k})"),
+            mode => format!("NEST (ours, best-of-{k}, hypergraph {})", mode.name()),
+        },
         &collect(&|v| v.nest, nest_avg),
     );
     line("constant velocity (1 mode)", &collect(&|v| v.cv, cv_avg));
@@ -394,6 +440,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             })
             .collect();
         let value = json!({
+            "hypergraph": args.hypergraph.name(),
             "folds": folds,
             "average": { ade.clone(): nest_avg.0, fde.clone(): nest_avg.1 },
             "baselines": {

@@ -7,11 +7,12 @@
 //! arguments the shipped ETH/UCY table), `inspect` (a checkpoint's contents), `hypergraph`
 //! (Newman-Watts small-world statistics), `data` (inspect, export, generate-highd), `metrics`
 //! (score a predictions file), `baseline` (a physics baseline's predictions), `predict` (one
-//! sample's scene figure) and `bench` (latency, throughput, scaling with the number of agents).
+//! sample's scene figure), `diagnose` (what the hypergraph and the generators do) and `bench` (latency, throughput, scaling with the number of agents).
 
 mod baseline;
 mod bench;
 mod data;
+mod diagnose;
 mod eval;
 mod hypergraph;
 mod inspect;
@@ -44,6 +45,10 @@ enum Task {
     Train(train::Args),
     /// Evaluate a checkpoint beside the baselines; no arguments: the shipped ETH/UCY folds.
     Eval(eval::Args),
+    /// What a checkpoint's hypergraph and generators do on a split: group sizes, shortcuts,
+    /// C / alpha / beta, small-world sigma; generator win rates, dead generators, implausible
+    /// modes.
+    Diagnose(diagnose::Args),
     /// Show a checkpoint: format version, configuration, metadata, parameters, tensors.
     Inspect(inspect::Args),
     /// Draw one sample's prediction: lanes, histories, ground truth, the K modes and the
@@ -62,6 +67,7 @@ fn main() -> anyhow::Result<()> {
         Task::Baseline(args) => baseline::run(&args),
         Task::Train(args) => train::run(&args),
         Task::Eval(args) => eval::run(&args),
+        Task::Diagnose(args) => diagnose::run(&args),
         Task::Inspect(args) => inspect::run(&args),
         Task::Predict(args) => predict::run(&args),
         Task::Bench(args) => bench::run(&args),

@@ -817,7 +817,7 @@ impl Diagnosis {
             (
                 "implausible modes",
                 format!(
-                    "{:.2} % ({} of {}), probability mass {:.4} per sample",
+                    "{:.2} % ({} of {}), probability mass {:.2e} per sample",
                     100.0 * m.implausible_share,
                     m.implausible_modes,
                     m.modes,
