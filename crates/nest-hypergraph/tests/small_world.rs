@@ -196,3 +196,77 @@ fn disconnected_graphs_report_connected_pairs() {
     let empty = Graph::try_from_edges(0, []).unwrap();
     assert_eq!(small_world_stats(&empty).avg_clustering, 0.0);
 }
+
+fn sigma_golden() -> Value {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/sigma.json");
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// `G(n, m)` draws are uniform over all graphs with `m` edges: the mean clustering and path
+/// length over many seeded draws approach the exact expectation over every such graph
+/// (enumerated by scripts/sigma_reference.py with networkx).
+#[test]
+fn gnm_statistics_match_the_exact_expectation() {
+    for entry in sigma_golden()["gnm"].as_array().unwrap() {
+        let n = entry["n"].as_u64().unwrap() as usize;
+        let m = entry["m"].as_u64().unwrap() as usize;
+        let draws = 4000;
+        let (mut c, mut l) = (0.0, 0.0);
+        for seed in 0..draws {
+            let g = nest_hypergraph::gnm(n, m, seed).unwrap();
+            assert_eq!((g.n_vertices(), g.n_edges()), (n, m));
+            let s = nest_hypergraph::stats::small_world_stats(&g);
+            c += s.avg_clustering;
+            l += s.path_length.mean;
+        }
+        let (c, l) = (c / draws as f64, l / draws as f64);
+        let (ce, le) = (
+            entry["avg_clustering"].as_f64().unwrap(),
+            entry["path_length"].as_f64().unwrap(),
+        );
+        assert!(
+            (c - ce).abs() < 0.03 * ce,
+            "G({n}, {m}): C {c} vs exact {ce}"
+        );
+        assert!(
+            (l - le).abs() < 0.01 * le,
+            "G({n}, {m}): L {l} vs exact {le}"
+        );
+    }
+}
+
+/// σ = (C / C_r) / (L / L_r) against networkx's statistics and the exact reference
+/// expectation; the complete graph's σ is exactly 1.
+#[test]
+fn sigma_matches_networkx_with_exact_references() {
+    for entry in sigma_golden()["graphs"].as_array().unwrap() {
+        let n = entry["n"].as_u64().unwrap() as usize;
+        let edges = entry["edges"].as_array().unwrap().iter().map(|e| {
+            (
+                e[0].as_u64().unwrap() as usize,
+                e[1].as_u64().unwrap() as usize,
+            )
+        });
+        let g = nest_hypergraph::Graph::try_from_edges(n, edges).unwrap();
+        let s = nest_hypergraph::stats::small_world_sigma(&g, 4000, 11);
+        let name = entry["name"].as_str().unwrap();
+        assert!((s.clustering - entry["avg_clustering"].as_f64().unwrap()).abs() < 1e-12);
+        assert!((s.path_length - entry["path_length"].as_f64().unwrap()).abs() < 1e-12);
+        let expected = entry["sigma"].as_f64().unwrap();
+        let got = s.sigma.unwrap();
+        assert!(
+            (got - expected).abs() < 0.03 * expected.max(0.05),
+            "{name}: sigma {got} vs {expected}"
+        );
+    }
+    let k6 = nest_hypergraph::gnm(6, 15, 0).unwrap();
+    assert_eq!(
+        nest_hypergraph::stats::small_world_sigma(&k6, 3, 0).sigma,
+        Some(1.0)
+    );
+    let empty = nest_hypergraph::gnm(6, 0, 0).unwrap();
+    assert_eq!(
+        nest_hypergraph::stats::small_world_sigma(&empty, 3, 0).sigma,
+        None
+    );
+}
