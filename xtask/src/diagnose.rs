@@ -7,30 +7,43 @@
 //! cargo xtask diagnose --checkpoint weights/eth_ucy-zara1.safetensors
 //! cargo xtask diagnose --checkpoint weights/highway.safetensors --path runs/highd-gen --json d.json
 //! cargo xtask diagnose --predictions zara1.jsonl    # from `xtask eval --with-hypergraph`
+//! cargo xtask diagnose --checkpoint weights/eth_ucy-{eth,hotel,univ,zara1,zara2}.safetensors
 //! ```
+//!
+//! With several checkpoints (or `--summary`) it prints two summary tables, one row per
+//! checkpoint: the groups (samples with at least `--min-agents` agents), and the generators with
+//! the best-of-K metrics under the learned, empty and random hypergraphs (`xtask eval
+//! --hypergraph`), the tables of `weights/README.md`.
 //!
 //! The dataset and fold default to the ones recorded in the checkpoint; `--limit N` keeps `N`
 //! evenly spaced samples of the split. Deterministic: the model evaluates with
 //! `Sampling::Eval`, the reference graphs of `σ` are seeded by the sample ids.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use nest_data::{Sample, Split};
-use nest_eval::diagnose::{DiagnoseOptions, diagnose};
+use nest_eval::diagnose::{DiagnoseOptions, Diagnosis, diagnose};
 use nest_eval::predictions::read_predictions;
 use nest_eval::predictor::predict_dataset_with;
-use nest_model::HypergraphMode;
+use nest_model::{HypergraphMode, NestModel};
 use serde_json::json;
 
-use crate::eval::{checkpoint_data, load_model};
+use crate::eval::{checkpoint_data, load_model, summarise};
+use crate::progress::Progress;
+use crate::train::DatasetArgs;
 
 /// Arguments of `cargo xtask diagnose`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// The checkpoint to run (or `--predictions`).
-    #[arg(long, required_unless_present = "predictions")]
-    checkpoint: Option<PathBuf>,
+    /// The checkpoint to run (or `--predictions`); several (`--checkpoint A --checkpoint B`)
+    /// or `--checkpoint A B` give the summary tables, one row each.
+    #[arg(long, required_unless_present = "predictions", num_args = 1..)]
+    checkpoint: Vec<PathBuf>,
+    /// Summary tables (groups; generators and counterfactual metrics under the learned, empty
+    /// and random hypergraph) instead of the full report; implied by several checkpoints.
+    #[arg(long)]
+    summary: bool,
     /// Diagnose a predictions file instead (with hyperedges: `xtask eval --with-hypergraph`).
     #[arg(long, conflicts_with = "checkpoint")]
     predictions: Option<PathBuf>,
@@ -84,7 +97,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         references: args.references,
         ..DiagnoseOptions::default()
     };
-    let (source, records) = match (&args.predictions, &args.checkpoint) {
+    if args.predictions.is_none() && (args.summary || args.checkpoint.len() > 1) {
+        return summary(args, &options);
+    }
+    let (source, records) = match (&args.predictions, args.checkpoint.first()) {
         (Some(file), _) => {
             let records: Vec<_> = read_predictions(file)?
                 .into_iter()
@@ -96,19 +112,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             )
         }
         (None, Some(path)) => {
-            let (model, ckpt) = load_model(path)?;
+            let (model, data, samples) = prepare(args, path)?;
+            let split = &args.split;
             let model = model.with_hypergraph_mode(args.hypergraph);
-            let data = checkpoint_data(
-                &ckpt,
-                path,
-                args.dataset.as_deref(),
-                args.path.as_deref(),
-                args.fold.as_deref(),
-                args.stride,
-            )?;
-            let split: Split = args.split.parse()?;
-            let samples: Vec<Sample> =
-                evenly_spaced(&data.samples(split, model.config())?, args.limit);
             let records = predict_dataset_with(&model, &samples, args.batch_size, true)
                 .with_context(|| format!("running {} on {}", path.display(), data.run_name()))?;
             (
@@ -139,4 +145,164 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// The model, dataset and (limited) samples of one checkpoint.
+fn prepare(args: &Args, path: &Path) -> anyhow::Result<(NestModel, DatasetArgs, Vec<Sample>)> {
+    let (model, ckpt) = load_model(path)?;
+    let data = checkpoint_data(
+        &ckpt,
+        path,
+        args.dataset.as_deref(),
+        args.path.as_deref(),
+        args.fold.as_deref(),
+        args.stride,
+    )?;
+    let split: Split = args.split.parse()?;
+    let samples = evenly_spaced(&data.samples(split, model.config())?, args.limit);
+    Ok((model, data, samples))
+}
+
+/// One checkpoint's row of the summary tables.
+struct Row {
+    name: String,
+    diagnosis: Diagnosis,
+    /// (minADE_K, minFDE_K, RMSE of the top mode at 5 s) under learned, empty, random.
+    metrics: Vec<(String, Option<f64>, Option<f64>, Option<f64>)>,
+}
+
+fn summary(args: &Args, options: &DiagnoseOptions) -> anyhow::Result<()> {
+    let mut rows = Vec::new();
+    for path in &args.checkpoint {
+        let (model, data, samples) = prepare(args, path)?;
+        let k = model.modes();
+        let progress = Progress::new(&data.run_name(), 3);
+        let mut metrics = Vec::new();
+        let mut diagnosis = None;
+        for (i, mode) in [
+            HypergraphMode::Learned,
+            HypergraphMode::Empty,
+            HypergraphMode::Random { seed: 0 },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let model = model.clone().with_hypergraph_mode(mode);
+            let records = predict_dataset_with(&model, &samples, args.batch_size, i == 0)
+                .with_context(|| format!("running {} on {}", path.display(), data.run_name()))?;
+            let s = summarise(&records, &[k])?;
+            let (ade, fde) = s.at(k).map_or((None, None), |a| (a.min_ade, a.min_fde));
+            let rmse5 = s
+                .rmse_at_s
+                .iter()
+                .find(|r| (r.seconds - 5.0).abs() < 1e-9)
+                .and_then(|r| r.rmse);
+            metrics.push((mode.name().to_string(), ade, fde, rmse5));
+            if i == 0 {
+                diagnosis = Some(diagnose(&records, options)?);
+            }
+            progress.step(i as u64 + 1, mode.name());
+        }
+        progress.finish();
+        let name = path.file_stem().map_or_else(
+            || path.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+        if let Some(diagnosis) = diagnosis {
+            rows.push(Row {
+                name,
+                diagnosis,
+                metrics,
+            });
+        }
+    }
+    print!("{}", summary_tables(&rows, args.min_agents));
+    if let Some(out) = &args.json {
+        let value: Vec<_> = rows
+            .iter()
+            .map(|r| {
+                json!({
+                    "checkpoint": r.name,
+                    "split": args.split,
+                    "limit": args.limit,
+                    "diagnosis": r.diagnosis,
+                    "metrics": r.metrics.iter().map(|(m, a, f, r5)| json!({
+                        "hypergraph": m, "min_ade": a, "min_fde": f, "rmse_5s": r5,
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        std::fs::write(out, serde_json::to_string_pretty(&value)? + "\n")
+            .with_context(|| format!("writing {}", out.display()))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn summary_tables(rows: &[Row], min_agents: usize) -> String {
+    let f2 = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    let mut out = format!(
+        "Groups, in samples with at least {min_agents} agents\n\n| checkpoint | samples | agents p50 | size / agents (mean) | distinct hyperedges | shortcut memberships | C p5-p95 | alpha std (samples) | clique density | sigma (median) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+    );
+    for r in rows {
+        match &r.diagnosis.hypergraph_min_agents {
+            Some(h) => out.push_str(&format!(
+                "| {} | {} | {:.0} | {:.3} | {:.2} of {} | {:.2} % | {:.3}-{:.3} | {:.4} | {:.3} | {} |\n",
+                r.name,
+                h.samples,
+                h.agents.p50,
+                h.size_fraction.mean,
+                h.distinct.mean,
+                h.hyperedges,
+                100.0 * h.shortcut_share,
+                h.clustering.p5,
+                h.clustering.p95,
+                h.alpha_sample_mean.std,
+                h.clique.density.mean,
+                if h.clique.sigma.count > 0 {
+                    format!("{:.3}", h.clique.sigma.p50)
+                } else {
+                    "-".to_string()
+                },
+            )),
+            None => out.push_str(&format!("| {} | 0 | no hypergraph |  |  |  |  |  |  |  |\n", r.name)),
+        }
+    }
+    out.push_str("\nGenerators and counterfactual hypergraphs (minADE_K / minFDE_K, m)\n\n| checkpoint | dead generators | implausible modes | minFDE_K plausible only | learned | empty | random | RMSE 5 s learned / empty / random |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for r in rows {
+        let m = &r.diagnosis.modes;
+        let cell = |i: usize| {
+            r.metrics.get(i).map_or("-".to_string(), |(_, a, f, _)| {
+                format!("{} / {}", f2(*a), f2(*f))
+            })
+        };
+        let rmse: Vec<String> = r.metrics.iter().map(|(_, _, _, r5)| f2(*r5)).collect();
+        out.push_str(&format!(
+            "| {} | {} of {} | {:.2} % | {} | {} | {} | {} | {} |\n",
+            r.name,
+            m.dead.len(),
+            m.generators.len(),
+            100.0 * m.implausible_share,
+            f2(m.metrics.plausible_min_fde),
+            cell(0),
+            cell(1),
+            cell(2),
+            rmse.join(" / "),
+        ));
+    }
+    if rows.len() > 1 {
+        let mean = |i: usize, f: &dyn Fn(&(String, Option<f64>, Option<f64>, Option<f64>)) -> Option<f64>| {
+            let v: Option<Vec<f64>> = rows.iter().map(|r| r.metrics.get(i).and_then(f)).collect();
+            v.map(|v| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        let cell = |i: usize| format!("{} / {}", f2(mean(i, &|m| m.1)), f2(mean(i, &|m| m.2)));
+        out.push_str(&format!(
+            "| mean of {} | | | | {} | {} | {} | |\n",
+            rows.len(),
+            cell(0),
+            cell(1),
+            cell(2)
+        ));
+    }
+    out
 }

@@ -147,7 +147,7 @@ pub fn load_model(path: &Path) -> anyhow::Result<(NestModel, Checkpoint)> {
 }
 
 /// The metrics of `records` with minADE/minFDE/MR at `ks` and RMSE at 1..5 s.
-fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<Summary> {
+pub fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<Summary> {
     let dt = records.first().map_or(1.0, |r| r.dt);
     let mut acc = Accumulator::new(MetricsConfig::new(ks, dt)?);
     for r in records {
