@@ -163,12 +163,21 @@ fn prepare(args: &Args, path: &Path) -> anyhow::Result<(NestModel, DatasetArgs, 
     Ok((model, data, samples))
 }
 
+/// Best-of-K and the top mode's RMSE at 5 s under one hypergraph.
+#[derive(serde::Serialize)]
+struct Metrics {
+    hypergraph: &'static str,
+    min_ade: Option<f64>,
+    min_fde: Option<f64>,
+    rmse_5s: Option<f64>,
+}
+
 /// One checkpoint's row of the summary tables.
 struct Row {
     name: String,
     diagnosis: Diagnosis,
-    /// (minADE_K, minFDE_K, RMSE of the top mode at 5 s) under learned, empty, random.
-    metrics: Vec<(String, Option<f64>, Option<f64>, Option<f64>)>,
+    /// Under the learned, empty and random hypergraph.
+    metrics: Vec<Metrics>,
 }
 
 fn summary(args: &Args, options: &DiagnoseOptions) -> anyhow::Result<()> {
@@ -197,7 +206,12 @@ fn summary(args: &Args, options: &DiagnoseOptions) -> anyhow::Result<()> {
                 .iter()
                 .find(|r| (r.seconds - 5.0).abs() < 1e-9)
                 .and_then(|r| r.rmse);
-            metrics.push((mode.name().to_string(), ade, fde, rmse5));
+            metrics.push(Metrics {
+                hypergraph: mode.name(),
+                min_ade: ade,
+                min_fde: fde,
+                rmse_5s: rmse5,
+            });
             if i == 0 {
                 diagnosis = Some(diagnose(&records, options)?);
             }
@@ -226,9 +240,7 @@ fn summary(args: &Args, options: &DiagnoseOptions) -> anyhow::Result<()> {
                     "split": args.split,
                     "limit": args.limit,
                     "diagnosis": r.diagnosis,
-                    "metrics": r.metrics.iter().map(|(m, a, f, r5)| json!({
-                        "hypergraph": m, "min_ade": a, "min_fde": f, "rmse_5s": r5,
-                    })).collect::<Vec<_>>(),
+                    "metrics": r.metrics,
                 })
             })
             .collect();
@@ -272,11 +284,11 @@ fn summary_tables(rows: &[Row], min_agents: usize) -> String {
     for r in rows {
         let m = &r.diagnosis.modes;
         let cell = |i: usize| {
-            r.metrics.get(i).map_or("-".to_string(), |(_, a, f, _)| {
-                format!("{} / {}", f2(*a), f2(*f))
+            r.metrics.get(i).map_or("-".to_string(), |m| {
+                format!("{} / {}", f2(m.min_ade), f2(m.min_fde))
             })
         };
-        let rmse: Vec<String> = r.metrics.iter().map(|(_, _, _, r5)| f2(*r5)).collect();
+        let rmse: Vec<String> = r.metrics.iter().map(|m| f2(m.rmse_5s)).collect();
         out.push_str(&format!(
             "| {} | {} of {} | {:.2} % | {} | {} | {} | {} | {} |\n",
             r.name,
@@ -291,11 +303,17 @@ fn summary_tables(rows: &[Row], min_agents: usize) -> String {
         ));
     }
     if rows.len() > 1 {
-        let mean = |i: usize, f: &dyn Fn(&(String, Option<f64>, Option<f64>, Option<f64>)) -> Option<f64>| {
+        let mean = |i: usize, f: &dyn Fn(&Metrics) -> Option<f64>| {
             let v: Option<Vec<f64>> = rows.iter().map(|r| r.metrics.get(i).and_then(f)).collect();
             v.map(|v| v.iter().sum::<f64>() / v.len() as f64)
         };
-        let cell = |i: usize| format!("{} / {}", f2(mean(i, &|m| m.1)), f2(mean(i, &|m| m.2)));
+        let cell = |i: usize| {
+            format!(
+                "{} / {}",
+                f2(mean(i, &|m| m.min_ade)),
+                f2(mean(i, &|m| m.min_fde))
+            )
+        };
         out.push_str(&format!(
             "| mean of {} | | | | {} | {} | {} | |\n",
             rows.len(),
