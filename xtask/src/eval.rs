@@ -124,14 +124,19 @@ pub struct Args {
     batch_size: usize,
 }
 
-/// A loaded checkpoint as a model.
+/// A loaded checkpoint as a model on the CPU.
 pub fn load_model(path: &Path) -> anyhow::Result<(NestModel, Checkpoint)> {
-    let ckpt = Checkpoint::read(path, &Device::Cpu)
+    load_model_on(path, &Device::Cpu)
+}
+
+/// A loaded checkpoint as a model on `device`.
+pub fn load_model_on(path: &Path, device: &Device) -> anyhow::Result<(NestModel, Checkpoint)> {
+    let ckpt = Checkpoint::read(path, device)
         .with_context(|| format!("reading checkpoint {}", path.display()))?;
     let varmap = VarMap::new();
     let model = NestModel::new(
         &ckpt.config,
-        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        VarBuilder::from_varmap(&varmap, DType::F32, device),
     )?;
     ckpt.load_into(&varmap)
         .with_context(|| format!("loading {}", path.display()))?;

@@ -46,8 +46,9 @@ enum Task {
     Eval(eval::Args),
     /// Show a checkpoint: format version, configuration, metadata, parameters, tensors.
     Inspect(inspect::Args),
-    /// Draw one sample's prediction: lanes, histories, ground truth, the K modes and the
-    /// target's hyperedges (PNG or SVG).
+    /// Draw one sample's prediction with nest-eval's scene figure: lanes, histories, ground
+    /// truth, the K modes (dead generators and implausible modes marked) and the target's
+    /// hyperedges (PNG or SVG).
     Predict(predict::Args),
     /// Time inference (12-agent scene, batch throughput), a training step, and the forward
     /// pass against the number of agents (full model vs pairwise ablation C).

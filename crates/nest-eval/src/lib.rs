@@ -19,6 +19,8 @@
 //!   `σ` of the clique expansion) and mode statistics (generator win rates, dead generators,
 //!   implausible modes, smoothness) of a set of records.
 //! * [`report`] and [`plot`]: Markdown / JSON tables and the per-horizon error plot (PNG, SVG).
+//! * [`scene`]: one sample's scene figure (histories, lanes, ground truth, the `K` modes with
+//!   dead generators and implausible modes marked, the target's hyperedges), PNG or SVG.
 //!
 //! The numbers are cross-checked against golden vectors from nuscenes-devkit, a NumPy
 //! transcription of the CS-LSTM evaluation and SciPy (`tests/golden/`, `scripts/golden.py`).
@@ -34,6 +36,7 @@ pub mod plot;
 pub mod predictions;
 pub mod predictor;
 pub mod report;
+pub mod scene;
 
 pub use accumulate::{Accumulator, AtK, Evaluation, MetricsConfig, RmseAt, StepStats, Summary};
 pub use baselines::{Baseline, History, MultiModalCv};

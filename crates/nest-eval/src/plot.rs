@@ -17,7 +17,9 @@ use crate::error::{EvalError, Result};
 /// The bundled DejaVu Sans.
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-fn ensure_font() -> Result<()> {
+/// Registers the bundled font as `sans-serif` (once); every figure of nest-eval calls this
+/// before drawing text.
+pub(crate) fn ensure_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok =
         *REGISTERED.get_or_init(|| register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
@@ -66,7 +68,8 @@ impl HorizonSeries {
 /// Width and height of the plot in pixels.
 pub const SIZE: (u32, u32) = (900, 560);
 
-fn err<E: std::fmt::Debug>(e: E) -> EvalError {
+/// A plotters error as an [`EvalError::Plot`].
+pub(crate) fn err<E: std::fmt::Debug>(e: E) -> EvalError {
     EvalError::Plot(format!("{e:?}"))
 }
 
