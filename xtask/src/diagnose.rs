@@ -22,14 +22,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use nest_data::{Sample, Split};
+use nest_data::Sample;
 use nest_eval::diagnose::{DiagnoseOptions, Diagnosis, diagnose};
 use nest_eval::predictions::read_predictions;
 use nest_eval::predictor::predict_dataset_with;
 use nest_model::{HypergraphMode, NestModel};
 use serde_json::json;
 
-use crate::eval::{checkpoint_data, load_model, summarise};
+use crate::eval::{CheckpointData, load_model, summarise};
 use crate::progress::Progress;
 use crate::train::DatasetArgs;
 
@@ -47,21 +47,8 @@ pub struct Args {
     /// Diagnose a predictions file instead (with hyperedges: `xtask eval --with-hypergraph`).
     #[arg(long, conflicts_with = "checkpoint")]
     predictions: Option<PathBuf>,
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv (default: the checkpoint's).
-    #[arg(long)]
-    dataset: Option<String>,
-    /// Data directory (default for eth_ucy: the bundled copy).
-    #[arg(long)]
-    path: Option<PathBuf>,
-    /// ETH/UCY fold (default: the checkpoint's).
-    #[arg(long)]
-    fold: Option<String>,
-    /// highD: steps between consecutive current frames of a vehicle.
-    #[arg(long, default_value_t = 5)]
-    stride: usize,
-    /// train, val or test.
-    #[arg(long, default_value = "test")]
-    split: String,
+    #[command(flatten)]
+    data: CheckpointData,
     /// Keep this many evenly spaced samples of the split.
     #[arg(long)]
     limit: Option<usize>,
@@ -113,7 +100,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         (None, Some(path)) => {
             let (model, data, samples) = prepare(args, path)?;
-            let split = &args.split;
+            let split = &args.data.split;
             let model = model.with_hypergraph_mode(args.hypergraph);
             let records = predict_dataset_with(&model, &samples, args.batch_size, true)
                 .with_context(|| format!("running {} on {}", path.display(), data.run_name()))?;
@@ -135,7 +122,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(out) = &args.json {
         let value = json!({
             "source": source,
-            "split": args.split,
+            "split": args.data.split,
             "hypergraph": args.hypergraph.name(),
             "limit": args.limit,
             "diagnosis": diagnosis,
@@ -150,15 +137,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 /// The model, dataset and (limited) samples of one checkpoint.
 fn prepare(args: &Args, path: &Path) -> anyhow::Result<(NestModel, DatasetArgs, Vec<Sample>)> {
     let (model, ckpt) = load_model(path)?;
-    let data = checkpoint_data(
-        &ckpt,
-        path,
-        args.dataset.as_deref(),
-        args.path.as_deref(),
-        args.fold.as_deref(),
-        args.stride,
-    )?;
-    let split: Split = args.split.parse()?;
+    let data = args.data.resolve(&ckpt, path)?;
+    let split = args.data.split()?;
     let samples = evenly_spaced(&data.samples(split, model.config())?, args.limit);
     Ok((model, data, samples))
 }
@@ -237,7 +217,7 @@ fn summary(args: &Args, options: &DiagnoseOptions) -> anyhow::Result<()> {
             .map(|r| {
                 json!({
                     "checkpoint": r.name,
-                    "split": args.split,
+                    "split": args.data.split,
                     "limit": args.limit,
                     "diagnosis": r.diagnosis,
                     "metrics": r.metrics,

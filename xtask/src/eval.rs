@@ -94,22 +94,8 @@ pub struct Args {
     /// The checkpoint (default: the shipped ETH/UCY folds, weights/eth_ucy-<fold>.safetensors).
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
-    /// checkpoint).
-    #[arg(long)]
-    dataset: Option<String>,
-    /// Data directory (default for eth_ucy: the bundled copy).
-    #[arg(long)]
-    path: Option<PathBuf>,
-    /// ETH/UCY fold (default: the checkpoint's).
-    #[arg(long)]
-    fold: Option<String>,
-    /// highD: steps between consecutive current frames of a vehicle.
-    #[arg(long, default_value_t = 5)]
-    stride: usize,
-    /// train, val or test.
-    #[arg(long, default_value = "test")]
-    split: String,
+    #[command(flatten)]
+    data: CheckpointData,
     /// Where to write the JSON summary.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -130,6 +116,55 @@ pub struct Args {
     /// predictions file.
     #[arg(long)]
     with_hypergraph: bool,
+}
+
+/// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).
+#[derive(clap::Args)]
+pub struct CheckpointData {
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
+    /// checkpoint).
+    #[arg(long)]
+    pub dataset: Option<String>,
+    /// Data directory (default for eth_ucy: the bundled copy).
+    #[arg(long)]
+    pub path: Option<PathBuf>,
+    /// ETH/UCY fold (default: the checkpoint's).
+    #[arg(long)]
+    pub fold: Option<String>,
+    /// highD: steps between consecutive current frames of a vehicle.
+    #[arg(long, default_value_t = 5)]
+    pub stride: usize,
+    /// train, val or test.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+}
+
+impl CheckpointData {
+    /// The dataset of checkpoint `ckpt` (read from `path`): `--dataset` / `--fold` when given,
+    /// else the ones its metadata records (`run.dataset`, e.g. `eth_ucy-zara1`).
+    pub fn resolve(&self, ckpt: &Checkpoint, path: &Path) -> anyhow::Result<DatasetArgs> {
+        let recorded = ckpt.metadata().get("run.dataset").cloned();
+        let (rec_dataset, rec_fold) = recorded
+            .as_deref()
+            .map(split_dataset)
+            .unwrap_or_else(|| (String::new(), None));
+        let dataset = match (&self.dataset, rec_dataset.is_empty()) {
+            (Some(d), _) => d.clone(),
+            (None, false) => rec_dataset,
+            (None, true) => bail!("{} records no dataset: pass --dataset", path.display()),
+        };
+        Ok(DatasetArgs {
+            dataset,
+            path: self.path.clone(),
+            fold: self.fold.clone().or(rec_fold),
+            stride: self.stride,
+        })
+    }
+
+    /// The split.
+    pub fn split(&self) -> anyhow::Result<Split> {
+        Ok(self.split.parse()?)
+    }
 }
 
 /// A loaded checkpoint as a model on the CPU.
@@ -220,46 +255,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
 }
 
-/// The dataset a checkpoint is evaluated on: `dataset` / `fold` when given, else the ones its
-/// metadata records (`run.dataset`, e.g. `eth_ucy-zara1`).
-pub fn checkpoint_data(
-    ckpt: &Checkpoint,
-    path: &Path,
-    dataset: Option<&str>,
-    data_path: Option<&Path>,
-    fold: Option<&str>,
-    stride: usize,
-) -> anyhow::Result<DatasetArgs> {
-    let recorded = ckpt.metadata().get("run.dataset").cloned();
-    let (rec_dataset, rec_fold) = recorded
-        .as_deref()
-        .map(split_dataset)
-        .unwrap_or_else(|| (String::new(), None));
-    let dataset = match (dataset, rec_dataset.is_empty()) {
-        (Some(d), _) => d.to_string(),
-        (None, false) => rec_dataset,
-        (None, true) => bail!("{} records no dataset: pass --dataset", path.display()),
-    };
-    Ok(DatasetArgs {
-        dataset,
-        path: data_path.map(Path::to_path_buf),
-        fold: fold.map(str::to_string).or(rec_fold),
-        stride,
-    })
-}
-
 fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     let (model, ckpt) = load_model(path)?;
     let model = model.with_hypergraph_mode(args.hypergraph);
-    let data = checkpoint_data(
-        &ckpt,
-        path,
-        args.dataset.as_deref(),
-        args.path.as_deref(),
-        args.fold.as_deref(),
-        args.stride,
-    )?;
-    let split: Split = args.split.parse()?;
+    let data = args.data.resolve(&ckpt, path)?;
+    let split = args.data.split()?;
     let samples = data.samples(split, model.config())?;
     let (rows, records) = evaluate(
         &model,
@@ -326,7 +326,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         k = model.modes();
         let data = DatasetArgs {
             dataset: "eth_ucy".into(),
-            path: args.path.clone(),
+            path: args.data.path.clone(),
             fold: Some(fold.to_string()),
             stride: 1,
         };
