@@ -120,6 +120,46 @@ pub enum ClusteringMode {
     Anchored,
 }
 
+/// How the scores of the prototype variant of `C` are turned into `C ∈ [0, 1]` (see
+/// [`crate::forming`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClusteringScore {
+    /// `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`: unbounded logits, saturates at 1 once the
+    /// features grow (the shipped checkpoints' `C` is 1.000 almost everywhere).
+    #[default]
+    SigmoidDot,
+    /// `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` with `T_c` =
+    /// [`NestConfig::clustering_temperature`]: a normalised similarity with a temperature, which
+    /// the growth of the features' norms cannot saturate (`C ∈ [σ(−1/T_c), σ(1/T_c)]`).
+    Cosine,
+}
+
+/// Which vertices the interaction feature `F_i` is read from (see [`crate::pooling`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Readout {
+    /// `F_i` = the mean of all valid refined vertices (the target's own groups are diluted).
+    #[default]
+    Mean,
+    /// `F_i` = the target's refined vertex `V_0 = M_v([V_0, Σ_{E_j ∋ 0} F_g,j])`: the scene
+    /// reaches the prediction only through the target's hyperedges.
+    Target,
+}
+
+/// What the generators' location outputs mean (see [`crate::model::decode_locations`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Decoder {
+    /// Free offsets per step (metres in the target frame).
+    #[default]
+    Offsets,
+    /// Accelerations per step (m/s², target frame), integrated twice from the target's
+    /// current velocity: `μ_t = Σ_{u ≤ t} Σ_{w ≤ u} a_w Δt²` (plus the constant-velocity prior
+    /// when [`NestConfig::cv_prior`] is on), so every mode is a smooth trajectory.
+    Kinematic,
+}
+
 /// Hyper-parameters of the NEST network. Symbols are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -175,6 +215,31 @@ pub struct NestConfig {
     /// [`crate::forming`] and the comparison in the crate README). Default
     /// [`ClusteringMode::Prototypes`].
     pub clustering: ClusteringMode,
+    /// How the prototype scores become `C` (ignored by [`ClusteringMode::Anchored`]).
+    /// Default [`ClusteringScore::SigmoidDot`] (the shipped checkpoints).
+    pub clustering_score: ClusteringScore,
+    /// `T_c` of [`ClusteringScore::Cosine`]. Default 0.25 (`C ∈ [0.018, 0.982]`).
+    pub clustering_temperature: f64,
+    /// `T` of the straight-through relaxation `σ((C − α)/T)` of the definite memberships
+    /// ([`crate::forming`]). Default 0.1.
+    pub ste_temperature: f64,
+    /// `β_max`: `β = β_max · σ(Π_β(F_a))`, bounding the shortcut probability to the
+    /// Newman-Watts regime. Default 1 (unbounded sigmoid, the shipped checkpoints).
+    pub beta_max: f64,
+    /// Which vertices `F_i` is read from. Default [`Readout::Mean`].
+    pub readout: Readout,
+    /// What the generators' location outputs mean. Default [`Decoder::Offsets`].
+    pub decoder: Decoder,
+    /// `ε` of the relaxed winner-takes-all (Rupprecht et al., ICCV 2017): the winner's NLL
+    /// has weight `1 − ε`, every other mode's `ε / (K − 1)`. Default 0 (hard WTA). A
+    /// training-only setting, kept here so that a checkpoint records how it was trained.
+    pub wta_epsilon: f64,
+    /// Weight of the hyperedge-size prior `(m_j − ρ)²` on the soft memberships
+    /// ([`crate::loss::membership_prior`]). Default 0 (off). Training only.
+    pub size_prior_weight: f64,
+    /// `ρ`: the target fraction of a sample's agents in each hyperedge for the size prior.
+    /// Default 0.3.
+    pub size_prior_density: f64,
     /// Which ablation method of the paper this model is.
     pub ablation: Ablation,
 }
@@ -200,6 +265,15 @@ impl Default for NestConfig {
             max_agents: None,
             cv_prior: true,
             clustering: ClusteringMode::Prototypes,
+            clustering_score: ClusteringScore::SigmoidDot,
+            clustering_temperature: 0.25,
+            ste_temperature: 0.1,
+            beta_max: 1.0,
+            readout: Readout::Mean,
+            decoder: Decoder::Offsets,
+            wta_epsilon: 0.0,
+            size_prior_weight: 0.0,
+            size_prior_density: 0.3,
             ablation: Ablation::Full,
         }
     }
@@ -372,6 +446,45 @@ impl NestConfig {
             return fail(
                 "fixed_alpha",
                 format!("must lie in [0, 1], got {}", self.fixed_alpha),
+            );
+        }
+        if !(self.clustering_temperature.is_finite() && self.clustering_temperature > 0.0) {
+            return fail(
+                "clustering_temperature",
+                format!(
+                    "must be finite and > 0, got {}",
+                    self.clustering_temperature
+                ),
+            );
+        }
+        if !(self.ste_temperature.is_finite() && self.ste_temperature > 0.0) {
+            return fail(
+                "ste_temperature",
+                format!("must be finite and > 0, got {}", self.ste_temperature),
+            );
+        }
+        if !(self.beta_max > 0.0 && self.beta_max <= 1.0) {
+            return fail(
+                "beta_max",
+                format!("must lie in (0, 1], got {}", self.beta_max),
+            );
+        }
+        if !(0.0..1.0).contains(&self.wta_epsilon) {
+            return fail(
+                "wta_epsilon",
+                format!("must lie in [0, 1), got {}", self.wta_epsilon),
+            );
+        }
+        if !(self.size_prior_weight.is_finite() && self.size_prior_weight >= 0.0) {
+            return fail(
+                "size_prior_weight",
+                format!("must be finite and >= 0, got {}", self.size_prior_weight),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.size_prior_density) {
+            return fail(
+                "size_prior_density",
+                format!("must lie in [0, 1], got {}", self.size_prior_density),
             );
         }
         if !(0.0..=1.0).contains(&self.fixed_beta) {

@@ -8,7 +8,11 @@
 //! **`C` (not specified by the paper)** — two variants, chosen with [`ClusteringMode`]:
 //! - [`ClusteringMode::Prototypes`] (default): `s` learned prototypes `prototypes [s, d]` attend
 //!   over the scene's valid agents (`proto_attn`, Q = prototypes, K = V = `F_a`), with a
-//!   residual, giving scene-adaptive prototypes `P`; `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
+//!   residual, giving scene-adaptive prototypes `P`; with [`ClusteringScore::SigmoidDot`]
+//!   (default) `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`, with [`ClusteringScore::Cosine`]
+//!   `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` ([`NestConfig::clustering_temperature`]),
+//!   a normalised similarity with a temperature that the growth of the features' norms cannot
+//!   saturate.
 //! - [`ClusteringMode::Anchored`] (GroupNet-like): hyperedge `j` is anchored at the `j`-th valid
 //!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
 //!   target). The affinity of agents `i`, `m` is
@@ -20,7 +24,9 @@
 //! Padded agents get `C = 0` and never join a hyperedge.
 //!
 //! **Neuromodulators**: `pi_alpha = Sequential(Linear(s, d), ReLU, Linear(d, 1))` on each row
-//! of `C`, `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid.
+//! of `C`, `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
+//! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
+//! the shortcuts in the Newman-Watts regime).
 //! Under ablations without the neuromodulator (A, B, C) they are not built: `α` and `β` are
 //! [`NestConfig::fixed_alpha`] and [`NestConfig::fixed_beta`]; without the small-world network
 //! (B, C) there are no shortcuts (`β = 0`).
@@ -29,10 +35,14 @@
 //! [`nest_hypergraph::Omega`] (with `Shortcuts::Given(η)`) on the CPU values of `C`, `α`, `β`;
 //! the backward pass goes through the relaxation
 //! `E_soft = σ((C − α)/T) + (1 − σ((C − α)/T)) · σ((logit β − logit η)/T_b)`
-//! ([`STE_TEMPERATURE`] `T`, [`SHORTCUT_TEMPERATURE`] `T_b`; only the first term without the
+//! (`T` = [`NestConfig::ste_temperature`], default [`STE_TEMPERATURE`]; [`SHORTCUT_TEMPERATURE`]
+//! `T_b`; only the first term without the
 //! small-world network), and the per-entry weight is `E_hard + (E_soft − detach(E_soft))`,
 //! exactly 1 in the forward pass. Gradients reach `C`, `α` and `β` through the entries of
-//! `E_hard` (absent pairs get no message, hence no gradient).
+//! `E_hard` (absent pairs get no message, hence no gradient). The definite memberships
+//! `[C ≥ α]` of the valid agents are returned too ([`Hypergraph::membership`]), with the same
+//! straight-through gradient of `σ((C − α)/T)`, for the size prior of
+//! [`crate::loss::membership_prior`].
 //!
 //! **Draws `η`**: evaluation uses [`EtaKey::from_name`]`(seed, sample_id)` with `η_ij` at index
 //! `i · s + j`, so a sample's hypergraph does not depend on the batch it is in, nor on the
@@ -41,7 +51,8 @@
 //!
 //! # Shapes
 //! `F_a [B, N, d]`, `agent_valid [B, N]` (f32, 1 = real), `positions [B, N, 2]`,
-//! `sample_ids [B]` → [`Hypergraph`]: `C [B, N, s]`, `α`, `β [B, N]`, `η [B, N, s]`, a
+//! `sample_ids [B]` → [`Hypergraph`]: `C [B, N, s]`, `α`, `β [B, N]`, `η [B, N, s]`, the soft
+//! memberships `[B, N, s]`, a
 //! block-diagonal incidence `[B·N, B·s]` (vertex `b·N + i`, hyperedge `b·s + j`) and the STE
 //! weights `[nnz]` in its vertex-major entry order.
 
@@ -73,7 +84,7 @@ pub const ANCHOR_SIGMA: f64 = 10.0;
 /// `β` and `η` are clamped to `[ε, 1 − ε]` before their logits are taken (soft part only).
 const LOGIT_EPS: f32 = 1e-6;
 
-pub use crate::config::ClusteringMode;
+pub use crate::config::{ClusteringMode, ClusteringScore};
 
 /// Where the random numbers (`η` here, Gumbel noise in pooling) come from.
 #[derive(Debug)]
@@ -128,6 +139,8 @@ enum Clustering {
         proto_attn: MultiHeadAttention,
         w_q: Linear,
         w_k: Linear,
+        score: ClusteringScore,
+        temperature: f64,
     },
     Anchored {
         w_c: Linear,
@@ -155,6 +168,10 @@ pub struct Hypergraph {
     pub beta: Tensor,
     /// `η [B, N, s]` in `(0, 1]`, `None` without the small-world network.
     pub eta: Option<Tensor>,
+    /// Definite memberships `[C ≥ α]` `[B, N, s]` (0 for padded agents): the hard values in
+    /// the forward pass, the gradient of `σ((C − α)/T)` in the backward pass (straight-through);
+    /// what [`crate::loss::membership_prior`] regularises.
+    pub membership: Tensor,
     /// `B`.
     pub batch: usize,
     /// `N` (padded agents per sample).
@@ -192,6 +209,8 @@ pub struct HypergraphForming {
     s: usize,
     fixed_alpha: f32,
     fixed_beta: f32,
+    beta_max: f64,
+    ste_temperature: f64,
     neuromodulator: bool,
     small_world: bool,
 }
@@ -228,6 +247,8 @@ impl HypergraphForming {
                 proto_attn: MultiHeadAttention::new(d, cfg.heads, vb.pp("proto_attn"))?,
                 w_q: crate::linear::linear(d, d, vb.pp("w_q"))?,
                 w_k: crate::linear::linear(d, d, vb.pp("w_k"))?,
+                score: cfg.clustering_score,
+                temperature: cfg.clustering_temperature,
             },
             ClusteringMode::Anchored => Clustering::Anchored {
                 w_c: crate::linear::linear(d, d, vb.pp("w_c"))?,
@@ -250,6 +271,8 @@ impl HypergraphForming {
             s,
             fixed_alpha: cfg.fixed_alpha as f32,
             fixed_beta: cfg.fixed_beta as f32,
+            beta_max: cfg.beta_max,
+            ste_temperature: cfg.ste_temperature,
             neuromodulator,
             small_world: cfg.ablation.uses_small_world(),
         })
@@ -342,12 +365,20 @@ impl HypergraphForming {
             (Some(pa), Some(pb)) if self.neuromodulator => {
                 let za = pa.forward(&c)?.squeeze(2)?;
                 let zb = pb.forward(fa)?.squeeze(2)?;
-                let beta = if self.small_world {
-                    candle_nn::ops::sigmoid(&zb)?.mul(&valid)?
+                let (beta, logit_beta) = if !self.small_world {
+                    (zb.zeros_like()?, zb)
+                } else if self.beta_max >= 1.0 {
+                    (candle_nn::ops::sigmoid(&zb)?.mul(&valid)?, zb)
                 } else {
-                    zb.zeros_like()?
+                    // β = β_max σ(z); logit β = ln β − ln(1 − β) with ln β = ln β_max −
+                    // softplus(−z) (stable for any z) and 1 − β ≥ 1 − β_max > 0.
+                    let bm = self.beta_max;
+                    let ln_beta = (crate::norm::softplus(&zb.neg()?)?.neg()? + bm.ln())?;
+                    let beta = (candle_nn::ops::sigmoid(&zb)? * bm)?;
+                    let ln_one_minus = beta.affine(-1.0, 1.0)?.log()?;
+                    (beta.mul(&valid)?, (ln_beta - ln_one_minus)?)
                 };
-                (candle_nn::ops::sigmoid(&za)?, beta, zb)
+                (candle_nn::ops::sigmoid(&za)?, beta, logit_beta)
             }
             _ => {
                 let fb = if self.small_world {
@@ -402,8 +433,15 @@ impl HypergraphForming {
         let tensor_incidence = TensorIncidence::new(&incidence.incidence, device)?;
 
         // Soft relaxation and the STE weights at the entries.
-        let definite =
-            candle_nn::ops::sigmoid(&(c.broadcast_sub(&alpha.unsqueeze(2)?)? / STE_TEMPERATURE)?)?;
+        let definite = candle_nn::ops::sigmoid(
+            &(c.broadcast_sub(&alpha.unsqueeze(2)?)? / self.ste_temperature)?,
+        )?;
+        let vmask3 = valid.unsqueeze(2)?;
+        let hard = c
+            .broadcast_ge(&alpha.unsqueeze(2)?)?
+            .to_dtype(fa.dtype())?
+            .broadcast_mul(&vmask3)?;
+        let membership = (hard + (&definite - definite.detach())?.broadcast_mul(&vmask3)?)?;
         let eta_t = match &eta {
             Some(eta) => Some(Tensor::from_vec(eta.clone(), (b, n, s), device)?),
             None => None,
@@ -442,6 +480,7 @@ impl HypergraphForming {
             alpha,
             beta,
             eta: eta_t,
+            membership,
             batch: b,
             agents: n,
             hyperedges: s,
@@ -465,6 +504,8 @@ impl HypergraphForming {
                 proto_attn,
                 w_q,
                 w_k,
+                score,
+                temperature,
             } => {
                 let p = prototypes
                     .to_dtype(fa.dtype())?
@@ -474,13 +515,19 @@ impl HypergraphForming {
                 let p = (&p + proto_attn.forward(&p, fa, fa, Some(valid))?)?;
                 let q = w_q.forward(fa)?;
                 let k = w_k.forward(&p)?;
-                let scores = (q.matmul(&k.t()?.contiguous()?)? / (d as f64).sqrt())?;
-                Ok(candle_nn::ops::sigmoid(&scores)?)
+                match score {
+                    ClusteringScore::SigmoidDot => {
+                        let scores = (q.matmul(&k.t()?.contiguous()?)? / (d as f64).sqrt())?;
+                        Ok(candle_nn::ops::sigmoid(&scores)?)
+                    }
+                    ClusteringScore::Cosine => {
+                        let cos = unit_rows(&q)?.matmul(&unit_rows(&k)?.t()?.contiguous()?)?;
+                        Ok(candle_nn::ops::sigmoid(&(cos / *temperature)?)?)
+                    }
+                }
             }
             Clustering::Anchored { w_c } => {
-                let z = w_c.forward(fa)?;
-                let norm = (z.sqr()?.sum_keepdim(D::Minus1)? + 1e-12)?.sqrt()?;
-                let zn = z.broadcast_div(&norm)?;
+                let zn = unit_rows(&w_c.forward(fa)?)?;
                 let cos = zn.matmul(&zn.t()?.contiguous()?)?; // [B, N, N]
                 let pos = positions.to_dtype(fa.dtype())?;
                 let diff = pos.unsqueeze(2)?.broadcast_sub(&pos.unsqueeze(1)?)?;
@@ -512,6 +559,12 @@ impl HypergraphForming {
             }
         }
     }
+}
+
+/// `x / ‖x‖₂` along the last axis (`‖x‖` floored at 1e-6).
+fn unit_rows(x: &Tensor) -> Result<Tensor> {
+    let norm = (x.sqr()?.sum_keepdim(D::Minus1)? + 1e-12)?.sqrt()?;
+    Ok(x.broadcast_div(&norm)?)
 }
 
 /// `ln(p / (1 − p))` with `p` clamped to `[ε, 1 − ε]`.

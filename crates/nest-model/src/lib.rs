@@ -50,7 +50,7 @@ pub mod train;
 
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
-pub use config::{Ablation, NestConfig};
+pub use config::{Ablation, ClusteringScore, Decoder, NestConfig, Readout};
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
 pub use forming::{ClusteringMode, Hypergraph, HypergraphForming, Sampling};

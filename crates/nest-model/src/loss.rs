@@ -13,8 +13,25 @@
 //!    the valid steps;
 //! 3. `CE = −log_softmax(logits)_{k*}` (stable: computed from logits, not from `P`).
 //!
+//! Relaxed winner-takes-all ([`NestLoss::wta_epsilon`] `ε > 0`, Rupprecht et al., ICCV 2017):
+//! step 2 becomes `NLL = (1 − ε) NLL_{k*} + ε/(K − 1) Σ_{k ≠ k*} NLL_k`, so a generator that
+//! never wins is still pulled towards the data instead of staying at its random initial
+//! output (`K = 1`: the winner's alone).
+//!
 //! Batch values are the means over samples that have at least one valid future step (samples
-//! without any contribute nothing); `total = NLL + ce_weight · CE`.
+//! without any contribute nothing); `total = NLL + ce_weight · CE` (+ `size_prior_weight ·`
+//! [`membership_prior`], added by [`crate::NestModel::loss`], which has the hypergraph).
+//!
+//! **Hyperedge-size prior** ([`membership_prior`]): for each sample `b` with `n_b ≥ 2` valid
+//! agents and each hyperedge `j`, the expected fraction of the sample's agents in the
+//! hyperedge `m_bj = (1/n_b) Σ_i p_bij` of the definite memberships `p = [C ≥ α]` (with the
+//! straight-through gradient of `σ((C − α)/T)`, [`crate::Hypergraph::membership`]); the size
+//! term is the mean of `(m_bj − ρ)²` over those samples and hyperedges: a prior on group size
+//! (as NRI's edge prior, but on the size, so single memberships stay 0 or 1), that keeps the
+//! `α` threshold from admitting everyone. The coverage term is the mean over the valid agents
+//! of those samples of `max(0, 1 − Σ_j p_bij)²`: every agent should belong to at least one
+//! group, the target included (whose groups are all the interaction the model sees with
+//! [`crate::Readout::Target`]). The prior is the sum of the two terms.
 //!
 //! # Shapes
 //! `loc`, `scale [B, K, t_f, 2]`, `logits [B, K]`, `future [B, t_f, 2]`, `future_mask [B, t_f]`
@@ -22,6 +39,7 @@
 
 use candle_core::{D, DType, Tensor};
 
+use crate::config::NestConfig;
 use crate::error::Result;
 use crate::norm::check_shape;
 use crate::predictor::Prediction;
@@ -39,6 +57,9 @@ pub struct LossParts {
     pub winner: Tensor,
     /// `[B]` ADE of each sample's winning mode (0 for a sample without valid steps).
     pub min_ade: Tensor,
+    /// Scalar hyperedge-size prior [`membership_prior`] (unweighted; 0 when it is off or the
+    /// model has no hypergraph).
+    pub prior: Tensor,
 }
 
 /// Winner-takes-all Laplace NLL + mode cross-entropy (see the module docs).
@@ -46,15 +67,37 @@ pub struct LossParts {
 pub struct NestLoss {
     /// Weight of the cross-entropy term. Default 1.
     pub ce_weight: f64,
+    /// `ε` of the relaxed winner-takes-all, in `[0, 1)`. Default 0 (hard WTA).
+    pub wta_epsilon: f64,
+    /// Weight of [`membership_prior`]. Default 0 (off).
+    pub size_prior_weight: f64,
+    /// `ρ` of [`membership_prior`]. Default 0.3.
+    pub size_prior_density: f64,
 }
 
 impl Default for NestLoss {
     fn default() -> Self {
-        NestLoss { ce_weight: 1.0 }
+        NestLoss {
+            ce_weight: 1.0,
+            wta_epsilon: 0.0,
+            size_prior_weight: 0.0,
+            size_prior_density: 0.3,
+        }
     }
 }
 
 impl NestLoss {
+    /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
+    /// [`NestConfig::size_prior_weight`], [`NestConfig::size_prior_density`], `ce_weight` 1.
+    pub fn for_config(cfg: &NestConfig) -> Self {
+        NestLoss {
+            ce_weight: 1.0,
+            wta_epsilon: cfg.wta_epsilon,
+            size_prior_weight: cfg.size_prior_weight,
+            size_prior_density: cfg.size_prior_density,
+        }
+    }
+
     /// The loss of `prediction` against the target futures.
     ///
     /// # Shapes
@@ -112,7 +155,14 @@ impl NestLoss {
         let per_coord = ((scale * 2.0)?.log()? + diff.abs()?.div(scale)?)?; // [B, K, T, 2]
         let per_step = per_coord.sum(D::Minus1)?.broadcast_mul(&mask)?; // [B, K, T]
         let nll_modes = per_step.sum(2)?.broadcast_div(&denom)?; // [B, K]
-        let nll_b = (nll_modes * &one_hot)?.sum(1)?; // [B]
+        let nll_b = if self.wta_epsilon > 0.0 && k > 1 {
+            let eps = self.wta_epsilon;
+            let others = one_hot.affine(-1.0, 1.0)?; // [B, K]
+            let w = ((&one_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
+            (nll_modes * w)?.sum(1)?
+        } else {
+            (nll_modes * &one_hot)?.sum(1)? // [B]
+        };
 
         // 3. Cross-entropy towards the winner.
         let log_p = candle_nn::ops::log_softmax(&prediction.logits, D::Minus1)?;
@@ -128,6 +178,36 @@ impl NestLoss {
             ce,
             winner: winner.squeeze(1)?.to_dtype(DType::U32)?,
             min_ade,
+            prior: Tensor::zeros((), future.dtype(), future.device())?,
         })
     }
+}
+
+/// The hyperedge-size prior: the mean over samples with at least two valid agents and over
+/// hyperedges of `(m_bj − ρ)²`, `m_bj = Σ_i p_bij / n_b`, plus the mean over those samples'
+/// valid agents of `max(0, 1 − Σ_j p_bij)²` (see the module docs).
+///
+/// # Shapes
+/// `membership [B, N, s]` (soft memberships, 0 on padded rows), `agent_valid [B, N]` (f32,
+/// 1 = real) → scalar (0 when no sample has two valid agents).
+///
+/// # Errors
+/// [`crate::ModelError::Shape`] when shapes disagree; [`crate::ModelError::Candle`] otherwise.
+pub fn membership_prior(membership: &Tensor, agent_valid: &Tensor, density: f64) -> Result<Tensor> {
+    let (b, n, s) = membership.dims3()?;
+    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+    let valid = agent_valid.to_dtype(membership.dtype())?;
+    let count = valid.sum_keepdim(1)?; // [B, 1]
+    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
+    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
+    let m = p.sum(1)?.broadcast_div(&count.clamp(1.0, f64::MAX)?)?; // [B, s]
+    let sq = (m - density)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
+    let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
+    let size = sq.sum_all()?.div(&cells)?;
+    let agents = valid.broadcast_mul(&eligible)?; // [B, N]
+    let uncovered = p.sum(2)?.affine(-1.0, 1.0)?.relu()?.sqr()?.mul(&agents)?; // [B, N]
+    let coverage = uncovered
+        .sum_all()?
+        .div(&agents.sum_all()?.clamp(1.0, f64::MAX)?)?;
+    Ok((size + coverage)?)
 }

@@ -26,8 +26,9 @@
 //! fusion are skipped and `F_c = F_i` (the fusion is residual, so this equals a batch whose
 //! lanes are all padded).
 //!
-//! With [`NestConfig::cv_prior`] (default) the predicted locations are offsets from the
-//! target's constant-velocity extrapolation ([`cv_prior`]).
+//! With [`Decoder::Kinematic`] the generators' location outputs are accelerations, integrated
+//! twice ([`decode_locations`]); with [`NestConfig::cv_prior`] (default) the predicted
+//! locations are offsets from the target's constant-velocity extrapolation ([`cv_prior`]).
 //!
 //! Randomness comes from a [`Sampling`]: [`Sampling::Eval`] (the hypergraph's `η` from the
 //! seed and the sample id, no Gumbel noise: deterministic, independent of batching and
@@ -43,7 +44,7 @@ use candle_nn::{Module, VarBuilder};
 use nest_data::Batch;
 
 use crate::attention::MultiHeadAttention;
-use crate::config::{Ablation, NestConfig};
+use crate::config::{Ablation, Decoder, NestConfig};
 use crate::encoder::{AgentEncoder, target_feature};
 use crate::error::Result;
 use crate::forming::{Hypergraph, HypergraphForming, Sampling};
@@ -256,6 +257,9 @@ impl NestModel {
             _ => interaction.clone(),
         };
         let mut prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
+        if self.config.decoder == Decoder::Kinematic {
+            prediction.loc = decode_locations(&prediction.loc, batch.dt)?;
+        }
         if self.config.cv_prior {
             prediction.loc = prediction
                 .loc
@@ -270,7 +274,9 @@ impl NestModel {
         })
     }
 
-    /// The forward pass and the loss against `batch.future`.
+    /// The forward pass and the loss against `batch.future`, plus
+    /// `criterion.size_prior_weight ·` [`crate::loss::membership_prior`] of the hypergraph's
+    /// soft memberships when that weight is positive (and the model has a hypergraph).
     ///
     /// # Errors
     /// As [`NestModel::forward`] and [`NestLoss::forward`].
@@ -281,7 +287,18 @@ impl NestModel {
         criterion: &NestLoss,
     ) -> Result<(ModelOutput, LossParts)> {
         let output = self.forward(batch, sampling)?;
-        let parts = criterion.forward(&output.prediction, &batch.future, &batch.future_mask)?;
+        let mut parts = criterion.forward(&output.prediction, &batch.future, &batch.future_mask)?;
+        if criterion.size_prior_weight > 0.0 {
+            if let Some(graph) = &output.hypergraph {
+                let prior = crate::loss::membership_prior(
+                    &graph.membership,
+                    &batch.agent_valid,
+                    criterion.size_prior_density,
+                )?;
+                parts.total = (&parts.total + (&prior * criterion.size_prior_weight)?)?;
+                parts.prior = prior;
+            }
+        }
         Ok((output, parts))
     }
 }
@@ -365,6 +382,34 @@ pub fn cv_prior(batch: &Batch, t_f: usize) -> Result<Tensor> {
     let steps = Tensor::from_vec(steps, (1, 1, t_f, 1), batch.agents.device())?
         .to_dtype(batch.agents.dtype())?;
     Ok(v.broadcast_mul(&steps)?)
+}
+
+/// [`Decoder::Kinematic`]: per-step accelerations `a [B, K, t_f, 2]` (m/s²) to offsets from the
+/// constant-velocity extrapolation, `μ_t = Σ_{w ≤ t} (t − w + 1) a_w Δt²` (steps from 0): the
+/// velocity after step `t` is `v₀ + Σ_{w ≤ t} a_w Δt` and every step moves by it.
+///
+/// # Shapes
+/// `a [B, K, t_f, 2]` → `[B, K, t_f, 2]`.
+///
+/// # Errors
+/// [`crate::ModelError::Candle`] on a tensor failure.
+pub fn decode_locations(a: &Tensor, dt: f64) -> Result<Tensor> {
+    let (b, k, tf, c) = a.dims4()?;
+    let dt2 = dt * dt;
+    let m: Vec<f32> = (0..tf)
+        .flat_map(|t| {
+            (0..tf).map(move |w| {
+                if w <= t {
+                    ((t - w + 1) as f64 * dt2) as f32
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    let m = Tensor::from_vec(m, (1, tf, tf), a.device())?.to_dtype(a.dtype())?;
+    let flat = a.reshape((b * k, tf, c))?;
+    Ok(m.broadcast_matmul(&flat)?.reshape((b, k, tf, c))?)
 }
 
 /// A `[B, K, T, C]` tensor as f64 nested vectors.

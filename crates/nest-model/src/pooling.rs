@@ -22,8 +22,11 @@
 //!   [`ChaCha8Rng`]); evaluation is deterministic.
 //! - The hyperedge-to-vertex sum is weighted by the STE weights, so `Π_α`, `Π_β` and `C` get
 //!   gradients through both directions.
-//! - Padded vertices have no entry and are reset to zero after every iteration; `F_i` is the
-//!   mean over the valid vertices (zeros for a sample without one).
+//! - Padded vertices have no entry and are reset to zero after every iteration. The readout
+//!   ([`NestConfig::readout`]): [`Readout::Mean`] (default) `F_i` = the mean over the valid
+//!   vertices (zeros for a sample without one); [`Readout::Target`] `F_i = V_0`, the target's
+//!   refined vertex, so the scene reaches the prediction only through the target's own
+//!   hyperedges (and, for `H ≥ 2`, through what those hyperedges' members received).
 //!
 //! # Shapes
 //! `F_a [B, N, d]`, `agent_valid [B, N]`, a [`Hypergraph`] of the same `B`, `N` → [`Pooled`]:
@@ -34,7 +37,7 @@ use candle_core::{D, DType, Tensor};
 use candle_nn::VarBuilder;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::NestConfig;
+use crate::config::{NestConfig, Readout};
 use crate::error::Result;
 use crate::forming::{Hypergraph, Mlp2, unit_draw};
 use crate::norm::check_shape;
@@ -42,7 +45,8 @@ use crate::norm::check_shape;
 /// The output of [`HypergraphPooling::forward`].
 #[derive(Debug, Clone)]
 pub struct Pooled {
-    /// `F_i [B, d]`: the mean of the refined features of the valid vertices.
+    /// `F_i [B, d]`: the mean of the refined features of the valid vertices
+    /// ([`Readout::Mean`]) or the target's refined vertex ([`Readout::Target`]).
     pub interaction: Tensor,
     /// `[B, N, d]`: the refined vertex features (zero for padded agents).
     pub vertices: Tensor,
@@ -76,6 +80,7 @@ pub struct HypergraphPooling {
     hidden: usize,
     intentions: usize,
     tau: f64,
+    readout: Readout,
 }
 
 impl HypergraphPooling {
@@ -96,6 +101,7 @@ impl HypergraphPooling {
             hidden: d,
             intentions: k,
             tau: cfg.tau,
+            readout: cfg.readout,
         })
     }
 
@@ -193,8 +199,13 @@ impl HypergraphPooling {
                 .broadcast_mul(&vmask)?;
         }
         let vertices = v.reshape((b, n, d))?;
-        let count = valid.sum_keepdim(1)?.clamp(1.0, f64::INFINITY)?; // [B, 1]
-        let interaction = vertices.sum(1)?.broadcast_div(&count)?;
+        let interaction = match self.readout {
+            Readout::Mean => {
+                let count = valid.sum_keepdim(1)?.clamp(1.0, f64::INFINITY)?; // [B, 1]
+                vertices.sum(1)?.broadcast_div(&count)?
+            }
+            Readout::Target => vertices.narrow(1, 0, 1)?.squeeze(1)?.contiguous()?,
+        };
         Ok(Pooled {
             interaction,
             vertices,

@@ -764,7 +764,7 @@ impl Trainer {
                 self.state.epochs_done, self.state.step
             ));
         }
-        let criterion = NestLoss::default();
+        let criterion = NestLoss::for_config(self.model.config());
         let max_angle = self.options.rotation_deg.to_radians();
         while self.state.epochs_done < stop_at {
             let epoch = self.state.epochs_done + 1;

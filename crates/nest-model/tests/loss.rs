@@ -53,9 +53,12 @@ fn nll_and_ce_match_the_hand_computation() {
     );
     assert!((scalar(&parts.ce) - ce_of_mode_1()).abs() < 1e-6);
     assert!((scalar(&parts.total) - nll - ce_of_mode_1()).abs() < 1e-6);
-    let weighted = NestLoss { ce_weight: 0.5 }
-        .forward(&p, &future, &mask)
-        .unwrap();
+    let weighted = NestLoss {
+        ce_weight: 0.5,
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
     assert!((scalar(&weighted.total) - nll - 0.5 * ce_of_mode_1()).abs() < 1e-6);
 }
 
