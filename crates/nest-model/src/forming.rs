@@ -370,13 +370,8 @@ impl HypergraphForming {
                 } else if self.beta_max >= 1.0 {
                     (candle_nn::ops::sigmoid(&zb)?.mul(&valid)?, zb)
                 } else {
-                    // β = β_max σ(z); logit β = ln β − ln(1 − β) with ln β = ln β_max −
-                    // softplus(−z) (stable for any z) and 1 − β ≥ 1 − β_max > 0.
-                    let bm = self.beta_max;
-                    let ln_beta = (crate::norm::softplus(&zb.neg()?)?.neg()? + bm.ln())?;
-                    let beta = (candle_nn::ops::sigmoid(&zb)? * bm)?;
-                    let ln_one_minus = beta.affine(-1.0, 1.0)?.log()?;
-                    (beta.mul(&valid)?, (ln_beta - ln_one_minus)?)
+                    let (beta, logit_beta) = bounded_beta(&zb, self.beta_max)?;
+                    (beta.mul(&valid)?, logit_beta)
                 };
                 (candle_nn::ops::sigmoid(&za)?, beta, logit_beta)
             }
@@ -559,6 +554,21 @@ impl HypergraphForming {
             }
         }
     }
+}
+
+/// `β = β_max · σ(z)` and its logit `ln β − ln(1 − β)`, computed as `ln β_max − softplus(−z)
+/// − ln(1 − β)` (stable for any `z`; `1 − β ≥ 1 − β_max > 0` for `β_max < 1`).
+///
+/// # Shapes
+/// `z` any shape → `(β, logit β)` of the same shape.
+///
+/// # Errors
+/// [`ModelError::Candle`] on a tensor failure.
+pub fn bounded_beta(z: &Tensor, beta_max: f64) -> Result<(Tensor, Tensor)> {
+    let ln_beta = (crate::norm::softplus(&z.neg()?)?.neg()? + beta_max.ln())?;
+    let beta = (candle_nn::ops::sigmoid(z)? * beta_max)?;
+    let ln_one_minus = beta.affine(-1.0, 1.0)?.log()?;
+    Ok((beta, (ln_beta - ln_one_minus)?))
 }
 
 /// `x / ‖x‖₂` along the last axis (`‖x‖` floored at 1e-6).

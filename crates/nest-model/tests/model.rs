@@ -576,3 +576,47 @@ fn full_model_overfits_then_checkpoint_and_predictor_agree() {
         assert!(ade(best) < 1.0, "{}: world minADE {}", sample.id, ade(best));
     }
 }
+
+#[test]
+fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
+    let cfg = NestConfig {
+        clustering_score: nest_model::ClusteringScore::Cosine,
+        beta_max: 0.05,
+        readout: nest_model::Readout::Target,
+        decoder: nest_model::Decoder::Kinematic,
+        wta_epsilon: 0.05,
+        size_prior_weight: 2.0,
+        ..small_cfg(Ablation::Full)
+    };
+    let varmap = VarMap::new();
+    let model = NestModel::new(&cfg, vb(&varmap)).unwrap();
+    let batch = collate(&samples(&cfg, true));
+    let criterion = NestLoss::for_config(&cfg);
+    assert_eq!(criterion.size_prior_weight, 2.0);
+    let (out, parts) = model
+        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
+        .unwrap();
+    let graph = out.hypergraph.as_ref().unwrap();
+    let prior = nest_model::membership_prior(&graph.membership, &batch.agent_valid, 0.3).unwrap();
+    let s = |t: &Tensor| t.to_scalar::<f32>().unwrap();
+    assert_eq!(s(&parts.prior), s(&prior));
+    let want = s(&parts.nll) + s(&parts.ce) + 2.0 * s(&prior);
+    assert!(
+        (s(&parts.total) - want).abs() < 1e-5,
+        "{} {want}",
+        s(&parts.total)
+    );
+    // Without the weight the prior is not computed (0) and the total is NLL + CE.
+    let (_, plain) = model
+        .loss(&batch, Sampling::Eval { seed: 7 }, &NestLoss::default())
+        .unwrap();
+    assert_eq!(s(&plain.prior), 0.0);
+    // Every parameter still gets a gradient through the new paths.
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (out, parts) = model
+        .loss(&batch, Sampling::Train(&mut rng), &criterion)
+        .unwrap();
+    let mut prng = Rng::new(9);
+    let objective = (&parts.total + random_scalar(&out.prediction.loc, &mut prng)).unwrap();
+    assert!(assert_every_var_has_grad(&varmap, &objective) > 0);
+}

@@ -1,0 +1,318 @@
+//! The options that make the groups form and the generators trajectories, against hand
+//! computations: the relaxed winner-takes-all NLL, the hyperedge size + coverage prior,
+//! `β = β_max σ(z)` and its logit, the kinematic decoder, the cosine `C` (bounded whatever the
+//! features' scale), the definite memberships of [`Hypergraph::membership`], the target
+//! readout, the prior inside [`NestModel::loss`], and defaults that keep the shipped
+//! behaviour.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarMap;
+use common::{Scenes, scene_batch, vb};
+use nest_model::{
+    ClusteringMode, ClusteringScore, HypergraphForming, HypergraphPooling, ModelError, NestConfig,
+    NestLoss, Prediction, Readout, Sampling, bounded_beta, decode_locations, membership_prior,
+};
+
+fn flat(t: &Tensor) -> Vec<f32> {
+    t.to_dtype(DType::F32)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap()
+}
+
+fn scalar(t: &Tensor) -> f64 {
+    t.to_scalar::<f32>().unwrap() as f64
+}
+
+fn close(a: f64, b: f64, tol: f64) {
+    assert!((a - b).abs() < tol, "{a} != {b}");
+}
+
+/// The case of `tests/loss.rs`: B = 1, K = 2, T = 2, future (1, 0), (2, 0); mode 0 at the
+/// origin with unit scales, mode 1 at (1, 0.5), (2, 0) with scales (0.5, 1), (2, 0.25).
+fn two_modes() -> (Prediction, Tensor, Tensor) {
+    let dev = Device::Cpu;
+    let loc = Tensor::new(&[[[[0f32, 0.], [0., 0.]], [[1., 0.5], [2., 0.]]]], &dev).unwrap();
+    let scale = Tensor::new(&[[[[1f32, 1.], [1., 1.]], [[0.5, 1.], [2., 0.25]]]], &dev).unwrap();
+    let logits = Tensor::new(&[[0.3f32, -0.2]], &dev).unwrap();
+    let probs = candle_nn::ops::softmax_last_dim(&logits).unwrap();
+    let future = Tensor::new(&[[[1f32, 0.], [2., 0.]]], &dev).unwrap();
+    let mask = Tensor::new(&[[1f32, 1.]], &dev).unwrap();
+    (
+        Prediction {
+            loc,
+            scale,
+            logits,
+            probs,
+        },
+        future,
+        mask,
+    )
+}
+
+#[test]
+fn relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1() {
+    let (p, future, mask) = two_modes();
+    let ln2 = 2f64.ln();
+    // Winner (mode 1): ((ln 1 + 0 + ln 2 + 0.5) + (ln 4 + 0 + ln 0.5 + 0)) / 2 = ln 2 + 0.25.
+    let nll_1 = ln2 + 0.25;
+    // Mode 0: ((ln 2 + 1 + ln 2 + 0) + (ln 2 + 2 + ln 2 + 0)) / 2 = 2 ln 2 + 1.5.
+    let nll_0 = 2.0 * ln2 + 1.5;
+    let hard = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    close(scalar(&hard.nll), nll_1, 1e-6);
+    let eps = 0.2;
+    let relaxed = NestLoss {
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close(
+        scalar(&relaxed.nll),
+        (1.0 - eps) * nll_1 + eps * nll_0,
+        1e-6,
+    );
+    // The winner, min ADE and cross-entropy do not change.
+    assert_eq!(relaxed.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    close(scalar(&relaxed.ce), scalar(&hard.ce), 1e-7);
+    close(
+        scalar(&relaxed.total),
+        scalar(&relaxed.nll) + scalar(&relaxed.ce),
+        1e-6,
+    );
+    // The losing mode now gets a gradient.
+    let loc = candle_core::Var::from_tensor(&p.loc).unwrap();
+    let p2 = Prediction {
+        loc: loc.as_tensor().clone(),
+        ..p
+    };
+    let parts = NestLoss {
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    let g = parts.total.backward().unwrap();
+    let grad = flat(g.get(&loc).unwrap());
+    assert!(grad[..4].iter().any(|&x| x != 0.0), "{grad:?}");
+}
+
+#[test]
+fn size_and_coverage_prior_match_the_hand_computation() {
+    let dev = Device::Cpu;
+    // B = 3, N = 3, s = 2. Sample 0: three agents, agent 2 half in each of nothing (0.25, 0.25).
+    // Sample 1: two agents, row 2 padded with garbage. Sample 2: one agent (not eligible).
+    let membership = Tensor::new(
+        &[
+            [[1f32, 0.], [1., 1.], [0.25, 0.25]],
+            [[0., 1.], [0., 1.], [1., 1.]],
+            [[1., 1.], [9., 9.], [9., 9.]],
+        ],
+        &dev,
+    )
+    .unwrap();
+    let valid = Tensor::new(&[[1f32, 1., 1.], [1., 1., 0.], [1., 0., 0.]], &dev).unwrap();
+    let rho = 0.3;
+    let got = scalar(&membership_prior(&membership, &valid, rho).unwrap());
+    // Sizes: sample 0 m = (2.25/3, 1.25/3), sample 1 m = (0, 1); mean over 4 cells.
+    let size = ((0.75f64 - rho).powi(2)
+        + (1.25f64 / 3.0 - rho).powi(2)
+        + rho.powi(2)
+        + (1.0 - rho).powi(2))
+        / 4.0;
+    // Coverage: agent 2 of sample 0 has Σ_j p = 0.5, (1 − 0.5)² = 0.25; 5 eligible agents.
+    let coverage = 0.25 / 5.0;
+    close(got, size + coverage, 1e-6);
+    // No eligible sample: 0.
+    let lonely = Tensor::new(&[[1f32, 0., 0.]], &dev).unwrap();
+    let m1 = Tensor::new(&[[[1f32, 1.], [0., 0.], [0., 0.]]], &dev).unwrap();
+    assert_eq!(scalar(&membership_prior(&m1, &lonely, rho).unwrap()), 0.0);
+}
+
+#[test]
+fn bounded_beta_and_its_logit() {
+    let dev = Device::Cpu;
+    let z = Tensor::new(&[0f32, 2.0, -3.0, 40.0, -40.0], &dev).unwrap();
+    let bm = 0.05;
+    let (beta, logit) = bounded_beta(&z, bm).unwrap();
+    let (beta, logit) = (flat(&beta), flat(&logit));
+    for (i, zi) in [0f64, 2.0, -3.0, 40.0, -40.0].into_iter().enumerate() {
+        let b = bm / (1.0 + (-zi).exp());
+        close(beta[i] as f64, b, 1e-7);
+        let l = (b / (1.0 - b)).ln();
+        close(logit[i] as f64, l, 1e-3 * l.abs().max(1.0));
+        assert!(beta[i] <= bm as f32, "β = {}", beta[i]);
+    }
+    // z = 0: β = 0.025, logit = ln(0.025 / 0.975).
+    close(logit[0] as f64, (0.025f64 / 0.975).ln(), 1e-5);
+}
+
+#[test]
+fn kinematic_decoder_integrates_accelerations_twice() {
+    let dev = Device::Cpu;
+    // B = 1, K = 2, t_f = 3; mode 0: a = (1, 0) every step; mode 1: a = (0, 2) at step 0 only.
+    let a = Tensor::new(
+        &[[
+            [[1f32, 0.], [1., 0.], [1., 0.]],
+            [[0., 2.], [0., 0.], [0., 0.]],
+        ]],
+        &dev,
+    )
+    .unwrap();
+    let dt = 0.5;
+    let mu = decode_locations(&a, dt).unwrap();
+    assert_eq!(mu.dims(), &[1, 2, 3, 2]);
+    let mu = flat(&mu);
+    // Constant a: Σ_{w ≤ t} (t − w + 1) a Δt² = 0.25, 0.75, 1.5 (= a Δt² n(n + 1)/2).
+    let want_0 = [0.25f32, 0.75, 1.5];
+    // One impulse at step 0: (t + 1) · 2 · 0.25 = 0.5, 1.0, 1.5.
+    let want_1 = [0.5f32, 1.0, 1.5];
+    for t in 0..3 {
+        assert!((mu[t * 2] - want_0[t]).abs() < 1e-6, "{mu:?}");
+        assert_eq!(mu[t * 2 + 1], 0.0);
+        assert_eq!(mu[6 + t * 2], 0.0);
+        assert!((mu[6 + t * 2 + 1] - want_1[t]).abs() < 1e-6, "{mu:?}");
+    }
+}
+
+fn group_cfg() -> NestConfig {
+    NestConfig {
+        hidden: 16,
+        heads: 2,
+        hyperedges: 4,
+        modes: 3,
+        clustering_score: ClusteringScore::Cosine,
+        clustering_temperature: 0.25,
+        beta_max: 0.05,
+        readout: Readout::Target,
+        ..NestConfig::default()
+    }
+}
+
+fn scenes(scale: f32) -> Scenes {
+    let mut s = scene_batch(&[(5, 2, 1, "a"), (9, 0, 2, "b"), (3, 1, 3, "c")], 0, 16);
+    s.fa = (s.fa * scale as f64).unwrap();
+    s
+}
+
+#[test]
+fn cosine_c_cannot_saturate_and_beta_stays_below_beta_max() {
+    let cfg = group_cfg();
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let (lo, hi) = (
+        1.0 / (1.0 + (1.0f64 / 0.25).exp()),
+        1.0 / (1.0 + (-1.0f64 / 0.25).exp()),
+    );
+    for scale in [1.0f32, 1000.0] {
+        let s = scenes(scale);
+        let g = f
+            .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
+            .unwrap();
+        let valid = flat(&s.valid);
+        let c = flat(&g.clustering);
+        for (k, &x) in c.iter().enumerate() {
+            if valid[k / 4] > 0.5 {
+                assert!(
+                    (x as f64) >= lo - 1e-6 && (x as f64) <= hi + 1e-6,
+                    "C = {x}"
+                );
+            }
+        }
+        for (b, v) in flat(&g.beta).into_iter().zip(&valid) {
+            assert!((0.0..=0.05 + 1e-7).contains(&(b as f64)), "β = {b}");
+            if *v < 0.5 {
+                assert_eq!(b, 0.0);
+            }
+        }
+        // Definite memberships: exactly [C ≥ α] on valid rows (forward value of the STE).
+        let alpha = flat(&g.alpha);
+        let m = flat(&g.membership);
+        for (k, (&mk, &ck)) in m.iter().zip(&c).enumerate() {
+            let row = k / 4;
+            let want = if valid[row] > 0.5 && ck >= alpha[row] {
+                1.0
+            } else {
+                0.0
+            };
+            assert_eq!(mk, want, "entry {k}");
+        }
+    }
+}
+
+#[test]
+fn membership_prior_reaches_c_and_alpha_through_the_ste() {
+    let cfg = group_cfg();
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let s = scenes(1.0);
+    let g = f
+        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
+        .unwrap();
+    let prior = membership_prior(&g.membership, &s.valid, 0.3).unwrap();
+    let grads = prior.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    for name in ["prototypes", "w_q.weight", "pi_alpha.2.weight"] {
+        let v = vars.get(name).unwrap();
+        let gsum: f32 = flat(&grads.get(v).unwrap().abs().unwrap()).iter().sum();
+        assert!(gsum > 0.0, "no gradient for {name}");
+    }
+}
+
+#[test]
+fn target_readout_is_the_target_vertex() {
+    let cfg = group_cfg();
+    let (fv, pv) = (VarMap::new(), VarMap::new());
+    let f = HypergraphForming::new(&cfg, vb(&fv)).unwrap();
+    let p = HypergraphPooling::new(&cfg, vb(&pv)).unwrap();
+    let s = scenes(1.0);
+    let g = f
+        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
+        .unwrap();
+    let out = p.forward(&s.fa, &s.valid, &g, None).unwrap();
+    let v0 = out.vertices.narrow(1, 0, 1).unwrap().squeeze(1).unwrap();
+    assert_eq!(flat(&out.interaction), flat(&v0));
+    // The mean readout of the same weights differs (it averages the scene).
+    let mean_cfg = NestConfig {
+        readout: Readout::Mean,
+        ..cfg
+    };
+    let pm = HypergraphPooling::new(&mean_cfg, vb(&pv)).unwrap();
+    let mean = pm.forward(&s.fa, &s.valid, &g, None).unwrap();
+    assert_ne!(flat(&mean.interaction), flat(&v0));
+}
+
+#[test]
+fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
+    let old = NestConfig::from_json(r#"{"modes": 20, "t_h": 8}"#).unwrap();
+    assert_eq!(old.clustering_score, ClusteringScore::SigmoidDot);
+    assert_eq!(old.readout, Readout::Mean);
+    assert_eq!(old.decoder, nest_model::Decoder::Offsets);
+    assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
+    assert_eq!(old.wta_epsilon, 0.0);
+    assert_eq!(old.size_prior_weight, 0.0);
+    assert_eq!(NestLoss::for_config(&old), NestLoss::default());
+    for (json, field) in [
+        (r#"{"beta_max": 0.0}"#, "beta_max"),
+        (r#"{"beta_max": 1.5}"#, "beta_max"),
+        (r#"{"wta_epsilon": 1.0}"#, "wta_epsilon"),
+        (r#"{"ste_temperature": 0.0}"#, "ste_temperature"),
+        (
+            r#"{"clustering_temperature": -1.0}"#,
+            "clustering_temperature",
+        ),
+        (r#"{"size_prior_weight": -0.1}"#, "size_prior_weight"),
+        (r#"{"size_prior_density": 1.5}"#, "size_prior_density"),
+    ] {
+        match NestConfig::from_json(json) {
+            Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field, "{json}"),
+            other => panic!("{json}: {other:?}"),
+        }
+    }
+}
