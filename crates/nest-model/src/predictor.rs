@@ -9,7 +9,9 @@
 //! Design decisions: "K generators" is read literally, **one independent MLP per mode**
 //! (`generators.{k}`, no shared trunk), each `fc1: Linear(2d, d) → relu → fc2: Linear(d, d) →
 //! relu → head: Linear(d, 4 t_f + 1)`. The head's outputs are `2 t_f` locations `(μ_x, μ_y)`
-//! per step (absolute, in the target frame), `2 t_f` raw scales and one logit of `P_i`.
+//! per step (absolute, in the target frame), `2 t_f` raw scales and one logit of `P_i`. With
+//! [`crate::Decoder::Kinematic`] the assembled model reads the location outputs as
+//! accelerations and integrates them ([`crate::model::decode_locations`]).
 //! Scales are `b = softplus(raw) + min_scale > 0`; `P = softmax(logits)` over the modes.
 //! Under [`crate::Ablation::SingleMode`] there is one generator (`P = 1`).
 //!
