@@ -202,7 +202,9 @@ impl Hypergraph {
 /// Hypergraph forming: `C`, `Π_α`, `Π_β` and `Ω` (see the module docs).
 #[derive(Debug, Clone)]
 pub struct HypergraphForming {
-    clustering: Clustering,
+    /// Boxed: the prototype variant's tensors would make every model enum holding a
+    /// `HypergraphForming` large.
+    clustering: Box<Clustering>,
     pi_alpha: Option<Mlp2>,
     pi_beta: Option<Mlp2>,
     hidden: usize,
@@ -264,7 +266,7 @@ impl HypergraphForming {
             (None, None)
         };
         Ok(HypergraphForming {
-            clustering,
+            clustering: Box::new(clustering),
             pi_alpha,
             pi_beta,
             hidden: d,
@@ -280,7 +282,7 @@ impl HypergraphForming {
 
     /// The clustering mode.
     pub fn mode(&self) -> ClusteringMode {
-        match self.clustering {
+        match *self.clustering {
             Clustering::Prototypes { .. } => ClusteringMode::Prototypes,
             Clustering::Anchored { .. } => ClusteringMode::Anchored,
         }
@@ -493,7 +495,7 @@ impl HypergraphForming {
         n: usize,
     ) -> Result<Tensor> {
         let (d, s) = (self.hidden, self.s);
-        match &self.clustering {
+        match self.clustering.as_ref() {
             Clustering::Prototypes {
                 prototypes,
                 proto_attn,
