@@ -448,44 +448,48 @@ impl NestConfig {
                 format!("must lie in [0, 1], got {}", self.fixed_alpha),
             );
         }
-        if !(self.clustering_temperature.is_finite() && self.clustering_temperature > 0.0) {
-            return fail(
+        let (tc, ste, eps) = (
+            self.clustering_temperature,
+            self.ste_temperature,
+            self.wta_epsilon,
+        );
+        let (bm, w, rho) = (
+            self.beta_max,
+            self.size_prior_weight,
+            self.size_prior_density,
+        );
+        let ranges: [(&'static str, f64, bool, &str); 6] = [
+            (
                 "clustering_temperature",
-                format!(
-                    "must be finite and > 0, got {}",
-                    self.clustering_temperature
-                ),
-            );
-        }
-        if !(self.ste_temperature.is_finite() && self.ste_temperature > 0.0) {
-            return fail(
+                tc,
+                tc.is_finite() && tc > 0.0,
+                "finite and > 0",
+            ),
+            (
                 "ste_temperature",
-                format!("must be finite and > 0, got {}", self.ste_temperature),
-            );
-        }
-        if !(self.beta_max > 0.0 && self.beta_max <= 1.0) {
-            return fail(
-                "beta_max",
-                format!("must lie in (0, 1], got {}", self.beta_max),
-            );
-        }
-        if !(0.0..1.0).contains(&self.wta_epsilon) {
-            return fail(
-                "wta_epsilon",
-                format!("must lie in [0, 1), got {}", self.wta_epsilon),
-            );
-        }
-        if !(self.size_prior_weight.is_finite() && self.size_prior_weight >= 0.0) {
-            return fail(
+                ste,
+                ste.is_finite() && ste > 0.0,
+                "finite and > 0",
+            ),
+            ("beta_max", bm, bm > 0.0 && bm <= 1.0, "in (0, 1]"),
+            ("wta_epsilon", eps, (0.0..1.0).contains(&eps), "in [0, 1)"),
+            (
                 "size_prior_weight",
-                format!("must be finite and >= 0, got {}", self.size_prior_weight),
-            );
-        }
-        if !(0.0..=1.0).contains(&self.size_prior_density) {
-            return fail(
+                w,
+                w.is_finite() && w >= 0.0,
+                "finite and >= 0",
+            ),
+            (
                 "size_prior_density",
-                format!("must lie in [0, 1], got {}", self.size_prior_density),
-            );
+                rho,
+                (0.0..=1.0).contains(&rho),
+                "in [0, 1]",
+            ),
+        ];
+        for (field, value, ok, range) in ranges {
+            if !ok {
+                return fail(field, format!("must be {range}, got {value}"));
+            }
         }
         if !(0.0..=1.0).contains(&self.fixed_beta) {
             return fail(

@@ -9,7 +9,7 @@ mod common;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
-use common::{Rng, Scenes, max_abs_diff, scene_batch, vb};
+use common::{Rng, Scenes, flat, max_abs_diff, scene_batch, vb};
 use nest_hypergraph::{Beta, Omega, Shortcuts};
 use nest_model::{Ablation, ClusteringMode, Hypergraph, HypergraphForming, NestConfig, Sampling};
 use rand::SeedableRng;
@@ -37,15 +37,6 @@ fn build(cfg: &NestConfig, mode: ClusteringMode) -> (VarMap, HypergraphForming) 
 
 fn eval(f: &HypergraphForming, s: &Scenes) -> Hypergraph {
     f.forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 7 })
-        .unwrap()
-}
-
-fn flat(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
         .unwrap()
 }
 

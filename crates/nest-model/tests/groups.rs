@@ -1,5 +1,5 @@
 //! The options that make the groups form and the generators trajectories, against hand
-//! computations: the relaxed winner-takes-all NLL, the hyperedge size + coverage prior,
+//! computations (the relaxed winner-takes-all NLL is in `tests/loss.rs`): the hyperedge size + coverage prior,
 //! `β = β_max σ(z)` and its logit, the kinematic decoder, the cosine `C` (bounded whatever the
 //! features' scale), the definite memberships of [`Hypergraph::membership`], the target
 //! readout, the prior inside [`NestModel::loss`], and defaults that keep the shipped
@@ -9,22 +9,13 @@
 
 mod common;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
-use common::{Scenes, scene_batch, vb};
+use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
     ClusteringMode, ClusteringScore, HypergraphForming, HypergraphPooling, ModelError, NestConfig,
-    NestLoss, Prediction, Readout, Sampling, bounded_beta, decode_locations, membership_prior,
+    NestLoss, Readout, Sampling, bounded_beta, decode_locations, membership_prior,
 };
-
-fn flat(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap()
-}
 
 fn scalar(t: &Tensor) -> f64 {
     t.to_scalar::<f32>().unwrap() as f64
@@ -32,75 +23,6 @@ fn scalar(t: &Tensor) -> f64 {
 
 fn close(a: f64, b: f64, tol: f64) {
     assert!((a - b).abs() < tol, "{a} != {b}");
-}
-
-/// The case of `tests/loss.rs`: B = 1, K = 2, T = 2, future (1, 0), (2, 0); mode 0 at the
-/// origin with unit scales, mode 1 at (1, 0.5), (2, 0) with scales (0.5, 1), (2, 0.25).
-fn two_modes() -> (Prediction, Tensor, Tensor) {
-    let dev = Device::Cpu;
-    let loc = Tensor::new(&[[[[0f32, 0.], [0., 0.]], [[1., 0.5], [2., 0.]]]], &dev).unwrap();
-    let scale = Tensor::new(&[[[[1f32, 1.], [1., 1.]], [[0.5, 1.], [2., 0.25]]]], &dev).unwrap();
-    let logits = Tensor::new(&[[0.3f32, -0.2]], &dev).unwrap();
-    let probs = candle_nn::ops::softmax_last_dim(&logits).unwrap();
-    let future = Tensor::new(&[[[1f32, 0.], [2., 0.]]], &dev).unwrap();
-    let mask = Tensor::new(&[[1f32, 1.]], &dev).unwrap();
-    (
-        Prediction {
-            loc,
-            scale,
-            logits,
-            probs,
-        },
-        future,
-        mask,
-    )
-}
-
-#[test]
-fn relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1() {
-    let (p, future, mask) = two_modes();
-    let ln2 = 2f64.ln();
-    // Winner (mode 1): ((ln 1 + 0 + ln 2 + 0.5) + (ln 4 + 0 + ln 0.5 + 0)) / 2 = ln 2 + 0.25.
-    let nll_1 = ln2 + 0.25;
-    // Mode 0: ((ln 2 + 1 + ln 2 + 0) + (ln 2 + 2 + ln 2 + 0)) / 2 = 2 ln 2 + 1.5.
-    let nll_0 = 2.0 * ln2 + 1.5;
-    let hard = NestLoss::default().forward(&p, &future, &mask).unwrap();
-    close(scalar(&hard.nll), nll_1, 1e-6);
-    let eps = 0.2;
-    let relaxed = NestLoss {
-        wta_epsilon: eps,
-        ..NestLoss::default()
-    }
-    .forward(&p, &future, &mask)
-    .unwrap();
-    close(
-        scalar(&relaxed.nll),
-        (1.0 - eps) * nll_1 + eps * nll_0,
-        1e-6,
-    );
-    // The winner, min ADE and cross-entropy do not change.
-    assert_eq!(relaxed.winner.to_vec1::<u32>().unwrap(), vec![1]);
-    close(scalar(&relaxed.ce), scalar(&hard.ce), 1e-7);
-    close(
-        scalar(&relaxed.total),
-        scalar(&relaxed.nll) + scalar(&relaxed.ce),
-        1e-6,
-    );
-    // The losing mode now gets a gradient.
-    let loc = candle_core::Var::from_tensor(&p.loc).unwrap();
-    let p2 = Prediction {
-        loc: loc.as_tensor().clone(),
-        ..p
-    };
-    let parts = NestLoss {
-        wta_epsilon: eps,
-        ..NestLoss::default()
-    }
-    .forward(&p2, &future, &mask)
-    .unwrap();
-    let g = parts.total.backward().unwrap();
-    let grad = flat(g.get(&loc).unwrap());
-    assert!(grad[..4].iter().any(|&x| x != 0.0), "{grad:?}");
 }
 
 #[test]

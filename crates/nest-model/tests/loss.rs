@@ -1,4 +1,4 @@
-//! `NestLoss`: winner selection, Laplace NLL and cross-entropy against hand computations,
+//! `NestLoss`: winner selection, Laplace NLL (hard and relaxed WTA) and cross-entropy against hand computations,
 //! masked steps and sample without future ignored, gradients only through the winner.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -137,4 +137,60 @@ fn only_the_winner_gets_location_gradients() {
     let p1 = (-0.2f64).exp() / (0.3f64.exp() + (-0.2f64).exp());
     assert!((gl[0][0] as f64 - (1.0 - p1)).abs() < 1e-6);
     assert!((gl[0][1] as f64 - (p1 - 1.0)).abs() < 1e-6);
+}
+
+fn close_to(a: f64, b: f64, tol: f64) {
+    assert!((a - b).abs() < tol, "{a} != {b}");
+}
+
+fn flat(t: &Tensor) -> Vec<f32> {
+    t.flatten_all().unwrap().to_vec1().unwrap()
+}
+
+#[test]
+fn relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1() {
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let ln2 = 2f64.ln();
+    // Winner (mode 1): ((ln 1 + 0 + ln 2 + 0.5) + (ln 4 + 0 + ln 0.5 + 0)) / 2 = ln 2 + 0.25.
+    let nll_1 = ln2 + 0.25;
+    // Mode 0: ((ln 2 + 1 + ln 2 + 0) + (ln 2 + 2 + ln 2 + 0)) / 2 = 2 ln 2 + 1.5.
+    let nll_0 = 2.0 * ln2 + 1.5;
+    let hard = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    close_to(scalar(&hard.nll), nll_1, 1e-6);
+    let eps = 0.2;
+    let relaxed = NestLoss {
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close_to(
+        scalar(&relaxed.nll),
+        (1.0 - eps) * nll_1 + eps * nll_0,
+        1e-6,
+    );
+    // The winner, min ADE and cross-entropy do not change.
+    assert_eq!(relaxed.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    close_to(scalar(&relaxed.ce), scalar(&hard.ce), 1e-7);
+    close_to(
+        scalar(&relaxed.total),
+        scalar(&relaxed.nll) + scalar(&relaxed.ce),
+        1e-6,
+    );
+    // The losing mode now gets a gradient.
+    let loc = candle_core::Var::from_tensor(&p.loc).unwrap();
+    let p2 = Prediction {
+        loc: loc.as_tensor().clone(),
+        ..p
+    };
+    let parts = NestLoss {
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    let g = parts.total.backward().unwrap();
+    let grad = flat(g.get(&loc).unwrap());
+    assert!(grad[..4].iter().any(|&x| x != 0.0), "{grad:?}");
 }

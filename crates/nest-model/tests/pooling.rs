@@ -9,9 +9,8 @@ mod common;
 
 use std::time::Instant;
 
-use candle_core::{DType, Tensor};
 use candle_nn::VarMap;
-use common::{Rng, Scenes, max_abs_diff, random_scalar, scene_batch, sum_abs, vb};
+use common::{Rng, Scenes, flat, max_abs_diff, random_scalar, scene_batch, sum_abs, vb};
 use nest_model::{
     Ablation, ClusteringMode, Hypergraph, HypergraphForming, HypergraphPooling, NestConfig, Pooled,
     Sampling,
@@ -65,15 +64,6 @@ fn run(m: &Model, s: &Scenes) -> (Hypergraph, Pooled) {
         .unwrap();
     let p = m.pooling.forward(&s.fa, &s.valid, &g, None).unwrap();
     (g, p)
-}
-
-fn flat(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap()
 }
 
 const MODES: [ClusteringMode; 2] = [ClusteringMode::Prototypes, ClusteringMode::Anchored];
