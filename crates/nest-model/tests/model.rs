@@ -611,12 +611,26 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
         .loss(&batch, Sampling::Eval { seed: 7 }, &NestLoss::default())
         .unwrap();
     assert_eq!(s(&plain.prior), 0.0);
-    // Every parameter still gets a gradient through the new paths.
+    // The prior reaches C and α, and the NLL the generators, through the new paths. (Not
+    // every parameter: with groups of one member a hyperedge's λ softmax is constant.)
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let (out, parts) = model
+    let (_, parts) = model
         .loss(&batch, Sampling::Train(&mut rng), &criterion)
         .unwrap();
-    let mut prng = Rng::new(9);
-    let objective = (&parts.total + random_scalar(&out.prediction.loc, &mut prng)).unwrap();
-    assert!(assert_every_var_has_grad(&varmap, &objective) > 0);
+    let grads = parts.total.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    for name in [
+        "forming.prototypes",
+        "forming.w_q.weight",
+        "forming.pi_alpha.2.weight",
+        "predictor.generators.0.head.weight",
+        "agent_encoder.input_proj.weight",
+    ] {
+        let var = vars.get(name).unwrap_or_else(|| panic!("{name}"));
+        let g = grads
+            .get(var)
+            .unwrap_or_else(|| panic!("{name}: no gradient"));
+        let s = common::sum_abs(g);
+        assert!(s.is_finite() && s > 0.0, "{name}: |g| = {s}");
+    }
 }
