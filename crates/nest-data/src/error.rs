@@ -52,6 +52,16 @@ pub enum DataError {
         /// What is wrong.
         message: String,
     },
+    /// A sample could not be built from its scene (a window that does not fit the scene).
+    #[error("{file}: sample {sample}: {message}")]
+    Sample {
+        /// The source file of the scene.
+        file: String,
+        /// The sample id (`<scene id>/<current frame>/<target id>`), as far as it is known.
+        sample: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A tensor could not be created on the device.
     #[error("tensor operation failed: {0}")]
     Tensor(#[from] candle_core::Error),

@@ -11,17 +11,24 @@
 //! # Windows (Social-GAN semantics)
 //! In each file, windows of `T_h + T_f` (= 20) consecutive *distinct annotated frames* slide
 //! with step 1 over the sorted list of distinct frames (a window may straddle a gap in the frame
-//! numbers, exactly as in Social-GAN). A pedestrian is a *target* of a window when its first and
-//! last annotation inside the window are the window's first and last frames; a window is kept
-//! when it has at least two targets, and every target of a kept window is one sample.
+//! numbers, exactly as in Social-GAN). A pedestrian is a *target* of a window when it is
+//! annotated at every one of the window's frames (Social-GAN keeps only fully observed
+//! pedestrians: it requires the first and last annotation to be the window's first and last
+//! frames and then copies `T_h + T_f` rows, which a pedestrian with a gap does not have); a
+//! window is kept when it has at least two targets, and every target of a kept window is one
+//! sample. A pedestrian annotated at the window's first and last frames but missing a frame in
+//! between (a deleted row, shifted frame numbers) is not a target but a neighbour with masked
+//! steps, counted in [`EthUcyStats::targets_with_gaps`]; on the bundled files there is none.
 //! Surrounding agents are all pedestrians annotated at some observed step of the window, with
 //! per-step masks (Social-GAN itself drops the partially observed ones; keeping them adds no
 //! future information).
 //!
 //! # Errors
 //! Malformed lines are [`DataError::Parse`] naming the file, the 1-based line and the column
-//! (`frame`, `ped`, `x`, `y`): wrong field count, unparsable or non-finite numbers, non-integral
-//! frame or pedestrian ids, frames going backwards, duplicate (pedestrian, frame) rows.
+//! (`frame`, `ped`, `x`, `y`): wrong field count, unparsable or non-finite numbers, coordinates
+//! beyond [`MAX_COORDINATE_M`](crate::track::MAX_COORDINATE_M), non-integral frame or
+//! pedestrian ids (the token quoted as written), frames going backwards, duplicate (pedestrian,
+//! frame) rows.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -34,7 +41,7 @@ use crate::sample::{Sample, SceneIndex};
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
-use crate::track::{AgentClass, Track};
+use crate::track::{AgentClass, Track, check_coordinate};
 
 /// Frames per second of the ETH/UCY frame counter (step 10 = 0.4 s).
 pub const FRAME_RATE: f64 = 25.0;
@@ -185,12 +192,19 @@ pub fn parse_str(text: &str, path: &Path, scene_id: &str, split: Split) -> Resul
             if v.fract() == 0.0 && v.abs() < 9e15 {
                 Ok(v as i64)
             } else {
-                Err(err(row, column, format!("{v} is not an integer id")))
+                Err(err(
+                    row,
+                    column,
+                    format!("{:?} is not an integer id", fields[k]),
+                ))
             }
+        };
+        let coordinate = |k: usize, column: &str| -> Result<f64> {
+            check_coordinate(number(k, column)?).map_err(|m| err(row, column, m))
         };
         let frame = integer(0, "frame")?;
         let ped = integer(1, "ped")?;
-        let (x, y) = (number(2, "x")?, number(3, "y")?);
+        let (x, y) = (coordinate(2, "x")?, coordinate(3, "y")?);
         if frame < last_frame {
             return Err(err(
                 row,
@@ -247,6 +261,11 @@ pub struct EthUcyStats {
     pub samples: usize,
     /// Windows dropped for having fewer than two targets.
     pub windows_fewer_than_two_targets: usize,
+    /// Pedestrians annotated at a window's first and last frames but not at every frame in
+    /// between, summed over the windows considered: not targets (a gap is a masked step, and
+    /// Social-GAN keeps only fully observed targets), still neighbours with masked steps.
+    #[serde(default)]
+    pub targets_with_gaps: usize,
     /// Per file: `(file, kept windows, samples)`.
     pub per_file: Vec<(String, usize, usize)>,
 }
@@ -298,13 +317,22 @@ impl EthUcy {
             let (mut kept, mut samples) = (0, 0);
             for start in 0..(frames.len() + 1).saturating_sub(seq) {
                 stats.windows_considered += 1;
-                let (first, last) = (frames[start], frames[start + seq - 1]);
-                let mut targets: Vec<usize> = index
-                    .at(first)
-                    .iter()
-                    .filter(|&&(ti, _)| index.scene.tracks[ti].index_of(last).is_some())
-                    .map(|&(ti, _)| ti)
-                    .collect();
+                let window = &frames[start..start + seq];
+                let last = window[seq - 1];
+                let mut targets = Vec::new();
+                for &(ti, row) in index.at(window[0]) {
+                    let track = &index.scene.tracks[ti];
+                    if track.index_of(last).is_none() {
+                        continue;
+                    }
+                    // Track frames increase, so the window is fully annotated exactly when
+                    // the `seq` rows from the first one are the window's frames.
+                    if track.frames.get(row..row + seq) == Some(window) {
+                        targets.push(ti);
+                    } else {
+                        stats.targets_with_gaps += 1;
+                    }
+                }
                 targets.sort_unstable();
                 if targets.len() < 2 {
                     stats.windows_fewer_than_two_targets += 1;

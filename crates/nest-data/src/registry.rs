@@ -355,6 +355,7 @@ impl Opened {
                     "windows_fewer_than_two_targets".into(),
                     s.windows_fewer_than_two_targets,
                 );
+                skipped.insert("targets_with_gaps".into(), s.targets_with_gaps);
                 (s.files, s.agents, s.windows, None)
             }
             Opened::Highd(d) => {

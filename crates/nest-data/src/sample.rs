@@ -260,32 +260,39 @@ impl SceneIndex {
     /// at index `T_h − 1`).
     ///
     /// # Errors
-    /// [`DataError::InvalidConfig`] when `frames` does not have `T_h + T_f` entries, the
-    /// target index is out of range, or the target is not annotated at the current frame.
+    /// [`DataError::Sample`] naming the scene's file and the sample when `frames` does not
+    /// have `T_h + T_f` entries, the target index is out of range, or the target is not
+    /// annotated at the current frame.
     pub fn build(&self, target: usize, frames: &[i64], spec: &SampleSpec) -> Result<Sample> {
         let (th, tf) = (spec.history, spec.future);
-        let window_err = |reason: String| DataError::InvalidConfig {
-            what: "sample window",
-            field: "frames",
-            reason,
-        };
-        if frames.len() != th + tf {
-            return Err(window_err(format!(
-                "{} frames for {th} history + {tf} future steps",
-                frames.len()
-            )));
-        }
         let scene = &self.scene;
-        let track = scene
-            .tracks
-            .get(target)
-            .ok_or_else(|| window_err(format!("target track {target} out of range")))?;
+        let window_err = |sample: String, message: String| DataError::Sample {
+            file: scene.meta.file.clone(),
+            sample,
+            message,
+        };
+        let scene_sample = |what: &str| format!("{}/?/{what}", scene.meta.scene_id);
+        if frames.len() != th + tf || th == 0 {
+            return Err(window_err(
+                scene_sample(&format!("track {target}")),
+                format!(
+                    "{} frames for {th} history + {tf} future steps",
+                    frames.len()
+                ),
+            ));
+        }
+        let track = scene.tracks.get(target).ok_or_else(|| {
+            window_err(
+                scene_sample(&format!("track {target}")),
+                format!("target track {target} out of range"),
+            )
+        })?;
         let current = frames[th - 1];
         let cur_row = track.index_of(current).ok_or_else(|| {
-            window_err(format!(
-                "target {} is not annotated at frame {current}",
-                track.id
-            ))
+            window_err(
+                format!("{}/{current}/{}", scene.meta.scene_id, track.id),
+                format!("target {} is not annotated at frame {current}", track.id),
+            )
         })?;
         let rate = scene.meta.frame_rate;
         let hist_frames = &frames[..th];

@@ -7,6 +7,31 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The largest absolute world coordinate (metres, or the file's unit before conversion) a
+/// reader accepts: 10^6 m, a thousand kilometres from the dataset's origin. No recording of a
+/// supported dataset comes near it (ETH/UCY scenes span tens of metres, highD sections 420 m,
+/// city frames of nuScenes and Argoverse 2 a few kilometres), and below it squared distances
+/// stay far from the `f32` range, so a value beyond it is a corrupt file, reported with its
+/// file, line and column instead of failing later as a non-finite score.
+pub const MAX_COORDINATE_M: f64 = 1.0e6;
+
+/// `Err(message)` when the coordinate `v` exceeds [`MAX_COORDINATE_M`] in magnitude (or is
+/// not finite); the readers wrap the message into their error with file, line and column.
+///
+/// # Errors
+/// The message saying which bound `v` breaks.
+pub fn check_coordinate(v: f64) -> std::result::Result<f64, String> {
+    if !v.is_finite() {
+        Err(format!("{v} is not finite"))
+    } else if v.abs() > MAX_COORDINATE_M {
+        Err(format!(
+            "{v} is beyond the physical bound of {MAX_COORDINATE_M:e} m (|coordinate| <= MAX_COORDINATE_M)"
+        ))
+    } else {
+        Ok(v)
+    }
+}
+
 /// The class of a traffic agent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

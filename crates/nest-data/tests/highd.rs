@@ -293,3 +293,92 @@ fn bad_files_name_file_line_and_column() {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+/// Rewrites the recording's `tracksMeta` file with `edit` applied to its lines.
+fn edit_tracks_meta(dir: &Path, id: u32, edit: impl Fn(&mut Vec<String>)) {
+    let path = dir.join(&file_names(id)[1]);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    edit(&mut lines);
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn metadata_contradicting_the_tracks_names_file_vehicle_and_field() {
+    // Line 2 of tracksMeta is vehicle 1 (direction 2, 300 frames from frame 1).
+    type Edit = Box<dyn Fn(&mut Vec<String>)>;
+    let field = |k: usize, value: &'static str| -> Edit {
+        Box::new(move |l: &mut Vec<String>| {
+            let mut f: Vec<&str> = l[1].split(',').collect();
+            f[k] = value;
+            l[1] = f.join(",");
+        })
+    };
+    let cases: Vec<(&str, Edit)> = vec![
+        ("drivingDirection", field(7, "1")),
+        ("initialFrame", field(3, "2")),
+        ("finalFrame", field(4, "299")),
+        ("numFrames", field(5, "301")),
+    ];
+    for (column, edit) in cases {
+        let dir = temp_dir(&format!("meta-{column}"));
+        write_recording(&dir, 1, |_| {});
+        edit_tracks_meta(&dir, 1, edit);
+        match read_recording(&dir, 1, Split::Train) {
+            Err(DataError::Parse {
+                path,
+                row,
+                column: c,
+                message,
+            }) => {
+                assert!(path.ends_with("01_tracksMeta.csv"), "{}", path.display());
+                assert_eq!((row, c.as_str()), (2, column), "{message}");
+                assert!(message.starts_with("vehicle 1:"), "{message}");
+            }
+            other => panic!("{column}: expected a parse error, got {other:?}"),
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[test]
+fn absurd_positions_and_integer_tokens_are_rejected_as_written() {
+    type Edit = Box<dyn Fn(&mut Vec<String>)>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
+        (
+            "x",
+            Box::new(|r: &mut Vec<String>| {
+                let mut f: Vec<String> = r[3].split(',').map(str::to_string).collect();
+                f[2] = "1e30".into();
+                r[3] = f.join(",");
+            }),
+            "bound",
+        ),
+        (
+            "frame",
+            Box::new(|r: &mut Vec<String>| {
+                let mut f: Vec<String> = r[3].split(',').map(str::to_string).collect();
+                f[0] = "1e18".into();
+                r[3] = f.join(",");
+            }),
+            "\"1e18\" is not an integer",
+        ),
+    ];
+    for (column, edit, needle) in cases {
+        let dir = temp_dir(&format!("absurd-{column}"));
+        write_recording(&dir, 1, edit);
+        match read_recording(&dir, 1, Split::Train) {
+            Err(DataError::Parse {
+                row,
+                column: c,
+                message,
+                ..
+            }) => {
+                assert_eq!((row, c.as_str()), (4, column), "{message}");
+                assert!(message.contains(needle), "{message}");
+            }
+            other => panic!("{column}: expected a parse error, got {other:?}"),
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

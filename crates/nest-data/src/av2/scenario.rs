@@ -150,6 +150,11 @@ impl Cell<'_> {
         }
     }
 
+    /// A position: a finite number within [`crate::track::MAX_COORDINATE_M`].
+    fn coordinate(&self) -> Result<f64> {
+        crate::track::check_coordinate(self.number()?).map_err(|m| self.error(m))
+    }
+
     fn text(&self) -> Result<String> {
         match self.field {
             Field::Str(s) => Ok(s.clone()),
@@ -432,8 +437,8 @@ pub fn parse_scenario(path: &Path, bytes: Vec<u8>) -> Result<Scenario> {
         let state = State {
             row,
             step,
-            x: cell(x_c)?.number()?,
-            y: cell(y_c)?.number()?,
+            x: cell(x_c)?.coordinate()?,
+            y: cell(y_c)?.coordinate()?,
             heading: cell(h_c)?.number()?,
             vx: cell(vx_c)?.number()?,
             vy: cell(vy_c)?.number()?,

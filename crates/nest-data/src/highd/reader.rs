@@ -24,8 +24,14 @@
 //!
 //! # Errors
 //! [`DataError::Parse`] with file, line and column for a missing column, a malformed or
-//! non-finite number, an unknown class or driving direction, time going backwards or a
-//! duplicate (id, frame) row, and a track row whose vehicle is not in `tracksMeta`.
+//! non-finite number, a position beyond [`MAX_COORDINATE_M`](crate::track::MAX_COORDINATE_M),
+//! an unknown class or driving direction, time going backwards or a duplicate (id, frame) row,
+//! and a track row whose vehicle is not in `tracksMeta`. The metadata is checked against the
+//! tracks: a `tracksMeta` row whose `drivingDirection` contradicts the sign of the vehicle's
+//! `xVelocity` (direction 1 drives towards −x, 2 towards +x; a row slower than
+//! [`DIRECTION_MIN_SPEED`] says nothing), or whose `initialFrame`, `finalFrame` or `numFrames`
+//! (when the columns are present) disagree with the vehicle's rows, is a [`DataError::Parse`]
+//! naming the `tracksMeta` file, its line, the field and the vehicle id.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -39,7 +45,10 @@ use crate::sample::{Sample, SceneIndex, Windows};
 use crate::scene::{MapLane, Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
-use crate::track::{AgentClass, Track};
+use crate::track::{AgentClass, MAX_COORDINATE_M, Track, check_coordinate};
+
+/// Below this |xVelocity| (m/s) a track row does not tell the driving direction.
+pub const DIRECTION_MIN_SPEED: f64 = 0.5;
 
 /// Spacing of the lane centreline points, metres.
 pub const LANE_POINT_SPACING: f64 = 5.0;
@@ -174,7 +183,8 @@ fn integer(
     if v.fract() == 0.0 && v.abs() < 9e15 {
         Ok(v as i64)
     } else {
-        Err(csv.error(line, name, format!("{v} is not an integer")))
+        let text = record.get(idx).unwrap_or("");
+        Err(csv.error(line, name, format!("{text:?} is not an integer")))
     }
 }
 
@@ -247,11 +257,17 @@ pub fn parse_recording_meta(path: &Path, bytes: &[u8]) -> Result<RecordingMeta> 
     })
 }
 
-/// Per-vehicle metadata the adapter uses.
+/// Per-vehicle metadata the adapter uses, and what is checked against the tracks.
 #[derive(Debug, Clone, Copy)]
 struct VehicleMeta {
     class: AgentClass,
     direction: u8,
+    /// The vehicle's line in `tracksMeta`.
+    line: usize,
+    /// `initialFrame`, `finalFrame`, `numFrames` where the columns are present.
+    initial_frame: Option<i64>,
+    final_frame: Option<i64>,
+    num_frames: Option<i64>,
 }
 
 fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleMeta>> {
@@ -261,6 +277,12 @@ fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleM
         csv.column("class")?,
         csv.column("drivingDirection")?,
     );
+    let optional = |name: &str| csv.columns.get(name).copied();
+    let frame_cols = [
+        ("initialFrame", optional("initialFrame")),
+        ("finalFrame", optional("finalFrame")),
+        ("numFrames", optional("numFrames")),
+    ];
     let mut out = BTreeMap::new();
     let mut record = csv::StringRecord::new();
     while csv
@@ -270,6 +292,13 @@ fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleM
     {
         let line = line_of(&record);
         let id = integer(&csv, &record, line, id_c, "id")?;
+        let mut frames = [None; 3];
+        for (slot, (name, col)) in frames.iter_mut().zip(frame_cols) {
+            if let Some(c) = col {
+                *slot = Some(integer(&csv, &record, line, c, name)?);
+            }
+        }
+        let [initial_frame, final_frame, num_frames] = frames;
         let class = match record.get(class_c).unwrap_or("") {
             "Car" | "Truck" | "Bus" | "Motorcycle" | "car" | "truck" | "bus" | "truck_bus"
             | "van" | "motorcycle" => AgentClass::Vehicle,
@@ -291,6 +320,10 @@ fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleM
                 VehicleMeta {
                     class,
                     direction: direction as u8,
+                    line,
+                    initial_frame,
+                    final_frame,
+                    num_frames,
                 },
             )
             .is_some()
@@ -314,6 +347,8 @@ struct Rows {
     lane: Vec<i64>,
     length: f64,
     width: f64,
+    /// The first row whose `xVelocity` contradicts the vehicle's `drivingDirection`.
+    direction_line: Option<(usize, f64)>,
 }
 
 /// Reads the three files of recording `id` in `dir`.
@@ -426,10 +461,24 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
             }
         }
         let (w, h) = (num(w_c, "width")?, num(h_c, "height")?);
+        let coordinate = |idx: usize, name: &str, half: f64| -> Result<f64> {
+            check_coordinate(num(idx, name)? + half / 2.0).map_err(|m| csv.error(line, name, m))
+        };
+        for (v, name) in [(w, "width"), (h, "height")] {
+            if !(0.0..=MAX_COORDINATE_M).contains(&v) {
+                return Err(csv.error(line, name, format!("{v} is not a vehicle size")));
+            }
+        }
         r.frames.push(frame);
-        r.x.push(num(x_c, "x")? + w / 2.0);
-        r.y.push(num(y_c, "y")? + h / 2.0);
+        r.x.push(coordinate(x_c, "x", w)?);
+        r.y.push(coordinate(y_c, "y", h)?);
         let vx = num(vx_c, "xVelocity")?;
+        if r.direction_line.is_none() && vx.abs() >= DIRECTION_MIN_SPEED {
+            let d = vehicles.get(&id).map_or(0, |v| v.direction);
+            if (d == 1) != (vx < 0.0) {
+                r.direction_line = Some((line, vx));
+            }
+        }
         r.vx.push(vx);
         r.vy.push(num(vy_c, "yVelocity")?);
         r.ax.push(num(ax_c, "xAcceleration")?);
@@ -456,6 +505,8 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
     } else {
         0.0
     };
+
+    check_tracks_meta(tm_path, &vehicles, &rows, &tracks_path)?;
 
     let mut x_min = f64::INFINITY;
     let mut x_max = f64::NEG_INFINITY;
@@ -515,6 +566,58 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
         scenes,
         traffic,
     })
+}
+
+/// Checks every vehicle's `tracksMeta` row against its track rows (see the module docs).
+fn check_tracks_meta(
+    path: &Path,
+    vehicles: &BTreeMap<i64, VehicleMeta>,
+    rows: &BTreeMap<i64, Rows>,
+    tracks_path: &Path,
+) -> Result<()> {
+    let err = |v: &VehicleMeta, column: &str, message: String| DataError::Parse {
+        path: path.to_path_buf(),
+        row: v.line,
+        column: column.to_string(),
+        message,
+    };
+    for (id, v) in vehicles {
+        let r = rows.get(id);
+        if let Some(&(line, vx)) = r.and_then(|r| r.direction_line.as_ref()) {
+            let towards = if v.direction == 1 { "-x" } else { "+x" };
+            return Err(err(
+                v,
+                "drivingDirection",
+                format!(
+                    "vehicle {id}: drivingDirection {} (towards {towards}) contradicts xVelocity {vx} at {}:{line}",
+                    v.direction,
+                    tracks_path.display()
+                ),
+            ));
+        }
+        let frames = r.map_or(&[][..], |r| &r.frames[..]);
+        let checks = [
+            ("initialFrame", v.initial_frame, frames.first().copied()),
+            ("finalFrame", v.final_frame, frames.last().copied()),
+            ("numFrames", v.num_frames, Some(frames.len() as i64)),
+        ];
+        for (name, claimed, actual) in checks {
+            if let Some(claimed) = claimed
+                && Some(claimed) != actual
+            {
+                let actual = actual.map_or("no rows".to_string(), |a| a.to_string());
+                return Err(err(
+                    v,
+                    name,
+                    format!(
+                        "vehicle {id}: {name} {claimed} disagrees with its rows in {} ({actual})",
+                        tracks_path.display()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The lanes between consecutive markings of one direction, in that direction's frame.

@@ -335,6 +335,10 @@ pub fn parse_csv(path: &Path, bytes: &[u8], split: Split) -> Result<NgsimRecordi
                 Err(parse_error(path, line, name, format!("{v} is not finite")))
             }
         };
+        let coordinate = |name: &str| -> Result<f64> {
+            crate::track::check_coordinate(number(name)?)
+                .map_err(|m| parse_error(path, line, name, m))
+        };
         let integer = |name: &str| -> Result<i64> {
             let v = number(name)?;
             if v.fract() == 0.0 && v.abs() < 9e15 {
@@ -360,8 +364,8 @@ pub fn parse_csv(path: &Path, bytes: &[u8], split: Split) -> Result<NgsimRecordi
         }
         let row = Row {
             frame: integer("Frame_ID")?,
-            x_ft: number("Local_X")?,
-            y_ft: number("Local_Y")?,
+            x_ft: coordinate("Local_X")?,
+            y_ft: coordinate("Local_Y")?,
             lane: integer("Lane_ID")?,
             speed_ft: number("v_Vel")?,
             thw: match cols.get("Time_Headway") {

@@ -349,6 +349,9 @@ fn parse_traj(path: &Path, var: &MatVariable) -> Result<(Option<TrajLayout>, Vec
             }
         };
         let int = |c: usize| value(c).and_then(|v| integer(v).map_err(|m| err(r, c, m)));
+        let coordinate = |c: usize| {
+            value(c).and_then(|v| crate::track::check_coordinate(v).map_err(|m| err(r, c, m)))
+        };
         let id = |c: usize| value(c).and_then(|v| positive_id(v).map_err(|m| err(r, c, m)));
         let mut grid = Vec::new();
         for k in 0..GRID_CELLS {
@@ -364,8 +367,8 @@ fn parse_traj(path: &Path, var: &MatVariable) -> Result<(Option<TrajLayout>, Vec
             dataset: id(0)?,
             vehicle: id(1)?,
             frame: int(2)?,
-            x_ft: value(3)?,
-            y_ft: value(4)?,
+            x_ft: coordinate(3)?,
+            y_ft: coordinate(4)?,
             velocity: if extended { Some(value(5)?) } else { None },
             acceleration: if extended { Some(value(6)?) } else { None },
             lane: int(lane_c)?,
@@ -462,7 +465,13 @@ fn parse_tracks(path: &Path, var: &MatVariable) -> Result<BTreeMap<u32, Vec<Trac
                     }
                 }
                 frames.push(f);
-                xy.push(to_world(get(1, "row 2 (X)")?, get(2, "row 3 (Y)")?));
+                let coordinate = |r: usize, field: &str| -> Result<f64> {
+                    crate::track::check_coordinate(get(r, field)?).map_err(|m| bad(j + 1, field, m))
+                };
+                xy.push(to_world(
+                    coordinate(1, "row 2 (X)")?,
+                    coordinate(2, "row 3 (Y)")?,
+                ));
             }
             out.entry(ds).or_default().push(track_from(veh, frames, xy));
         }

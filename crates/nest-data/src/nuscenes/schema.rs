@@ -206,6 +206,11 @@ impl DeserializeRecord for AnnotationRecord {
                 return fail(name, format!("{v} is not finite"));
             }
         }
+        for &v in &self.translation {
+            if let Err(m) = crate::track::check_coordinate(v) {
+                return fail("translation", m);
+            }
+        }
         if self.size.iter().any(|&s| s < 0.0) {
             return fail("size", format!("{:?} has a negative extent", self.size));
         }
