@@ -10,13 +10,21 @@
 //! samples (every line then needs a `history`); `--report DIR` writes `metrics.md`,
 //! `metrics.json`, `rmse_horizon.md`, `rmse_horizon.json`, `rmse_horizon.png`,
 //! `rmse_horizon.svg` and `evaluation.json` (every row with its class and step breakdowns).
+//!
+//! A line whose probabilities do not sum to 1 (within nest-eval's `PROB_SUM_TOLERANCE`) is an
+//! error naming it, unless `--normalize` is given: then probabilities are normalised and the
+//! report says how many lines needed it. For every `k` above some line's mode count the report
+//! says how many lines were scored with fewer than `k` modes. Both are printed as notes and
+//! written to `scoring.json` with `--report` (the `--json` summary keeps the devkit keys).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use nest_eval::baselines::{Baseline, History};
 use nest_eval::plot::{HorizonSeries, plot_horizon};
-use nest_eval::predictions::{ScoreOptions, read_predictions, score_file};
+use nest_eval::predictions::{
+    PROB_SUM_TOLERANCE, ScoreOptions, ScoreReport, read_predictions, score_file_report,
+};
 use nest_eval::predictor::sample_seed;
 use nest_eval::report::{
     ReportRow, horizon_json, horizon_markdown, metrics_json, metrics_markdown,
@@ -54,6 +62,10 @@ pub struct Args {
     /// Directory for the Markdown / JSON tables and the per-horizon plot.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Normalise each line's probabilities to sum to 1 (as the devkits do) instead of
+    /// rejecting lines whose sum is off.
+    #[arg(long)]
+    normalize: bool,
 }
 
 impl Args {
@@ -62,8 +74,31 @@ impl Args {
             ks: self.k.clone(),
             miss_threshold: self.miss_threshold,
             rmse_seconds: self.rmse_seconds.clone(),
+            normalize: self.normalize,
         }
     }
+}
+
+/// The lines saying what the scoring did: normalised probabilities, `k` beyond mode counts.
+fn scoring_notes(report: &ScoreReport) -> Vec<String> {
+    let mut notes = Vec::new();
+    if report.normalized > 0 {
+        notes.push(format!(
+            "--normalize: {} lines had probabilities summing to more than {PROB_SUM_TOLERANCE} \
+             away from 1 and were normalised",
+            report.normalized
+        ));
+    }
+    let samples = report.evaluation.summary.samples + report.evaluation.summary.excluded;
+    for &(k, fewer) in &report.fewer_modes_than_k {
+        if fewer > 0 {
+            notes.push(format!(
+                "k = {k}: {fewer} of {samples} lines have fewer than {k} modes (scored with all \
+                 of theirs): minADE_{k} / minFDE_{k} / MR_{k} of those lines are not best-of-{k}"
+            ));
+        }
+    }
+    notes
 }
 
 /// Scores `baseline` on every line of `path`, from each line's `history`.
@@ -105,7 +140,9 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 /// Runs the task.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let options = args.options();
-    let model = score_file(&args.predictions, &options)?;
+    let scored = score_file_report(&args.predictions, &options)?;
+    let notes = scoring_notes(&scored);
+    let model = scored.evaluation.clone();
     let name = args.name.clone().unwrap_or_else(|| {
         args.predictions
             .file_stem()
@@ -128,6 +165,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         model.summary.samples,
         model.summary.excluded
     );
+    for note in &notes {
+        println!("note: {note}");
+    }
+    if !notes.is_empty() {
+        println!();
+    }
     println!("{}", metrics_markdown(&rows));
     println!("RMSE (m) of the most probable mode\n");
     println!("{}", horizon_markdown(&rows, &args.rmse_seconds));
@@ -164,6 +207,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .iter()
             .map(|(n, e)| Ok((n.clone(), serde_json::to_value(e)?)))
             .collect::<Result<_, serde_json::Error>>()?;
+        let scoring = serde_json::json!({
+            "normalized": scored.normalized,
+            "fewer_modes_than_k": scored.fewer_modes_than_k,
+            "notes": notes,
+        });
+        write(
+            &dir.join("scoring.json"),
+            &(serde_json::to_string_pretty(&scoring)? + "\n"),
+        )?;
         write(
             &dir.join("evaluation.json"),
             &(serde_json::to_string_pretty(&all)? + "\n"),
@@ -205,6 +257,7 @@ mod tests {
             seed: 0,
             json,
             report,
+            normalize: false,
         }
     }
 
@@ -270,6 +323,46 @@ mod tests {
         std::fs::write(&path, format!("{}\n{}\n", line(0, true), line(1, false))).unwrap();
         let e = run(&a).unwrap_err().to_string();
         assert!(e.contains(":2: --baselines needs a \"history\""), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Probabilities summing to 20 are refused naming the line unless --normalize is given;
+    /// then the report says how many lines were normalised, and --k 50 on 20 modes says that
+    /// every line has fewer than 50 modes.
+    #[test]
+    fn questionable_probabilities_and_k_are_reported() {
+        let dir = std::env::temp_dir().join(format!("nest-xtask-metrics-q-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.jsonl");
+        let modes: Vec<serde_json::Value> = (0..20)
+            .map(|m| serde_json::json!({"prob": 1.0, "xy": [[0.0, m], [1.0, m]]}))
+            .collect();
+        let line = serde_json::json!({"sample_id": "s0", "agent_id": "a", "dt": 0.4,
+            "gt": [[0.0, 0.0], [1.0, 0.0]], "modes": modes});
+        std::fs::write(&path, format!("{line}\n")).unwrap();
+        let mut a = args(path.clone(), None, Some(dir.join("report")));
+        a.k = vec![1, 50];
+        let e = run(&a).unwrap_err().to_string();
+        assert!(
+            e.contains("p.jsonl:1: the 20 mode probabilities sum to 20"),
+            "{e}"
+        );
+        a.normalize = true;
+        run(&a).unwrap();
+        let scoring: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("report").join("scoring.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(scoring["normalized"], 1);
+        assert_eq!(
+            scoring["fewer_modes_than_k"],
+            serde_json::json!([[1, 0], [50, 1]])
+        );
+        let notes = scoring["notes"].to_string();
+        assert!(
+            notes.contains("k = 50: 1 of 1 lines have fewer than 50 modes"),
+            "{notes}"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

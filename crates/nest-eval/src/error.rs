@@ -52,6 +52,18 @@ pub enum EvalError {
     /// Reading the samples to score failed.
     #[error(transparent)]
     Data(#[from] nest_data::DataError),
+    /// A predictor failed on one sample (the error raised inside the model, with the sample).
+    #[error("{predictor} on sample {sample} ({file}): {message}")]
+    Sample {
+        /// The predictor's name.
+        predictor: String,
+        /// The sample id.
+        sample: String,
+        /// The sample's source file.
+        file: String,
+        /// The predictor's error.
+        message: String,
+    },
     /// Reading a batch's tensors failed.
     #[error("tensor operation failed: {0}")]
     Tensor(#[from] candle_core::Error),

@@ -32,6 +32,6 @@ pub use accumulate::{Accumulator, AtK, Evaluation, MetricsConfig, RmseAt, StepSt
 pub use baselines::{Baseline, History, MultiModalCv};
 pub use error::{EvalError, Result};
 pub use metrics::{Mode, SampleMetrics, rank_modes};
-pub use predictions::{PredictionRecord, ScoreOptions, score_file};
+pub use predictions::{PredictionRecord, ScoreOptions, ScoreReport, score_file, score_file_report};
 pub use predictor::{BaselinePredictor, Predictor};
 pub use report::ReportRow;

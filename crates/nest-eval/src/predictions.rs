@@ -14,7 +14,10 @@
 //! * `class` (optional): agent class for the per-class breakdown.
 //! * `dt`: seconds between steps, > 0, the same on every line.
 //! * `gt`: `T` ground-truth positions, `null` where the annotation is missing (masked step).
-//! * `modes`: at least one; `prob` in `[0, 1]` (not necessarily summing to 1), `xy` exactly `T`
+//! * `modes`: at least one; `prob` in `[0, 1]`, summing to 1 within [`PROB_SUM_TOLERANCE`] on
+//!   each line (otherwise the line is an error, unless [`ScoreOptions::normalize`] is set: then
+//!   every line's probabilities are divided by their sum, as the devkits do, and
+//!   [`ScoreReport::normalized`] counts the lines that were off), `xy` exactly `T`
 //!   points, `scale` (optional) `T` Laplace scales `[b_x, b_y] > 0`, on every mode of every
 //!   sample or on none (then `nll` is `null`).
 //! * `history` (optional): past positions at the same `dt`, oldest first, the last one the
@@ -23,6 +26,10 @@
 //!
 //! Unknown fields are rejected (a typo like `"scales"` must not silently drop the NLL). Any
 //! malformed line is an [`EvalError::Line`] naming the file, the 1-based line and what is wrong.
+//!
+//! A line with fewer modes than a requested `k` is scored with all its modes (the devkits'
+//! truncation); [`ScoreReport::fewer_modes_than_k`] counts such lines per `k`, so that a
+//! "minADE_50" of 20-mode predictions is visible as such.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -109,6 +116,26 @@ pub struct ScoreOptions {
     pub miss_threshold: f64,
     /// RMSE horizons, seconds.
     pub rmse_seconds: Vec<f64>,
+    /// Divide every line's probabilities by their sum instead of rejecting a line whose sum
+    /// is off by more than [`PROB_SUM_TOLERANCE`].
+    pub normalize: bool,
+}
+
+/// The largest `|Σ prob − 1|` of a line accepted without [`ScoreOptions::normalize`] (the
+/// common devkit check; softmax outputs in `f32` are well within it).
+pub const PROB_SUM_TOLERANCE: f64 = 1e-3;
+
+/// What [`score_file_report`] found: the metrics and what the scoring did to the lines.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScoreReport {
+    /// The metrics.
+    pub evaluation: Evaluation,
+    /// Lines whose probabilities summed to more than [`PROB_SUM_TOLERANCE`] away from 1 and
+    /// were normalised ([`ScoreOptions::normalize`]); 0 without it.
+    pub normalized: usize,
+    /// `(k, lines)`: for each requested `k`, the lines with fewer than `k` modes (scored with
+    /// all of theirs).
+    pub fewer_modes_than_k: Vec<(usize, usize)>,
 }
 
 impl Default for ScoreOptions {
@@ -118,6 +145,7 @@ impl Default for ScoreOptions {
             ks: vec![1, 5, 10],
             miss_threshold: 2.0,
             rmse_seconds: vec![1.0, 2.0, 3.0, 4.0, 5.0],
+            normalize: false,
         }
     }
 }
@@ -140,6 +168,9 @@ struct ChunkInfo {
     first_with_scales: Option<usize>,
     first_without_scales: Option<usize>,
     keys: Vec<(usize, String, String)>,
+    normalized: usize,
+    /// Per requested k (in order), the lines with fewer modes.
+    fewer: Vec<usize>,
 }
 
 fn line_error(path: &Path, line: usize, message: impl Into<String>) -> EvalError {
@@ -179,18 +210,28 @@ fn lines(text: &str) -> Vec<(usize, &str)> {
 /// a `dt` differing from the first line's (relative tolerance 1e-9), a duplicate
 /// `(sample_id, agent_id)`, scales on some samples only, or an empty file.
 pub fn score_file(path: impl AsRef<Path>, options: &ScoreOptions) -> Result<Evaluation> {
+    score_file_report(path, options).map(|r| r.evaluation)
+}
+
+/// [`score_file`], with what the scoring did to the lines ([`ScoreReport`]).
+pub fn score_file_report(path: impl AsRef<Path>, options: &ScoreOptions) -> Result<ScoreReport> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
-    score_text(path, &text, options)
+    score_text_report(path, &text, options)
 }
 
 /// [`score_file`] on the text of a file (`path` only names it in errors).
 pub fn score_text(path: &Path, text: &str, options: &ScoreOptions) -> Result<Evaluation> {
+    score_text_report(path, text, options).map(|r| r.evaluation)
+}
+
+/// [`score_file_report`] on the text of a file (`path` only names it in errors).
+pub fn score_text_report(path: &Path, text: &str, options: &ScoreOptions) -> Result<ScoreReport> {
     let lines = lines(text);
     let Some(&(first_line, first)) = lines.first() else {
         return Err(EvalError::File {
             path: path.to_path_buf(),
-            message: "no predictions (the file is empty)".into(),
+            message: "no samples in the file (no prediction line)".into(),
         });
     };
     let dt0 = PredictionRecord::parse(first)
@@ -199,13 +240,20 @@ pub fn score_text(path: &Path, text: &str, options: &ScoreOptions) -> Result<Eva
     let config = options.config(dt0)?;
     let chunks: Vec<Result<(Accumulator, ChunkInfo)>> = lines
         .par_chunks(CHUNK)
-        .map(|chunk| score_chunk(path, chunk, &config))
+        .map(|chunk| score_chunk(path, chunk, &config, options))
         .collect();
     let mut acc = Accumulator::new(config);
-    let mut info = ChunkInfo::default();
+    let mut info = ChunkInfo {
+        fewer: vec![0; options.ks.len()],
+        ..ChunkInfo::default()
+    };
     for chunk in chunks {
         let (a, i) = chunk?;
         acc.merge(&a)?;
+        info.normalized += i.normalized;
+        for (total, n) in info.fewer.iter_mut().zip(&i.fewer) {
+            *total += n;
+        }
         info.first_with_scales = info.first_with_scales.or(i.first_with_scales);
         info.first_without_scales = info.first_without_scales.or(i.first_without_scales);
         info.keys.extend(i.keys);
@@ -231,18 +279,48 @@ pub fn score_text(path: &Path, text: &str, options: &ScoreOptions) -> Result<Eva
             ));
         }
     }
-    Ok(acc.evaluation())
+    Ok(ScoreReport {
+        evaluation: acc.evaluation(),
+        normalized: info.normalized,
+        fewer_modes_than_k: options.ks.iter().copied().zip(info.fewer).collect(),
+    })
 }
 
 fn score_chunk(
     path: &Path,
     chunk: &[(usize, &str)],
     config: &MetricsConfig,
+    options: &ScoreOptions,
 ) -> Result<(Accumulator, ChunkInfo)> {
     let mut acc = Accumulator::new(config.clone());
-    let mut info = ChunkInfo::default();
+    let mut info = ChunkInfo {
+        fewer: vec![0; options.ks.len()],
+        ..ChunkInfo::default()
+    };
     for &(n, line) in chunk {
-        let r = PredictionRecord::parse(line).map_err(|m| line_error(path, n, m))?;
+        let mut r = PredictionRecord::parse(line).map_err(|m| line_error(path, n, m))?;
+        let sum: f64 = r.modes.iter().map(|m| m.prob).sum();
+        let off = (sum - 1.0).abs() > PROB_SUM_TOLERANCE;
+        if options.normalize {
+            // `validate` has checked a positive sum.
+            for m in &mut r.modes {
+                m.prob /= sum;
+            }
+            info.normalized += usize::from(off);
+        } else if off {
+            return Err(line_error(
+                path,
+                n,
+                format!(
+                    "the {} mode probabilities sum to {sum}, not 1 (tolerance {PROB_SUM_TOLERANCE}); \
+                     pass --normalize (ScoreOptions::normalize) to normalise them",
+                    r.modes.len()
+                ),
+            ));
+        }
+        for (count, &k) in info.fewer.iter_mut().zip(&options.ks) {
+            *count += usize::from(r.modes.len() < k);
+        }
         if (r.dt - config.dt).abs() > 1e-9 * config.dt {
             return Err(line_error(
                 path,

@@ -100,6 +100,48 @@ pub fn record(sample: &Sample, modes: Vec<Mode>) -> PredictionRecord {
     }
 }
 
+/// The error of a failed batch, naming the sample that raised it: each sample is predicted
+/// alone (a sample's prediction does not depend on the rest of its batch) until one fails.
+/// When none fails alone, the batch's ids are named.
+fn culprit(
+    predictor: &dyn Predictor,
+    samples: &[Sample],
+    device: &candle_core::Device,
+    batch_error: EvalError,
+) -> EvalError {
+    let failing = |s: &Sample| -> Option<String> {
+        let one = match Batch::collate(std::slice::from_ref(s), device) {
+            Ok(b) => b,
+            Err(e) => return Some(e.to_string()),
+        };
+        predictor.predict(&one).err().map(|e| e.to_string())
+    };
+    if let Some((s, message)) = samples.iter().find_map(|s| failing(s).map(|m| (s, m))) {
+        return EvalError::Sample {
+            predictor: predictor.name(),
+            sample: s.id.clone(),
+            file: s.file.clone(),
+            message,
+        };
+    }
+    let ids: Vec<&str> = samples.iter().take(3).map(|s| s.id.as_str()).collect();
+    EvalError::Sample {
+        predictor: predictor.name(),
+        sample: format!(
+            "{}{} (the batch of {}; no sample fails alone)",
+            ids.join(", "),
+            if samples.len() > ids.len() {
+                ", ..."
+            } else {
+                ""
+            },
+            samples.len()
+        ),
+        file: samples.first().map_or(String::new(), |s| s.file.clone()),
+        message: batch_error.to_string(),
+    }
+}
+
 /// Runs `predictor` over every sample of `dataset` in index order, `batch_size` samples at a
 /// time (built in parallel), and returns one record per sample.
 ///
@@ -123,7 +165,10 @@ pub fn predict_dataset<D: Dataset + ?Sized>(
             .map(|i| dataset.get(i))
             .collect::<std::result::Result<_, _>>()?;
         let batch = Batch::collate(&samples, &device)?;
-        let modes = predictor.predict(&batch)?;
+        let modes = match predictor.predict(&batch) {
+            Ok(modes) => modes,
+            Err(e) => return Err(culprit(predictor, &samples, &device, e)),
+        };
         if modes.len() != samples.len() {
             return Err(EvalError::Shape(format!(
                 "{} returned {} predictions for {} samples",

@@ -160,6 +160,7 @@ fn scoring_a_file_matches_devkit_cslstm_and_scipy() {
         ks,
         miss_threshold: 2.0,
         rmse_seconds: seconds,
+        normalize: false,
     };
     let eval = score_file(golden("predictions.jsonl"), &options).unwrap();
     let mut max = 0.0f64;

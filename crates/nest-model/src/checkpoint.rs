@@ -12,8 +12,10 @@
 //!   JSON.
 //!
 //! Loading checks every name and shape against the model's `VarMap` and reports **all**
-//! missing, unexpected and mismatched tensors in one [`ModelError::CheckpointMismatch`];
-//! a truncated or corrupt file is a [`ModelError::Checkpoint`], never a panic.
+//! missing, unexpected and mismatched tensors in one [`ModelError::CheckpointMismatch`]
+//! (counted, with the first ten names of each kind); a truncated or corrupt file, and a
+//! tensor holding a NaN or an infinity (named, with the element), is a
+//! [`ModelError::Checkpoint`], never a panic.
 //!
 //! # Shapes
 //! Each tensor keeps the shape of its variable (`Linear.weight [out, in]`, `bias [out]`, ...).
@@ -182,24 +184,42 @@ pub fn read_tensors(
         })?;
         let t = Tensor::from_raw_buffer(view.data(), dtype, view.shape(), device)
             .map_err(|e| corrupt(path, format!("{name}: {e}")))?;
+        check_finite(&t, &name, path)?;
         tensors.insert(name, t);
     }
     Ok((tensors, meta))
 }
 
+/// [`ModelError::Checkpoint`] naming the tensor and the first element that is NaN or
+/// infinite: weights that can only produce non-finite scores are bad input, reported as such
+/// when the file is read rather than as a failing sample later.
+fn check_finite(t: &Tensor, name: &str, path: &str) -> Result<()> {
+    let values = t
+        .to_dtype(DType::F64)
+        .and_then(|t| t.flatten_all())
+        .and_then(|t| t.to_vec1::<f64>())
+        .map_err(|e| corrupt(path, format!("{name}: {e}")))?;
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(corrupt(
+            path,
+            format!(
+                "tensor {name} {:?}: element {i} is {} (non-finite weights)",
+                t.dims(),
+                values[i]
+            ),
+        )),
+    }
+}
+
 /// Writes the checkpoint of `varmap` and `config` to `path` (through `<path>.tmp` and a
-/// rename, so a crash never leaves a half-written file under `path`).
+/// rename, so a crash never leaves a half-written file under `path`; on a failed write the
+/// temporary file is removed).
 ///
 /// # Errors
 /// As [`to_bytes`], and [`ModelError::Checkpoint`] when the file cannot be written.
 pub fn save(varmap: &VarMap, config: &NestConfig, path: impl AsRef<Path>) -> Result<()> {
-    let path = path.as_ref();
-    let bytes = to_bytes(varmap, config)?;
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|e| corrupt(&tmp.display().to_string(), e))?;
-    std::fs::rename(&tmp, path).map_err(|e| corrupt(&path.display().to_string(), e))
+    crate::train::write_atomic(path.as_ref(), &to_bytes(varmap, config)?)
 }
 
 /// A parsed checkpoint: its configuration and tensors (on a chosen device).

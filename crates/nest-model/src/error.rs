@@ -41,7 +41,16 @@ pub enum ModelError {
     /// is).
     #[error("training: {0}")]
     Train(String),
-    /// A checkpoint's tensors do not match the model: every problem is listed at once.
+    /// The run folder is locked by another training run (see [`crate::run_lock`]).
+    #[error("run folder {dir} is in use by another training run: {holder}")]
+    RunLocked {
+        /// The run folder.
+        dir: String,
+        /// The holder's line of the lock file: pid, host, start time, command.
+        holder: String,
+    },
+    /// A checkpoint's tensors do not match the model: every problem is counted at once, with
+    /// the first [`MISMATCH_NAMES_SHOWN`] names of each kind.
     #[error(
         "checkpoint does not match the model: {}",
         mismatch_summary(missing, unexpected, mismatched)
@@ -56,18 +65,35 @@ pub enum ModelError {
     },
 }
 
+/// At most this many names of each list of a [`ModelError::CheckpointMismatch`] are shown.
+pub const MISMATCH_NAMES_SHOWN: usize = 10;
+
 fn mismatch_summary(missing: &[String], unexpected: &[String], mismatched: &[String]) -> String {
-    let mut parts = Vec::new();
-    if !missing.is_empty() {
-        parts.push(format!("missing [{}]", missing.join(", ")));
-    }
-    if !unexpected.is_empty() {
-        parts.push(format!("unexpected [{}]", unexpected.join(", ")));
-    }
-    if !mismatched.is_empty() {
-        parts.push(format!("mismatched [{}]", mismatched.join("; ")));
-    }
-    parts.join("; ")
+    let list = |what: &str, names: &[String], sep: &str| -> Option<String> {
+        if names.is_empty() {
+            return None;
+        }
+        let shown = &names[..names.len().min(MISMATCH_NAMES_SHOWN)];
+        let more = if names.len() > shown.len() {
+            format!("{sep}... ({} more)", names.len() - shown.len())
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "{} {what} [{}{more}]",
+            names.len(),
+            shown.join(sep)
+        ))
+    };
+    [
+        list("missing", missing, ", "),
+        list("unexpected", unexpected, ", "),
+        list("mismatched", mismatched, "; "),
+    ]
+    .into_iter()
+    .flatten()
+    .collect::<Vec<_>>()
+    .join("; ")
 }
 
 /// `Result` with [`ModelError`].

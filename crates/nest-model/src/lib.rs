@@ -46,6 +46,7 @@ pub mod model;
 pub mod norm;
 pub mod pooling;
 pub mod predictor;
+pub mod run_lock;
 pub mod train;
 
 pub use attention::MultiHeadAttention;
@@ -62,4 +63,5 @@ pub use model::{ModelOutput, NestModel, PairwiseInteraction};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};
+pub use run_lock::RunLock;
 pub use train::{AdamW, EpochRecord, Observer, Schedule, TrainOptions, Trainer};

@@ -30,7 +30,8 @@
 //! the epoch: resuming at an epoch boundary continues exactly the run that was interrupted.
 //!
 //! # Run directory ([`RunDir`])
-//! `config.json`, `options.json`, `log.jsonl` (one [`EpochRecord`] per line), `last.safetensors`
+//! `config.json`, `options.json` (the [`TrainOptions`], and under `"run"` the caller's other
+//! run-defining options, [`TrainState::run`]), `log.jsonl` (one [`EpochRecord`] per line), `last.safetensors`
 //! and `best.safetensors` (model checkpoints, [`crate::checkpoint`] format), and
 //! `resume.safetensors` (model `model.<param>`, optimiser `optim.exp_avg.<param>`, ...,
 //! and the [`TrainState`] JSON in the metadata). Every file is written to a temporary name and
@@ -400,6 +401,11 @@ pub struct TrainState {
     pub log: Vec<EpochRecord>,
     /// The options of the run.
     pub options: TrainOptions,
+    /// The caller's other run-defining options (for `cargo xtask train`: dataset, path, fold,
+    /// split settings, limits, the resolved configuration), also written into `options.json`
+    /// under `"run"`; a resume compares what it is given against them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run: Option<serde_json::Value>,
 }
 
 /// How the run ended.
@@ -467,7 +473,9 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> ModelError {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename.
+/// Writes `bytes` to `path` through a temporary file `<path>.tmp` in the same directory and a
+/// rename. When the write or the rename fails (a full disk), the temporary file is removed:
+/// nothing is left behind but the previous complete file.
 ///
 /// # Errors
 /// [`ModelError::Checkpoint`] naming the file on an I/O error.
@@ -475,8 +483,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|e| io_err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+    let written = std::fs::write(&tmp, bytes)
+        .map_err(|e| io_err(&tmp, e))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io_err(path, e)));
+    if written.is_err() {
+        std::fs::remove_file(&tmp).ok();
+    }
+    written
 }
 
 /// The random stream of one epoch (1-based): ChaCha8 seeded from the run seed and the epoch.
@@ -578,6 +591,7 @@ impl Trainer {
                 best: None,
                 log: Vec::new(),
                 options: options.clone(),
+                run: None,
             },
             run: RunDir(run.into()),
             device: device.clone(),
@@ -635,6 +649,18 @@ impl Trainer {
     pub fn set_metadata(&mut self, key: &str, value: &str) {
         self.extra_metadata
             .insert(format!("run.{key}"), value.to_string());
+    }
+
+    /// Records the caller's run-defining options (see [`TrainState::run`]); they are written
+    /// into `options.json` and `resume.safetensors` and restored by [`Trainer::resume`].
+    pub fn set_run_options(&mut self, run: serde_json::Value) {
+        self.state.run = Some(run);
+    }
+
+    /// The caller's run-defining options, as recorded by [`Trainer::set_run_options`] (for a
+    /// resumed run: as stored in its `resume.safetensors`).
+    pub fn run_options(&self) -> Option<&serde_json::Value> {
+        self.state.run.as_ref()
     }
 
     /// The options.
@@ -736,7 +762,12 @@ impl Trainer {
             &self.run.config(),
             self.model.config().to_json()?.as_bytes(),
         )?;
-        let options_json = serde_json::to_string_pretty(&self.options)
+        let mut options_value =
+            serde_json::to_value(&self.options).map_err(|e| ModelError::Train(e.to_string()))?;
+        if let (Some(run), Some(object)) = (&self.state.run, options_value.as_object_mut()) {
+            object.insert("run".into(), run.clone());
+        }
+        let options_json = serde_json::to_string_pretty(&options_value)
             .map_err(|e| ModelError::Train(e.to_string()))?;
         write_atomic(&self.run.options(), options_json.as_bytes())?;
         let val_idx = spaced(val.len(), self.options.val_limit);

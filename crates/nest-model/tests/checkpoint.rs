@@ -250,3 +250,67 @@ fn wrong_format_version_or_config_metadata_is_rejected() {
         }
     }
 }
+
+#[test]
+fn a_huge_mismatch_is_counted_with_the_first_ten_names() {
+    let saved = VarMap::new();
+    let _ = build(&cfg(), &saved);
+    let ckpt = Checkpoint::from_bytes(&checkpoint::to_bytes(&saved, &cfg()).unwrap(), &Device::Cpu)
+        .unwrap();
+    // 60 modes instead of 2: 58 generators of 6 tensors each are missing.
+    let other_cfg = NestConfig { modes: 60, ..cfg() };
+    let other = VarMap::new();
+    let _ = build(&other_cfg, &other);
+    let msg = ckpt.load_into(&other).unwrap_err().to_string();
+    assert!(msg.contains("348 missing ["), "{msg}");
+    assert!(msg.contains("... (338 more)]"), "{msg}");
+    assert_eq!(msg.matches("predictor.generators.").count(), 10, "{msg}");
+    assert!(msg.len() < 1000, "{} bytes: {msg}", msg.len());
+}
+
+#[test]
+fn non_finite_weights_are_rejected_naming_the_tensor() {
+    for (value, shown) in [(f32::NAN, "NaN"), (f32::INFINITY, "inf")] {
+        let varmap = VarMap::new();
+        let _ = build(&cfg(), &varmap);
+        {
+            let vars = varmap.data().lock().unwrap();
+            let var = &vars["predictor.generators.1.head.bias"];
+            let mut values = vec![0.5f32; var.elem_count()];
+            values[3] = value;
+            var.set(&Tensor::from_vec(values, var.dims(), &Device::Cpu).unwrap())
+                .unwrap();
+        }
+        let bytes = checkpoint::to_bytes(&varmap, &cfg()).unwrap();
+        match Checkpoint::from_bytes(&bytes, &Device::Cpu) {
+            Err(ModelError::Checkpoint { reason, .. }) => {
+                assert!(
+                    reason.starts_with("tensor predictor.generators.1.head.bias ["),
+                    "{reason}"
+                );
+                assert!(
+                    reason.contains(&format!("element 3 is {shown}")),
+                    "{reason}"
+                );
+            }
+            other => panic!("expected a checkpoint error, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn a_failed_write_leaves_no_temporary_file() {
+    let dir = std::env::temp_dir().join(format!("nest-model-failed-write-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    // The target name is a non-empty directory: the rename fails after the temporary file
+    // was written (as a full disk fails the write itself).
+    let path = dir.join("last.safetensors");
+    std::fs::create_dir_all(path.join("occupied")).unwrap();
+    let varmap = VarMap::new();
+    let _ = build(&cfg(), &varmap);
+    let err = checkpoint::save(&varmap, &cfg(), &path).unwrap_err();
+    assert!(matches!(err, ModelError::Checkpoint { .. }), "{err}");
+    assert!(!dir.join("last.safetensors.tmp").exists());
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
