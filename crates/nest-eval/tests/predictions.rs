@@ -79,7 +79,7 @@ fn inconsistent_files_are_rejected() {
         .replace("[1, 1]]}", "[1, 1]], \"scale\": [[1, 1], [1, 1]]}");
     let e = error_of(&format!("{GOOD}\n{scaled}"));
     assert!(e.contains("scales on line 2 but not on line 1"), "{e}");
-    assert!(error_of("\n\n").contains("empty"));
+    assert!(error_of("\n\n").contains("no samples in the file"));
     let missing = score_file("/nonexistent/preds.jsonl", &ScoreOptions::default()).unwrap_err();
     assert!(missing.to_string().contains("/nonexistent/preds.jsonl"));
 }
