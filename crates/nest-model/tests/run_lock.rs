@@ -4,9 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use nest_model::{ModelError, RunLock};
 
@@ -47,8 +47,7 @@ fn a_second_writer_is_refused_naming_folder_and_holder() {
 fn lock_holder_child() {
     let dir = std::env::var("NEST_RUN_LOCK_CHILD_DIR").unwrap();
     let _lock = RunLock::acquire(std::path::Path::new(&dir), "child").unwrap();
-    println!("locked");
-    std::thread::sleep(std::time::Duration::from_secs(60));
+    std::thread::sleep(Duration::from_secs(60));
 }
 
 #[test]
@@ -63,14 +62,18 @@ fn the_lock_of_a_killed_process_does_not_block_a_later_run() {
             "--test-threads=1",
         ])
         .env("NEST_RUN_LOCK_CHILD_DIR", &dir)
-        .stdout(Stdio::piped())
+        .stdout(Stdio::null())
         .spawn()
         .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    assert!(
-        lines.any(|l| l.unwrap().trim() == "locked"),
-        "the child took the lock"
-    );
+    // The child writes its holder line once it holds the lock.
+    let started = Instant::now();
+    while !std::fs::read_to_string(dir.join("lock")).is_ok_and(|t| t.ends_with("(child)\n")) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the child did not take the lock"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let err = RunLock::acquire(&dir, "parent").unwrap_err().to_string();
     assert!(err.contains(&format!("pid {} on ", child.id())), "{err}");
     // SIGKILL: no destructor runs, the lock file stays, the OS releases the lock.
