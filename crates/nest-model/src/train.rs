@@ -826,7 +826,15 @@ impl Trainer {
                     .map_err(|e| ModelError::Train(e.to_string()))?;
                 let (_, parts) = self
                     .model
-                    .loss(&batch, Sampling::Train(&mut rng), &criterion)?;
+                    .loss(&batch, Sampling::Train(&mut rng), &criterion)
+                    .map_err(|e| {
+                        let ids: Vec<&str> = samples.iter().map(|s| s.id.as_str()).collect();
+                        ModelError::Train(format!(
+                            "epoch {epoch}, batch {}/{n_batches}, samples {}: {e}",
+                            bi + 1,
+                            ids.join(", ")
+                        ))
+                    })?;
                 let loss = f64::from(parts.total.to_dtype(DType::F32)?.to_scalar::<f32>()?);
                 if !loss.is_finite() {
                     return Err(ModelError::Train(format!(
