@@ -43,6 +43,6 @@ pub use baselines::{Baseline, History, MultiModalCv};
 pub use error::{EvalError, Result};
 pub use hypergraph::{HyperedgeRecord, SampleHypergraph};
 pub use metrics::{Mode, SampleMetrics, rank_modes};
-pub use predictions::{PredictionRecord, ScoreOptions, score_file};
+pub use predictions::{PredictionRecord, ScoreOptions, ScoreReport, score_file, score_file_report};
 pub use predictor::{BaselinePredictor, Predicted, Predictor};
 pub use report::ReportRow;

@@ -47,6 +47,7 @@ pub mod model;
 pub mod norm;
 pub mod pooling;
 pub mod predictor;
+pub mod run_lock;
 pub mod train;
 
 pub use attention::MultiHeadAttention;
@@ -64,4 +65,5 @@ pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};
+pub use run_lock::RunLock;
 pub use train::{AdamW, EpochRecord, Observer, Schedule, TrainOptions, Trainer};
