@@ -121,6 +121,7 @@ impl Predictor for FailsOn {
                     prob: 1.0,
                     xy: vec![[0.0, 0.0]; 12],
                     scale: None,
+                    generator: None,
                 }]
             })
             .collect())
