@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway groups (default: the
-# first three; `groups` trains the recommended settings of issue 12 into runs/groups-*, see
-# crates/nest-model/README.md, and copies nothing into weights/)
+# first three; `groups` trains the highway model with the settings of issue 12 into
+# runs/groups-highd-F, see crates/nest-model/README.md, and copies nothing into weights/)
 # Every run is seeded; on the same machine and thread count the numbers repeat exactly. The
 # shipped weights were trained with RAYON_NUM_THREADS=1, the steps `folds` and `highway` in
 # parallel (one core each) on a 2-core machine.
@@ -39,13 +39,15 @@ print(min(best, key=best.get) if best else "prototypes")
 PY
 }
 
-# 2. The five ETH/UCY folds (leave-one-scene-out), best-of-20.
+# 2. The five ETH/UCY folds (leave-one-scene-out), best-of-20, with the settings of issue 12
+#    (weights/eth_ucy-groups.json: centred-cosine C, bounded beta, residual vertex update,
+#    target readout, kinematic decoder, relaxed WTA, size prior), 4 epochs over every training
+#    sample.
 if has folds; then
-  C=$(best_clustering)
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --clustering "$C" --epochs 2 --train-limit 12000 \
-      --val-limit 500 --seed 0 --out runs/eth_ucy-$f
+    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 4 \
+      --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
 fi
@@ -64,15 +66,10 @@ if has highway; then
   for ab in A B C D E; do cp runs/highd-$ab/best.safetensors weights/highway-ablation-$ab.safetensors; done
 fi
 
-# 4. The recommended settings of issue 12 (weights/eth_ucy-groups.json, weights/highway-groups.json):
-#    the five folds at the shipped budget, and the highway model at the smaller budget of
-#    weights/README.md (3 epochs x 8,000 windows). Not copied into weights/.
+# 4. The highway settings of issue 12 (weights/highway-groups.json) at the smaller budget of
+#    weights/README.md (3 epochs x 8,000 windows). Not copied into weights/ (the shipped highway
+#    models are still those of step 3).
 if has groups; then
-  for f in eth hotel univ zara1 zara2; do
-    rm -rf runs/groups-eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 2 \
-      --train-limit 12000 --val-limit 500 --seed 0 --out runs/groups-eth_ucy-$f
-  done
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   rm -rf runs/groups-highd-F
   $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \

@@ -116,6 +116,23 @@ pub struct Args {
     /// predictions file.
     #[arg(long)]
     with_hypergraph: bool,
+    /// Counterfactual: drop every surrounding agent, so the model sees only the target (the
+    /// baselines never use them). Tells whether a model uses its neighbours at all, whatever
+    /// its interaction module (also ablation C).
+    #[arg(long)]
+    target_only: bool,
+}
+
+/// `samples` with only their target agent when `target_only` (the removed agents are counted
+/// in `dropped_agents`).
+pub fn keep_target_only(samples: &mut [Sample], target_only: bool) {
+    if !target_only {
+        return;
+    }
+    for s in samples {
+        s.dropped_agents += s.agents.len().saturating_sub(1);
+        s.agents.truncate(1);
+    }
 }
 
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).
@@ -260,7 +277,8 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     let model = model.with_hypergraph_mode(args.hypergraph);
     let data = args.data.resolve(&ckpt, path)?;
     let split = args.data.split()?;
-    let samples = data.samples(split, model.config())?;
+    let mut samples = data.samples(split, model.config())?;
+    keep_target_only(&mut samples, args.target_only);
     let (rows, records) = evaluate(
         &model,
         &samples,
@@ -269,11 +287,16 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
         args.with_hypergraph,
     )?;
     println!(
-        "{} on {} {split} ({} samples, hypergraph {})\n",
+        "{} on {} {split} ({} samples, hypergraph {}{})\n",
         path.display(),
         data.run_name(),
         samples.len(),
-        args.hypergraph.name()
+        args.hypergraph.name(),
+        if args.target_only {
+            ", target only"
+        } else {
+            ""
+        }
     );
     println!("{}", metrics_markdown(&rows));
     let seconds = [1.0, 2.0, 3.0, 4.0, 5.0];
@@ -294,6 +317,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
             "dataset": data.run_name(),
             "split": split.to_string(),
             "hypergraph": args.hypergraph.name(),
+            "target_only": args.target_only,
             "rows": metrics_json(&rows),
             "rmse": nest_eval::report::horizon_json(&rows, &seconds),
         });
@@ -330,7 +354,8 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             fold: Some(fold.to_string()),
             stride: 1,
         };
-        let samples = data.samples(Split::Test, model.config())?;
+        let mut samples = data.samples(Split::Test, model.config())?;
+        keep_target_only(&mut samples, args.target_only);
         let (rows, _) = evaluate(&model, &samples, args.batch_size, fold, false)?;
         let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
             match rows.get(i).map(|r| at(r, k)) {
@@ -387,9 +412,14 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         v
     };
     line(
-        &match args.hypergraph {
-            HypergraphMode::Learned => format!("NEST (ours, best-of-{k})"),
-            mode => format!("NEST (ours, best-of-{k}, hypergraph {})", mode.name()),
+        &match (args.hypergraph, args.target_only) {
+            (HypergraphMode::Learned, false) => format!("NEST (ours, best-of-{k})"),
+            (HypergraphMode::Learned, true) => format!("NEST (ours, best-of-{k}, target only)"),
+            (mode, only) => format!(
+                "NEST (ours, best-of-{k}, hypergraph {}{})",
+                mode.name(),
+                if only { ", target only" } else { "" }
+            ),
         },
         &collect(&|v| v.nest, nest_avg),
     );
@@ -446,6 +476,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             .collect();
         let value = json!({
             "hypergraph": args.hypergraph.name(),
+            "target_only": args.target_only,
             "folds": folds,
             "average": { ade.clone(): nest_avg.0, fde.clone(): nest_avg.1 },
             "baselines": {

@@ -133,6 +133,13 @@ pub enum ClusteringScore {
     /// [`NestConfig::clustering_temperature`]: a normalised similarity with a temperature, which
     /// the growth of the features' norms cannot saturate (`C ∈ [σ(−1/T_c), σ(1/T_c)]`).
     Cosine,
+    /// `C_ij = sigmoid(cos(W_q F_a,i − q̄, W_k P_j) / T_c)`, `q̄` the mean query over the
+    /// sample's valid agents: the similarity of what sets an agent apart from its scene. A plain
+    /// cosine collapses to one value for every agent once `F_a` shares a large common
+    /// direction (measured: `C` 5-95 % range 0.01 after 1,750 steps, crate README, issue 12);
+    /// centred queries sum to zero over the agents, so every hyperedge's `C` column spreads
+    /// across the scene. A sample with one agent gets `C = σ(0) = 0.5`.
+    CentredCosine,
 }
 
 /// Which vertices the interaction feature `F_i` is read from (see [`crate::pooling`]).
@@ -145,6 +152,21 @@ pub enum Readout {
     /// `F_i` = the target's refined vertex `V_0 = M_v([V_0, Σ_{E_j ∋ 0} F_g,j])`: the scene
     /// reaches the prediction only through the target's hyperedges.
     Target,
+}
+
+/// How hypergraph pooling's hyperedge-to-vertex step updates a vertex (see [`crate::pooling`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VertexUpdate {
+    /// The paper's `V_i ← M_v([V_i, Σ_{E_j ∋ i} F_g,j])` (the shipped checkpoints). Its ReLU
+    /// units can all die, after which `V` is a constant and nothing reaches the prediction
+    /// through the hypergraph (measured: crate README, issue 12).
+    #[default]
+    Mlp,
+    /// `V_i ← LN(V_i + M_v([V_i, Σ_{E_j ∋ i} F_g,j]))`, post-norm residual as in a transformer
+    /// layer (`layers.{h}.norm.*`, `torch.nn.LayerNorm`): the vertex keeps its own feature,
+    /// the update cannot collapse to a constant, and the gradient reaches the groups.
+    Residual,
 }
 
 /// What the generators' location outputs mean (see [`crate::model::decode_locations`]).
@@ -228,6 +250,8 @@ pub struct NestConfig {
     pub beta_max: f64,
     /// Which vertices `F_i` is read from. Default [`Readout::Mean`].
     pub readout: Readout,
+    /// The hyperedge-to-vertex update. Default [`VertexUpdate::Mlp`] (the shipped checkpoints).
+    pub vertex_update: VertexUpdate,
     /// What the generators' location outputs mean. Default [`Decoder::Offsets`].
     pub decoder: Decoder,
     /// `ε` of the relaxed winner-takes-all (Rupprecht et al., ICCV 2017): the winner's NLL
@@ -270,6 +294,7 @@ impl Default for NestConfig {
             ste_temperature: 0.1,
             beta_max: 1.0,
             readout: Readout::Mean,
+            vertex_update: VertexUpdate::Mlp,
             decoder: Decoder::Offsets,
             wta_epsilon: 0.0,
             size_prior_weight: 0.0,

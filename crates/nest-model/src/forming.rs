@@ -12,7 +12,9 @@
 //!   (default) `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`, with [`ClusteringScore::Cosine`]
 //!   `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` ([`NestConfig::clustering_temperature`]),
 //!   a normalised similarity with a temperature that the growth of the features' norms cannot
-//!   saturate.
+//!   saturate, and with [`ClusteringScore::CentredCosine`] the same cosine of the centred
+//!   query `W_q F_a,i − q̄` (`q̄` the mean over the sample's valid agents), which cannot
+//!   collapse to one value for the whole scene.
 //! - [`ClusteringMode::Anchored`] (GroupNet-like): hyperedge `j` is anchored at the `j`-th valid
 //!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
 //!   target). The affinity of agents `i`, `m` is
@@ -519,6 +521,19 @@ impl HypergraphForming {
                     }
                     ClusteringScore::Cosine => {
                         let cos = unit_rows(&q)?.matmul(&unit_rows(&k)?.t()?.contiguous()?)?;
+                        Ok(candle_nn::ops::sigmoid(&(cos / *temperature)?)?)
+                    }
+                    ClusteringScore::CentredCosine => {
+                        // q̄ over the valid agents of each sample; padded rows end at 0.
+                        let vm = valid.to_dtype(q.dtype())?.unsqueeze(2)?; // [B, N, 1]
+                        let count = vm.sum_keepdim(1)?.clamp(1.0, f64::INFINITY)?; // [B, 1, 1]
+                        let mean = q
+                            .broadcast_mul(&vm)?
+                            .sum_keepdim(1)?
+                            .broadcast_div(&count)?;
+                        let centred = q.broadcast_sub(&mean)?.broadcast_mul(&vm)?;
+                        let cos =
+                            unit_rows(&centred)?.matmul(&unit_rows(&k)?.t()?.contiguous()?)?;
                         Ok(candle_nn::ops::sigmoid(&(cos / *temperature)?)?)
                     }
                 }

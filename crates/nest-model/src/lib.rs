@@ -52,7 +52,7 @@ pub mod train;
 
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
-pub use config::{Ablation, ClusteringScore, Decoder, NestConfig, Readout};
+pub use config::{Ablation, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate};
 pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};

@@ -22,6 +22,10 @@
 //!   [`ChaCha8Rng`]); evaluation is deterministic.
 //! - The hyperedge-to-vertex sum is weighted by the STE weights, so `Π_α`, `Π_β` and `C` get
 //!   gradients through both directions.
+//! - The vertex update ([`NestConfig::vertex_update`]): [`VertexUpdate::Mlp`] (default) is
+//!   the paper's `V ← M_v([V, Σ F_g])`; [`VertexUpdate::Residual`] is
+//!   `V ← LN(V + M_v([V, Σ F_g]))` (`layers.{h}.norm.*`), which cannot collapse to a
+//!   constant when `M_v`'s ReLUs die.
 //! - Padded vertices have no entry and are reset to zero after every iteration. The readout
 //!   ([`NestConfig::readout`]): [`Readout::Mean`] (default) `F_i` = the mean over the valid
 //!   vertices (zeros for a sample without one); [`Readout::Target`] `F_i = V_0`, the target's
@@ -37,10 +41,11 @@ use candle_core::{D, DType, Tensor};
 use candle_nn::VarBuilder;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{NestConfig, Readout};
+use crate::config::{NestConfig, Readout, VertexUpdate};
 use crate::error::Result;
 use crate::forming::{Hypergraph, Mlp2, unit_draw};
-use crate::norm::check_shape;
+use crate::norm::{LayerNorm, check_shape};
+use candle_nn::Module;
 
 /// The output of [`HypergraphPooling::forward`].
 #[derive(Debug, Clone)]
@@ -59,11 +64,18 @@ struct PoolingLayer {
     intention: Mlp2,
     willingness: Mlp2,
     vertex: Mlp2,
+    /// Post-norm of [`VertexUpdate::Residual`].
+    norm: Option<LayerNorm>,
 }
 
 impl PoolingLayer {
-    fn new(d: usize, k: usize, vb: VarBuilder) -> Result<Self> {
+    fn new(d: usize, k: usize, update: VertexUpdate, vb: VarBuilder) -> Result<Self> {
+        let norm = match update {
+            VertexUpdate::Mlp => None,
+            VertexUpdate::Residual => Some(LayerNorm::new(d, vb.pp("norm"))?),
+        };
         Ok(PoolingLayer {
+            norm,
             lambda: Mlp2::new_no_output_bias(d, d, 1, vb.pp("lambda"))?,
             personality: Mlp2::new(d, d, d, vb.pp("personality"))?,
             intention: Mlp2::new(d, d, k, vb.pp("intention"))?,
@@ -94,7 +106,7 @@ impl HypergraphPooling {
         cfg.validate()?;
         let (d, k) = (cfg.hidden, cfg.modes);
         let layers = (0..cfg.pooling_iterations)
-            .map(|h| PoolingLayer::new(d, k, vb.pp("layers").pp(h)))
+            .map(|h| PoolingLayer::new(d, k, cfg.vertex_update, vb.pp("layers").pp(h)))
             .collect::<Result<Vec<_>>>()?;
         Ok(HypergraphPooling {
             layers,
@@ -193,10 +205,12 @@ impl HypergraphPooling {
                 // Hyperedge-to-vertex.
                 ti.edge_to_vertex_with(&fg, &graph.weights.to_dtype(dtype)?)?
             };
-            v = layer
-                .vertex
-                .forward(&Tensor::cat(&[&v, &agg], 1)?)?
-                .broadcast_mul(&vmask)?;
+            let update = layer.vertex.forward(&Tensor::cat(&[&v, &agg], 1)?)?;
+            let refined = match &layer.norm {
+                None => update,
+                Some(norm) => norm.forward(&(&v + update)?)?,
+            };
+            v = refined.broadcast_mul(&vmask)?;
         }
         let vertices = v.reshape((b, n, d))?;
         let interaction = match self.readout {

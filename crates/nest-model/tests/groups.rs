@@ -14,7 +14,7 @@ use candle_nn::VarMap;
 use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
     ClusteringMode, ClusteringScore, HypergraphForming, HypergraphPooling, ModelError, NestConfig,
-    NestLoss, Readout, Sampling, bounded_beta, decode_locations, membership_prior,
+    NestLoss, Readout, Sampling, VertexUpdate, bounded_beta, decode_locations, membership_prior,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -211,10 +211,93 @@ fn target_readout_is_the_target_vertex() {
 }
 
 #[test]
+fn centred_cosine_c_is_symmetric_for_two_agents_and_one_half_for_one() {
+    // Centred queries of a two-agent scene are opposite (q̃_1 = −q̃_0), so cos flips sign and
+    // C_1j = σ(−x) = 1 − C_0j for every hyperedge j; a lone agent's centred query is 0, so
+    // C = σ(0) = 0.5. Padding (large garbage) must not enter the mean.
+    let cfg = NestConfig {
+        clustering_score: ClusteringScore::CentredCosine,
+        clustering_temperature: 0.1,
+        ..group_cfg()
+    };
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let s = scene_batch(&[(2, 3, 4, "pair"), (1, 4, 5, "lone")], 0, 16);
+    let g = f
+        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 2 })
+        .unwrap();
+    let c = flat(&g.clustering); // [B = 2, N = 5, s = 4]
+    let (n, m) = (5, cfg.hyperedges);
+    let mut spread = 0.0f32;
+    for j in 0..m {
+        let (c0, c1) = (c[j], c[m + j]);
+        close(f64::from(c0 + c1), 1.0, 1e-6);
+        spread = spread.max((c0 - c1).abs());
+        close(f64::from(c[n * m + j]), 0.5, 1e-6);
+    }
+    assert!(spread > 1e-3, "the two agents got the same C: {c:?}");
+}
+
+#[test]
+fn residual_vertex_update_is_the_layer_norm_of_vertex_plus_update() {
+    // One iteration: the `mlp` model's vertices are `M_v([F_a, agg])` itself, so with the same
+    // weights the residual model's vertices must equal LN(F_a + M_v(..)) computed by hand
+    // (fresh norm: weight 1, bias 0, eps 1e-5), and padded rows stay zero.
+    let base = NestConfig {
+        pooling_iterations: 1,
+        ..group_cfg()
+    };
+    let (fv, pv) = (VarMap::new(), VarMap::new());
+    let f = HypergraphForming::new(&base, vb(&fv)).unwrap();
+    let s = scenes(1.0);
+    let g = f
+        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 3 })
+        .unwrap();
+    let plain = HypergraphPooling::new(&base, vb(&pv)).unwrap();
+    let update = flat(&plain.forward(&s.fa, &s.valid, &g, None).unwrap().vertices);
+    let res_cfg = NestConfig {
+        vertex_update: VertexUpdate::Residual,
+        ..base
+    };
+    let residual = HypergraphPooling::new(&res_cfg, vb(&pv)).unwrap();
+    let got = flat(
+        &residual
+            .forward(&s.fa, &s.valid, &g, None)
+            .unwrap()
+            .vertices,
+    );
+    let fa = flat(&s.fa);
+    let valid = flat(&s.valid);
+    let d = base.hidden;
+    assert_eq!(got.len(), valid.len() * d);
+    let mut checked = 0;
+    for (r, &ok) in valid.iter().enumerate() {
+        let row = &got[r * d..(r + 1) * d];
+        if ok == 0.0 {
+            assert!(row.iter().all(|&x| x == 0.0), "padded row {r} not zero");
+            continue;
+        }
+        let x: Vec<f64> = (0..d)
+            .map(|i| f64::from(fa[r * d + i]) + f64::from(update[r * d + i]))
+            .collect();
+        let mean = x.iter().sum::<f64>() / d as f64;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / d as f64;
+        for i in 0..d {
+            close(f64::from(row[i]), (x[i] - mean) / (var + 1e-5).sqrt(), 1e-4);
+        }
+        checked += 1;
+    }
+    assert!(checked >= 3);
+    // The residual path keeps the vertex: zeroing the update would still leave LN(F_a) ≠ 0.
+    assert_ne!(got, update);
+}
+
+#[test]
 fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
     let old = NestConfig::from_json(r#"{"modes": 20, "t_h": 8}"#).unwrap();
     assert_eq!(old.clustering_score, ClusteringScore::SigmoidDot);
     assert_eq!(old.readout, Readout::Mean);
+    assert_eq!(old.vertex_update, VertexUpdate::Mlp);
     assert_eq!(old.decoder, nest_model::Decoder::Offsets);
     assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
     assert_eq!(old.wta_epsilon, 0.0);
