@@ -40,6 +40,8 @@ pub type Published = (&'static str, &'static str, [(f64, f64); 6]);
 struct FoldRow {
     samples: u64,
     nest: (f64, f64),
+    /// minADE / minFDE of the five most probable modes.
+    nest5: (f64, f64),
     cv: (f64, f64),
     cvm: (f64, f64),
 }
@@ -368,6 +370,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             FoldRow {
                 samples: rows.first().map_or(0, |r| r.summary.samples),
                 nest: get(0, k)?,
+                nest5: get(0, 5.min(k))?,
                 cv: get(1, 1)?,
                 cvm: get(2, k)?,
             },
@@ -382,6 +385,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         (a / n, b / n)
     };
     let nest_avg = mean(&|v| v.nest);
+    let nest5_avg = mean(&|v| v.nest5);
     let cv_avg = mean(&|v| v.cv);
     let cvm_avg = mean(&|v| v.cvm);
     println!(
@@ -422,6 +426,10 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             ),
         },
         &collect(&|v| v.nest, nest_avg),
+    );
+    line(
+        &format!("NEST, the {} most probable modes", 5.min(k)),
+        &collect(&|v| v.nest5, nest5_avg),
     );
     line("constant velocity (1 mode)", &collect(&|v| v.cv, cv_avg));
     line(
@@ -479,6 +487,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             "target_only": args.target_only,
             "folds": folds,
             "average": { ade.clone(): nest_avg.0, fde.clone(): nest_avg.1 },
+            "top5": baseline(&|v| v.nest5, nest5_avg, &format!("minADE_{}", 5.min(k)), &format!("minFDE_{}", 5.min(k))),
             "baselines": {
                 "cv": baseline(&|v| v.cv, cv_avg, "minADE_1", "minFDE_1"),
                 "cv-multi": baseline(&|v| v.cvm, cvm_avg, &ade, &fde),

@@ -131,5 +131,32 @@ fn predictions_file_reproduces_the_diagnosis() {
     ]);
     let (_, size, _, distinct) = recompute(&empty);
     assert_eq!((size, distinct), (0.0, 0.0));
+    // --target-only: every sample is left with its target alone, and every hyperedge holds at
+    // most that one agent.
+    let lone = dir.join("lone.jsonl");
+    xtask(&[
+        "eval",
+        "--checkpoint",
+        ckpt,
+        "--target-only",
+        "--with-hypergraph",
+        "--predictions",
+        lone.to_str().unwrap(),
+    ]);
+    let mut lone_records = 0;
+    for line in std::fs::read_to_string(&lone).unwrap().lines() {
+        let r: Value = serde_json::from_str(line).unwrap();
+        assert_eq!(
+            r["agents"].as_array().unwrap().len(),
+            1,
+            "{}",
+            r["sample_id"]
+        );
+        for e in r["hyperedges"].as_array().unwrap() {
+            assert!(e["members"].as_array().unwrap().len() <= 1);
+        }
+        lone_records += 1;
+    }
+    assert_eq!(lone_records, records);
     std::fs::remove_dir_all(&dir).unwrap();
 }
