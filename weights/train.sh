@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: folds highway (default: both) and clustering
-# (the comparison of the C variants of the first shipped models, crates/nest-model/README.md;
-# it copies nothing into weights/).
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway groups (default: the
+# first three; `clustering` picks the C variant of the highway models, `groups` trains the
+# highway seed study of issue 12 into runs/highd-groups-*, and copies nothing into weights/).
 # Every run is seeded; on the same machine and thread count the numbers repeat exactly. The
 # shipped weights were trained with RAYON_NUM_THREADS=1, the steps `folds` and `highway` in
 # parallel (one core each) on a 2-core machine.
@@ -12,7 +12,7 @@ export MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_
 # XTASK: an already built xtask binary (default: build and use ./target/release/xtask).
 X=${XTASK:-./target/release/xtask}
 [[ -n ${XTASK:-} ]] || cargo build --release -p xtask
-steps=("${@:-folds highway}")
+steps=("${@:-clustering folds highway}")
 steps=(${steps[@]})
 
 has() { for s in "${steps[@]}"; do [[ $s == "$1" ]] && return 0; done; return 1; }
@@ -53,17 +53,29 @@ if has folds; then
 fi
 
 # 3. Highway: generated highD-format recordings (5 x 300 s; split by recording: 3 train, 1 val,
-#    1 test) with the settings of issue 12 (weights/highway-groups.json): full NEST and the
-#    ablations A-E with the same budget (4 epochs x 12,000 windows) at seed 0, and F, B, C again
-#    at seeds 1 and 2 for their spread over seeds (runs/highd-<ab>-seed<s>, not copied).
+#    1 test), full NEST and the ablations A-E with the same budget.
 if has highway; then
+  C=$(best_clustering)
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
-  for job in F:0 A:0 B:0 C:0 D:0 E:0 F:1 B:1 C:1 F:2 B:2 C:2; do
-    ab=${job%%:*}; s=${job##*:}
-    rm -rf runs/highd-$ab-seed$s
-    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
-      --ablation $ab --epochs 4 --train-limit 12000 --val-limit 500 --seed $s --out runs/highd-$ab-seed$s
+  for ab in F A B C D E; do
+    rm -rf runs/highd-$ab
+    $X train --dataset highd --path runs/highd-gen --stride 5 --ablation $ab --clustering "$C" \
+      --epochs 6 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab
   done
-  cp runs/highd-F-seed0/best.safetensors weights/highway.safetensors
-  for ab in A B C D E; do cp runs/highd-$ab-seed0/best.safetensors weights/highway-ablation-$ab.safetensors; done
+  cp runs/highd-F/best.safetensors weights/highway.safetensors
+  for ab in A B C D E; do cp runs/highd-$ab/best.safetensors weights/highway-ablation-$ab.safetensors; done
+fi
+
+# 4. The highway settings of issue 12 (weights/highway-groups.json), not shipped: full NEST and
+#    the ablations B and C at seeds 0, 1, 2 with the same budget (4 epochs x 12,000 windows),
+#    for their spread over seeds (weights/README.md, "Highway with the settings of issue 12").
+if has groups; then
+  [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
+  for s in 0 1 2; do
+    for ab in F B C; do
+      rm -rf runs/highd-groups-$ab-seed$s
+      $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+        --ablation $ab --epochs 4 --train-limit 12000 --val-limit 500 --seed $s --out runs/highd-groups-$ab-seed$s
+    done
+  done
 fi
