@@ -158,9 +158,9 @@ pub enum Readout {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VertexUpdate {
-    /// The paper's `V_i ← M_v([V_i, Σ_{E_j ∋ i} F_g,j])` (the shipped checkpoints). Its ReLU
-    /// units can all die, after which `V` is a constant and nothing reaches the prediction
-    /// through the hypergraph (measured: crate README, issue 12).
+    /// The paper's `V_i ← M_v([V_i, Σ_{E_j ∋ i} F_g,j])` (the checkpoints shipped before issue
+    /// 12). Nothing keeps its ReLU units alive: trained for 4,370 steps, a model's outputs were
+    /// bit-identical with the learned, the empty and the random hypergraph (crate README).
     #[default]
     Mlp,
     /// `V_i ← LN(V_i + M_v([V_i, Σ_{E_j ∋ i} F_g,j]))`, post-norm residual as in a transformer
