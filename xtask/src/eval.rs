@@ -125,12 +125,9 @@ pub struct Args {
     target_only: bool,
 }
 
-/// `samples` with only their target agent when `target_only` (the removed agents are counted
-/// in `dropped_agents`).
-pub fn keep_target_only(samples: &mut [Sample], target_only: bool) {
-    if !target_only {
-        return;
-    }
+/// Leaves every sample with only its target agent (the removed agents are counted in
+/// `dropped_agents`).
+fn keep_target_only(samples: &mut [Sample]) {
     for s in samples {
         s.dropped_agents += s.agents.len().saturating_sub(1);
         s.agents.truncate(1);
@@ -280,7 +277,9 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     let data = args.data.resolve(&ckpt, path)?;
     let split = args.data.split()?;
     let mut samples = data.samples(split, model.config())?;
-    keep_target_only(&mut samples, args.target_only);
+    if args.target_only {
+        keep_target_only(&mut samples);
+    }
     let (rows, records) = evaluate(
         &model,
         &samples,
@@ -357,7 +356,9 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             stride: 1,
         };
         let mut samples = data.samples(Split::Test, model.config())?;
-        keep_target_only(&mut samples, args.target_only);
+        if args.target_only {
+            keep_target_only(&mut samples);
+        }
         let (rows, _) = evaluate(&model, &samples, args.batch_size, fold, false)?;
         let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
             match rows.get(i).map(|r| at(r, k)) {

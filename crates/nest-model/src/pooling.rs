@@ -38,14 +38,13 @@
 //! `[B·s, d]`, intentions and willingness `[B·s, K_int]`.
 
 use candle_core::{D, DType, Tensor};
-use candle_nn::VarBuilder;
+use candle_nn::{Module, VarBuilder};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{NestConfig, Readout, VertexUpdate};
 use crate::error::Result;
 use crate::forming::{Hypergraph, Mlp2, unit_draw};
 use crate::norm::{LayerNorm, check_shape};
-use candle_nn::Module;
 
 /// The output of [`HypergraphPooling::forward`].
 #[derive(Debug, Clone)]
