@@ -224,18 +224,7 @@ mod tests {
     use nest_model::{Ablation, NestConfig, checkpoint, seeded_var_builder};
     use std::path::Path;
 
-    fn small(ablation: Ablation) -> NestConfig {
-        NestConfig {
-            hidden: 16,
-            heads: 2,
-            encoder_layers: 1,
-            ffn_hidden: 32,
-            hyperedges: 4,
-            modes: 6,
-            ablation,
-            ..NestConfig::eth_ucy()
-        }
-    }
+    use crate::train::tests::small;
 
     fn save_seeded(config: &NestConfig, path: &Path) {
         let varmap = VarMap::new();

@@ -567,7 +567,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nest_data::eth_ucy::fold_files;
     use nest_model::checkpoint::Checkpoint;
@@ -580,19 +580,26 @@ mod tests {
         dir
     }
 
-    /// A small model, so that a run of two steps takes a moment.
-    fn small_config(dir: &Path) -> PathBuf {
-        let config = NestConfig {
+    /// A small eth_ucy model, so that a run of two steps takes a moment (also `predict`'s
+    /// tests).
+    pub(crate) fn small(ablation: nest_model::Ablation) -> NestConfig {
+        NestConfig {
             hidden: 16,
             heads: 2,
             encoder_layers: 1,
             ffn_hidden: 32,
             hyperedges: 4,
             modes: 6,
+            ablation,
             ..NestConfig::eth_ucy()
-        };
+        }
+    }
+
+    /// [`small`] (full model) written to `dir/small.json`.
+    fn small_config(dir: &Path) -> PathBuf {
         let path = dir.join("small.json");
-        std::fs::write(&path, config.to_json().unwrap()).unwrap();
+        let json = small(nest_model::Ablation::Full).to_json().unwrap();
+        std::fs::write(&path, json).unwrap();
         path
     }
 
