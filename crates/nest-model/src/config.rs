@@ -169,6 +169,23 @@ pub enum VertexUpdate {
     Residual,
 }
 
+/// What the neuromodulator `Π_α` sees of `C` (see [`crate::forming`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlphaContext {
+    /// `α_i = σ(Π_α(C_i))` on agent `i`'s row alone (`pi_alpha.0.weight [d, s]`; the
+    /// checkpoints shipped before this option). With a centred `C` every sample's rows look
+    /// alike, and the learned `α` is one constant per model (sample-mean s.d. 0.001-0.005).
+    #[default]
+    Row,
+    /// `α_i = σ(Π_α([C_i, C̄, sd(C)]))`: the row and, per hyperedge, the mean and standard
+    /// deviation of `C` over the sample's valid agents (`pi_alpha.0.weight [d, 3 s]`). Still a
+    /// function of `C` alone, as in the paper, but the threshold can follow the scene: with
+    /// the row only, `α` cannot tell a sample whose agents all score high from one where a
+    /// few do.
+    Scene,
+}
+
 /// What the generators' location outputs mean (see [`crate::model::decode_locations`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -252,6 +269,8 @@ pub struct NestConfig {
     pub readout: Readout,
     /// The hyperedge-to-vertex update. Default [`VertexUpdate::Mlp`] (the shipped checkpoints).
     pub vertex_update: VertexUpdate,
+    /// What `Π_α` sees of `C`. Default [`AlphaContext::Row`] (the checkpoints shipped before it).
+    pub alpha_context: AlphaContext,
     /// What the generators' location outputs mean. Default [`Decoder::Offsets`].
     pub decoder: Decoder,
     /// `ε` of the relaxed winner-takes-all (Rupprecht et al., ICCV 2017): the winner's NLL
@@ -295,6 +314,7 @@ impl Default for NestConfig {
             beta_max: 1.0,
             readout: Readout::Mean,
             vertex_update: VertexUpdate::Mlp,
+            alpha_context: AlphaContext::Row,
             decoder: Decoder::Offsets,
             wta_epsilon: 0.0,
             size_prior_weight: 0.0,

@@ -26,7 +26,8 @@
 //! Padded agents get `C = 0` and never join a hyperedge.
 //!
 //! **Neuromodulators**: `pi_alpha = Sequential(Linear(s, d), ReLU, Linear(d, 1))` on each row
-//! of `C`, `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
+//! of `C` ([`AlphaContext::Row`]), or `Linear(3 s, d)` on the row with the sample's per-hyperedge
+//! mean and standard deviation of `C` ([`AlphaContext::Scene`], [`alpha_input`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
 //! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
 //! the shortcuts in the Newman-Watts regime).
 //! Under ablations without the neuromodulator (A, B, C) they are not built: `α` and `β` are
@@ -69,7 +70,7 @@ use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 
 use crate::attention::MultiHeadAttention;
-use crate::config::NestConfig;
+use crate::config::{AlphaContext, NestConfig};
 use crate::error::{ModelError, Result};
 use crate::norm::check_shape;
 
@@ -215,8 +216,50 @@ pub struct HypergraphForming {
     fixed_beta: f32,
     beta_max: f64,
     ste_temperature: f64,
+    alpha_context: AlphaContext,
     neuromodulator: bool,
     small_world: bool,
+}
+
+/// Width of `Π_α`'s input: `s` for [`AlphaContext::Row`], `3 s` for [`AlphaContext::Scene`].
+fn alpha_inputs(context: AlphaContext, s: usize) -> usize {
+    match context {
+        AlphaContext::Row => s,
+        AlphaContext::Scene => 3 * s,
+    }
+}
+
+/// Floor added to the variance before the square root of [`AlphaContext::Scene`]'s `sd(C)`,
+/// so the gradient stays finite in a sample where every agent scores the same.
+pub const ALPHA_SD_EPS: f64 = 1e-6;
+
+/// What `Π_α` reads (see [`AlphaContext`]).
+///
+/// # Shapes
+/// `c [B, N, s]` (zero on padded rows), `valid [B, N]` (1 = real agent) → `[B, N, s]` for
+/// [`AlphaContext::Row`], `[B, N, 3 s]` = `[C_i, C̄, sd(C)]` for [`AlphaContext::Scene`],
+/// with `C̄_j = Σ_i v_i C_ij / max(Σ_i v_i, 1)` and
+/// `sd_j = sqrt(Σ_i v_i (C_ij − C̄_j)² / max(Σ_i v_i, 1) + ALPHA_SD_EPS)` (population
+/// standard deviation over the sample's valid agents).
+///
+/// # Errors
+/// [`ModelError::Candle`] on a tensor error.
+pub fn alpha_input(context: AlphaContext, c: &Tensor, valid: &Tensor) -> Result<Tensor> {
+    match context {
+        AlphaContext::Row => Ok(c.clone()),
+        AlphaContext::Scene => {
+            let (_, n, _) = c.dims3()?;
+            let v = valid.to_dtype(c.dtype())?.unsqueeze(2)?; // [B, N, 1]
+            let count = v.sum_keepdim(1)?.clamp(1.0, f64::MAX)?; // [B, 1, 1]
+            let mean = c.broadcast_mul(&v)?.sum_keepdim(1)?.broadcast_div(&count)?; // [B, 1, s]
+            let dev = c.broadcast_sub(&mean)?.broadcast_mul(&v)?; // [B, N, s]
+            let sd = (dev.sqr()?.sum_keepdim(1)?.broadcast_div(&count)? + ALPHA_SD_EPS)?.sqrt()?;
+            let (b, _, s) = mean.dims3()?;
+            let mean = mean.broadcast_as((b, n, s))?;
+            let sd = sd.broadcast_as((b, n, s))?;
+            Ok(Tensor::cat(&[c, &mean, &sd], 2)?)
+        }
+    }
 }
 
 impl HypergraphForming {
@@ -261,7 +304,12 @@ impl HypergraphForming {
         let neuromodulator = cfg.ablation.uses_neuromodulator();
         let (pi_alpha, pi_beta) = if neuromodulator {
             (
-                Some(Mlp2::new(s, d, 1, vb.pp("pi_alpha"))?),
+                Some(Mlp2::new(
+                    alpha_inputs(cfg.alpha_context, s),
+                    d,
+                    1,
+                    vb.pp("pi_alpha"),
+                )?),
                 Some(Mlp2::new(d, d, 1, vb.pp("pi_beta"))?),
             )
         } else {
@@ -277,6 +325,7 @@ impl HypergraphForming {
             fixed_beta: cfg.fixed_beta as f32,
             beta_max: cfg.beta_max,
             ste_temperature: cfg.ste_temperature,
+            alpha_context: cfg.alpha_context,
             neuromodulator,
             small_world: cfg.ablation.uses_small_world(),
         })
@@ -367,7 +416,9 @@ impl HypergraphForming {
         // α, β [B, N] and logit β (the pre-sigmoid value when learned).
         let (alpha, beta, logit_beta) = match (&self.pi_alpha, &self.pi_beta) {
             (Some(pa), Some(pb)) if self.neuromodulator => {
-                let za = pa.forward(&c)?.squeeze(2)?;
+                let za = pa
+                    .forward(&alpha_input(self.alpha_context, &c, &valid)?)?
+                    .squeeze(2)?;
                 let zb = pb.forward(fa)?.squeeze(2)?;
                 let (beta, logit_beta) = if !self.small_world {
                     (zb.zeros_like()?, zb)

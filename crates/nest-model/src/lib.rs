@@ -52,11 +52,16 @@ pub mod train;
 
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
-pub use config::{Ablation, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate};
+pub use config::{
+    Ablation, AlphaContext, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
+};
 pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
-pub use forming::{ClusteringMode, Hypergraph, HypergraphForming, Sampling, bounded_beta};
+pub use forming::{
+    ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling, alpha_input,
+    bounded_beta,
+};
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;

@@ -13,8 +13,9 @@ use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
-    ClusteringMode, ClusteringScore, HypergraphForming, HypergraphPooling, ModelError, NestConfig,
-    NestLoss, Readout, Sampling, VertexUpdate, bounded_beta, decode_locations, membership_prior,
+    ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
+    HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
+    alpha_input, bounded_beta, decode_locations, membership_prior,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -293,11 +294,89 @@ fn residual_vertex_update_is_the_layer_norm_of_vertex_plus_update() {
 }
 
 #[test]
+fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
+    // One sample, three real agents and one padded row, two hyperedges:
+    // C = [[0.2, 0.9], [0.4, 0.6], [0.9, 0.3], [0 (padded), 0]].
+    // Column 0: mean (0.2 + 0.4 + 0.9) / 3 = 0.5, population variance
+    // (0.09 + 0.01 + 0.16) / 3 = 0.26 / 3; column 1: mean 0.6, variance (0.09 + 0 + 0.09) / 3 = 0.06.
+    let dev = Device::Cpu;
+    let c = Tensor::new(&[[[0.2f32, 0.9], [0.4, 0.6], [0.9, 0.3], [0.0, 0.0]]], &dev).unwrap();
+    let valid = Tensor::new(&[[1.0f32, 1.0, 1.0, 0.0]], &dev).unwrap();
+    let row = alpha_input(AlphaContext::Row, &c, &valid).unwrap();
+    assert_eq!(flat(&row), flat(&c));
+    let x = alpha_input(AlphaContext::Scene, &c, &valid).unwrap();
+    assert_eq!(x.dims(), &[1, 4, 6]);
+    let (sd0, sd1) = (
+        (0.26f64 / 3.0 + ALPHA_SD_EPS).sqrt(),
+        (0.06f64 + ALPHA_SD_EPS).sqrt(),
+    );
+    let want = [0.5, 0.6, sd0, sd1];
+    let got = flat(&x);
+    for i in 0..4 {
+        // Columns 0-1 are the row itself; 2-5 are the same scene statistics on every row.
+        close(got[6 * i] as f64, flat(&c)[2 * i] as f64, 1e-7);
+        close(got[6 * i + 1] as f64, flat(&c)[2 * i + 1] as f64, 1e-7);
+        for (j, w) in want.iter().enumerate() {
+            close(got[6 * i + 2 + j] as f64, *w, 1e-6);
+        }
+    }
+    // A lone agent: mean = its row, sd = sqrt(ε) (finite gradient).
+    let one = Tensor::new(&[[[0.7f32, 0.1]]], &dev).unwrap();
+    let x1 = flat(
+        &alpha_input(
+            AlphaContext::Scene,
+            &one,
+            &Tensor::new(&[[1.0f32]], &dev).unwrap(),
+        )
+        .unwrap(),
+    );
+    for (g, w) in x1
+        .iter()
+        .zip([0.7, 0.1, 0.7, 0.1, ALPHA_SD_EPS.sqrt(), ALPHA_SD_EPS.sqrt()])
+    {
+        close(*g as f64, w, 1e-6);
+    }
+    // The module builds `pi_alpha.0` with 3 s inputs, and α reaches the valid rows.
+    let cfg = NestConfig {
+        alpha_context: AlphaContext::Scene,
+        clustering_score: ClusteringScore::CentredCosine,
+        ..group_cfg()
+    };
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    assert_eq!(
+        varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
+        &[cfg.hidden, 3 * cfg.hyperedges]
+    );
+    let s = scenes(1.0);
+    let g = f
+        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
+        .unwrap();
+    let prior = membership_prior(&g.membership, &s.valid, 0.3).unwrap();
+    let grads = prior.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    let gsum: f32 = flat(
+        &grads
+            .get(&vars["pi_alpha.0.weight"])
+            .unwrap()
+            .abs()
+            .unwrap(),
+    )
+    .iter()
+    .sum();
+    assert!(
+        gsum > 0.0 && gsum.is_finite(),
+        "gradient of pi_alpha.0: {gsum}"
+    );
+}
+
+#[test]
 fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
     let old = NestConfig::from_json(r#"{"modes": 20, "t_h": 8}"#).unwrap();
     assert_eq!(old.clustering_score, ClusteringScore::SigmoidDot);
     assert_eq!(old.readout, Readout::Mean);
     assert_eq!(old.vertex_update, VertexUpdate::Mlp);
+    assert_eq!(old.alpha_context, AlphaContext::Row);
     assert_eq!(old.decoder, nest_model::Decoder::Offsets);
     assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
     assert_eq!(old.wta_epsilon, 0.0);
