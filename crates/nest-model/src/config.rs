@@ -178,11 +178,12 @@ pub enum AlphaContext {
     /// alike, and the learned `α` is one constant per model (sample-mean s.d. 0.001-0.005).
     #[default]
     Row,
-    /// `α_i = σ(Π_α([C_i, C̄, sd(C)]))`: the row and, per hyperedge, the mean and standard
-    /// deviation of `C` over the sample's valid agents (`pi_alpha.0.weight [d, 3 s]`). Still a
-    /// function of `C` alone, as in the paper, but the threshold can follow the scene: with
-    /// the row only, `α` cannot tell a sample whose agents all score high from one where a
-    /// few do.
+    /// `α_i = σ(Π_α([C_i, C̄, sd(C), ln n]))`: the row and, per hyperedge, the mean and
+    /// standard deviation of `C` over the sample's `n` valid agents, and `ln n`, the log of the
+    /// number of rows of `C` (`pi_alpha.0.weight [d, 3 s + 1]`). Still a function of `C`
+    /// alone, as in the paper, but the threshold can follow the scene: with the row only, `α`
+    /// cannot tell a crowd from a pair, nor a sample whose agents all score high from one
+    /// where a few do.
     Scene,
 }
 
@@ -283,6 +284,10 @@ pub struct NestConfig {
     /// `ρ`: the target fraction of a sample's agents in each hyperedge for the size prior.
     /// Default 0.3.
     pub size_prior_density: f64,
+    /// `m`: when set, the size prior's target is `m` agents per hyperedge, the fraction
+    /// `ρ_b = min(m / n_b, 1)` of each sample's `n_b` agents, instead of the fixed
+    /// [`NestConfig::size_prior_density`]. Default `None`. Training only.
+    pub size_prior_members: Option<f64>,
     /// Which ablation method of the paper this model is.
     pub ablation: Ablation,
 }
@@ -319,6 +324,7 @@ impl Default for NestConfig {
             wta_epsilon: 0.0,
             size_prior_weight: 0.0,
             size_prior_density: 0.3,
+            size_prior_members: None,
             ablation: Ablation::Full,
         }
     }
@@ -534,6 +540,14 @@ impl NestConfig {
         for (field, value, ok, range) in ranges {
             if !ok {
                 return fail(field, format!("must be {range}, got {value}"));
+            }
+        }
+        if let Some(m) = self.size_prior_members {
+            if !(m.is_finite() && m > 0.0) {
+                return fail(
+                    "size_prior_members",
+                    format!("must be finite and > 0, got {m}"),
+                );
             }
         }
         if !(0.0..=1.0).contains(&self.fixed_beta) {

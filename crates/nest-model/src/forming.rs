@@ -26,8 +26,9 @@
 //! Padded agents get `C = 0` and never join a hyperedge.
 //!
 //! **Neuromodulators**: `pi_alpha = Sequential(Linear(s, d), ReLU, Linear(d, 1))` on each row
-//! of `C` ([`AlphaContext::Row`]), or `Linear(3 s, d)` on the row with the sample's per-hyperedge
-//! mean and standard deviation of `C` ([`AlphaContext::Scene`], [`alpha_input`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
+//! of `C` ([`AlphaContext::Row`]), or `Linear(3 s + 1, d)` on the row with the sample's
+//! per-hyperedge mean and standard deviation of `C` and the log of its number of rows
+//! ([`AlphaContext::Scene`], [`alpha_input`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
 //! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
 //! the shortcuts in the Newman-Watts regime).
 //! Under ablations without the neuromodulator (A, B, C) they are not built: `α` and `β` are
@@ -221,11 +222,11 @@ pub struct HypergraphForming {
     small_world: bool,
 }
 
-/// Width of `Π_α`'s input: `s` for [`AlphaContext::Row`], `3 s` for [`AlphaContext::Scene`].
+/// Width of `Π_α`'s input: `s` for [`AlphaContext::Row`], `3 s + 1` for [`AlphaContext::Scene`].
 fn alpha_inputs(context: AlphaContext, s: usize) -> usize {
     match context {
         AlphaContext::Row => s,
-        AlphaContext::Scene => 3 * s,
+        AlphaContext::Scene => 3 * s + 1,
     }
 }
 
@@ -237,10 +238,10 @@ pub const ALPHA_SD_EPS: f64 = 1e-6;
 ///
 /// # Shapes
 /// `c [B, N, s]` (zero on padded rows), `valid [B, N]` (1 = real agent) → `[B, N, s]` for
-/// [`AlphaContext::Row`], `[B, N, 3 s]` = `[C_i, C̄, sd(C)]` for [`AlphaContext::Scene`],
-/// with `C̄_j = Σ_i v_i C_ij / max(Σ_i v_i, 1)` and
-/// `sd_j = sqrt(Σ_i v_i (C_ij − C̄_j)² / max(Σ_i v_i, 1) + ALPHA_SD_EPS)` (population
-/// standard deviation over the sample's valid agents).
+/// [`AlphaContext::Row`], `[B, N, 3 s + 1]` = `[C_i, C̄, sd(C), ln n]` for
+/// [`AlphaContext::Scene`], with `n = max(Σ_i v_i, 1)` the number of rows of the sample's `C`,
+/// `C̄_j = Σ_i v_i C_ij / n` and `sd_j = sqrt(Σ_i v_i (C_ij − C̄_j)² / n + ALPHA_SD_EPS)`
+/// (population standard deviation over the sample's valid agents).
 ///
 /// # Errors
 /// [`ModelError::Candle`] on a tensor error.
@@ -257,7 +258,8 @@ pub fn alpha_input(context: AlphaContext, c: &Tensor, valid: &Tensor) -> Result<
             let (b, _, s) = mean.dims3()?;
             let mean = mean.broadcast_as((b, n, s))?;
             let sd = sd.broadcast_as((b, n, s))?;
-            Ok(Tensor::cat(&[c, &mean, &sd], 2)?)
+            let log_n = count.log()?.broadcast_as((b, n, 1))?;
+            Ok(Tensor::cat(&[c, &mean, &sd, &log_n], 2)?)
         }
     }
 }

@@ -65,7 +65,7 @@ pub use forming::{
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
-pub use loss::{LossParts, NestLoss, membership_prior};
+pub use loss::{LossParts, NestLoss, membership_prior, membership_prior_members};
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};

@@ -31,7 +31,10 @@
 //! `α` threshold from admitting everyone. The coverage term is the mean over the valid agents
 //! of those samples of `max(0, 1 − Σ_j p_bij)²`: every agent should belong to at least one
 //! group, the target included (whose groups are all the interaction the model sees with
-//! [`crate::Readout::Target`]). The prior is the sum of the two terms.
+//! [`crate::Readout::Target`]). The prior is the sum of the two terms. With
+//! [`NestConfig::size_prior_members`] `= m` the target fraction is per sample,
+//! `ρ_b = min(m / n_b, 1)` ([`membership_prior_members`]): a group of about `m` agents whatever
+//! the crowd.
 //!
 //! # Shapes
 //! `loc`, `scale [B, K, t_f, 2]`, `logits [B, K]`, `future [B, t_f, 2]`, `future_mask [B, t_f]`
@@ -73,6 +76,9 @@ pub struct NestLoss {
     pub size_prior_weight: f64,
     /// `ρ` of [`membership_prior`]. Default 0.3.
     pub size_prior_density: f64,
+    /// When set, [`membership_prior_members`] with this many members replaces the fraction
+    /// `ρ`. Default `None`.
+    pub size_prior_members: Option<f64>,
 }
 
 impl Default for NestLoss {
@@ -82,19 +88,22 @@ impl Default for NestLoss {
             wta_epsilon: 0.0,
             size_prior_weight: 0.0,
             size_prior_density: 0.3,
+            size_prior_members: None,
         }
     }
 }
 
 impl NestLoss {
     /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
-    /// [`NestConfig::size_prior_weight`], [`NestConfig::size_prior_density`], `ce_weight` 1.
+    /// [`NestConfig::size_prior_weight`], [`NestConfig::size_prior_density`],
+    /// [`NestConfig::size_prior_members`], `ce_weight` 1.
     pub fn for_config(cfg: &NestConfig) -> Self {
         NestLoss {
             ce_weight: 1.0,
             wta_epsilon: cfg.wta_epsilon,
             size_prior_weight: cfg.size_prior_weight,
             size_prior_density: cfg.size_prior_density,
+            size_prior_members: cfg.size_prior_members,
         }
     }
 
@@ -194,14 +203,47 @@ impl NestLoss {
 /// # Errors
 /// [`crate::ModelError::Shape`] when shapes disagree; [`crate::ModelError::Candle`] otherwise.
 pub fn membership_prior(membership: &Tensor, agent_valid: &Tensor, density: f64) -> Result<Tensor> {
+    prior(membership, agent_valid, SizeTarget::Fraction(density))
+}
+
+/// [`membership_prior`] with a target *number* of members per hyperedge instead of a fraction:
+/// `ρ_b = min(members / n_b, 1)` for a sample of `n_b` valid agents, so a group stays a few
+/// agents in a crowd (GroupNet's fixed group sizes, as a prior). The coverage term is the same.
+///
+/// # Shapes
+/// As [`membership_prior`].
+///
+/// # Errors
+/// As [`membership_prior`].
+pub fn membership_prior_members(
+    membership: &Tensor,
+    agent_valid: &Tensor,
+    members: f64,
+) -> Result<Tensor> {
+    prior(membership, agent_valid, SizeTarget::Members(members))
+}
+
+/// The size target of the prior: a fraction `ρ` of every sample's agents, or `m` agents.
+#[derive(Debug, Clone, Copy)]
+enum SizeTarget {
+    Fraction(f64),
+    Members(f64),
+}
+
+fn prior(membership: &Tensor, agent_valid: &Tensor, target: SizeTarget) -> Result<Tensor> {
     let (b, n, s) = membership.dims3()?;
     check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
     let valid = agent_valid.to_dtype(membership.dtype())?;
     let count = valid.sum_keepdim(1)?; // [B, 1]
     let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
     let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
-    let m = p.sum(1)?.broadcast_div(&count.clamp(1.0, f64::MAX)?)?; // [B, s]
-    let sq = (m - density)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
+    let count1 = count.clamp(1.0, f64::MAX)?;
+    let m = p.sum(1)?.broadcast_div(&count1)?; // [B, s]
+    let rho = match target {
+        SizeTarget::Fraction(rho) => count1.ones_like()?.affine(rho, 0.0)?, // [B, 1]
+        SizeTarget::Members(k) => count1.recip()?.affine(k, 0.0)?.clamp(0.0, 1.0)?,
+    };
+    let sq = m.broadcast_sub(&rho)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
     let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
     let size = sq.sum_all()?.div(&cells)?;
     let agents = valid.broadcast_mul(&eligible)?; // [B, N]

@@ -296,7 +296,8 @@ impl NestModel {
     }
 
     /// The forward pass and the loss against `batch.future`, plus
-    /// `criterion.size_prior_weight ·` [`crate::loss::membership_prior`] of the hypergraph's
+    /// `criterion.size_prior_weight ·` [`crate::loss::membership_prior`] (or
+    /// [`crate::loss::membership_prior_members`]) of the hypergraph's
     /// soft memberships when that weight is positive (and the model has a hypergraph).
     ///
     /// # Errors
@@ -311,11 +312,18 @@ impl NestModel {
         let mut parts = criterion.forward(&output.prediction, &batch.future, &batch.future_mask)?;
         if criterion.size_prior_weight > 0.0 {
             if let Some(graph) = &output.hypergraph {
-                let prior = crate::loss::membership_prior(
-                    &graph.membership,
-                    &batch.agent_valid,
-                    criterion.size_prior_density,
-                )?;
+                let prior = match criterion.size_prior_members {
+                    Some(m) => crate::loss::membership_prior_members(
+                        &graph.membership,
+                        &batch.agent_valid,
+                        m,
+                    )?,
+                    None => crate::loss::membership_prior(
+                        &graph.membership,
+                        &batch.agent_valid,
+                        criterion.size_prior_density,
+                    )?,
+                };
                 parts.total = (&parts.total + (&prior * criterion.size_prior_weight)?)?;
                 parts.prior = prior;
             }

@@ -15,7 +15,7 @@ use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
     ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
     HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
-    alpha_input, bounded_beta, decode_locations, membership_prior,
+    alpha_input, bounded_beta, decode_locations, membership_prior, membership_prior_members,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -56,6 +56,19 @@ fn size_and_coverage_prior_match_the_hand_computation() {
     let lonely = Tensor::new(&[[1f32, 0., 0.]], &dev).unwrap();
     let m1 = Tensor::new(&[[[1f32, 1.], [0., 0.], [0., 0.]]], &dev).unwrap();
     assert_eq!(scalar(&membership_prior(&m1, &lonely, rho).unwrap()), 0.0);
+
+    // A target of m = 1.5 members: ρ_0 = 1.5 / 3 = 0.5 for the three-agent sample and
+    // ρ_1 = min(1.5 / 2, 1) = 0.75 for the two-agent one; m = 4 caps both at 1.
+    let got = scalar(&membership_prior_members(&membership, &valid, 1.5).unwrap());
+    let size = ((0.75f64 - 0.5).powi(2)
+        + (1.25f64 / 3.0 - 0.5).powi(2)
+        + 0.75f64.powi(2)
+        + (1.0f64 - 0.75).powi(2))
+        / 4.0;
+    close(got, size + coverage, 1e-6);
+    let got = scalar(&membership_prior_members(&membership, &valid, 4.0).unwrap());
+    let size = ((0.75f64 - 1.0).powi(2) + (1.25f64 / 3.0 - 1.0).powi(2) + 1.0 + 0.0) / 4.0;
+    close(got, size + coverage, 1e-6);
 }
 
 #[test]
@@ -305,22 +318,22 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
     let row = alpha_input(AlphaContext::Row, &c, &valid).unwrap();
     assert_eq!(flat(&row), flat(&c));
     let x = alpha_input(AlphaContext::Scene, &c, &valid).unwrap();
-    assert_eq!(x.dims(), &[1, 4, 6]);
+    assert_eq!(x.dims(), &[1, 4, 7]);
     let (sd0, sd1) = (
         (0.26f64 / 3.0 + ALPHA_SD_EPS).sqrt(),
         (0.06f64 + ALPHA_SD_EPS).sqrt(),
     );
-    let want = [0.5, 0.6, sd0, sd1];
+    let want = [0.5, 0.6, sd0, sd1, 3.0f64.ln()];
     let got = flat(&x);
     for i in 0..4 {
-        // Columns 0-1 are the row itself; 2-5 are the same scene statistics on every row.
-        close(got[6 * i] as f64, flat(&c)[2 * i] as f64, 1e-7);
-        close(got[6 * i + 1] as f64, flat(&c)[2 * i + 1] as f64, 1e-7);
+        // Columns 0-1 are the row itself; 2-6 are the same scene statistics on every row.
+        close(got[7 * i] as f64, flat(&c)[2 * i] as f64, 1e-7);
+        close(got[7 * i + 1] as f64, flat(&c)[2 * i + 1] as f64, 1e-7);
         for (j, w) in want.iter().enumerate() {
-            close(got[6 * i + 2 + j] as f64, *w, 1e-6);
+            close(got[7 * i + 2 + j] as f64, *w, 1e-6);
         }
     }
-    // A lone agent: mean = its row, sd = sqrt(ε) (finite gradient).
+    // A lone agent: mean = its row, sd = sqrt(ε) (finite gradient), ln 1 = 0.
     let one = Tensor::new(&[[[0.7f32, 0.1]]], &dev).unwrap();
     let x1 = flat(
         &alpha_input(
@@ -346,7 +359,7 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
     let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
     assert_eq!(
         varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
-        &[cfg.hidden, 3 * cfg.hyperedges]
+        &[cfg.hidden, 3 * cfg.hyperedges + 1]
     );
     let s = scenes(1.0);
     let g = f
@@ -377,6 +390,7 @@ fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
     assert_eq!(old.readout, Readout::Mean);
     assert_eq!(old.vertex_update, VertexUpdate::Mlp);
     assert_eq!(old.alpha_context, AlphaContext::Row);
+    assert_eq!(old.size_prior_members, None);
     assert_eq!(old.decoder, nest_model::Decoder::Offsets);
     assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
     assert_eq!(old.wta_epsilon, 0.0);
@@ -393,6 +407,7 @@ fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
         ),
         (r#"{"size_prior_weight": -0.1}"#, "size_prior_weight"),
         (r#"{"size_prior_density": 1.5}"#, "size_prior_density"),
+        (r#"{"size_prior_members": 0.0}"#, "size_prior_members"),
     ] {
         match NestConfig::from_json(json) {
             Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field, "{json}"),
