@@ -266,6 +266,11 @@ pub struct NestConfig {
     /// `β_max`: `β = β_max · σ(Π_β(F_a))`, bounding the shortcut probability to the
     /// Newman-Watts regime. Default 1 (unbounded sigmoid, the shipped checkpoints).
     pub beta_max: f64,
+    /// `β_min`: with a value > 0, `β = β_min + (β_max − β_min) · σ(·)`, a floor that keeps the
+    /// Newman-Watts shortcuts (trained without it, `Π_β` drives `β` towards 0: 0.008 after one
+    /// epoch, 0.001 after three on zara2). Default 0 (no floor, the checkpoints shipped before
+    /// it). Must be below `β_max`.
+    pub beta_min: f64,
     /// Which vertices `F_i` is read from. Default [`Readout::Mean`].
     pub readout: Readout,
     /// The hyperedge-to-vertex update. Default [`VertexUpdate::Mlp`] (the shipped checkpoints).
@@ -317,6 +322,7 @@ impl Default for NestConfig {
             clustering_temperature: 0.25,
             ste_temperature: 0.1,
             beta_max: 1.0,
+            beta_min: 0.0,
             readout: Readout::Mean,
             vertex_update: VertexUpdate::Mlp,
             alpha_context: AlphaContext::Row,
@@ -541,6 +547,15 @@ impl NestConfig {
             if !ok {
                 return fail(field, format!("must be {range}, got {value}"));
             }
+        }
+        if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
+            return fail(
+                "beta_min",
+                format!(
+                    "must be in [0, beta_max = {}), got {}",
+                    self.beta_max, self.beta_min
+                ),
+            );
         }
         if let Some(m) = self.size_prior_members {
             if !(m.is_finite() && m > 0.0) {

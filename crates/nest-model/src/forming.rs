@@ -30,7 +30,9 @@
 //! per-hyperedge mean and standard deviation of `C` and the log of its number of rows
 //! ([`AlphaContext::Scene`], [`alpha_input`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
 //! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
-//! the shortcuts in the Newman-Watts regime).
+//! the shortcuts in the Newman-Watts regime), or `β = β_min + (β_max − β_min) · σ(Π_β(F_a))`
+//! with a floor [`NestConfig::beta_min`] > 0 ([`floored_beta`]), so training cannot switch the
+//! shortcuts off.
 //! Under ablations without the neuromodulator (A, B, C) they are not built: `α` and `β` are
 //! [`NestConfig::fixed_alpha`] and [`NestConfig::fixed_beta`]; without the small-world network
 //! (B, C) there are no shortcuts (`β = 0`).
@@ -216,6 +218,7 @@ pub struct HypergraphForming {
     fixed_alpha: f32,
     fixed_beta: f32,
     beta_max: f64,
+    beta_min: f64,
     ste_temperature: f64,
     alpha_context: AlphaContext,
     neuromodulator: bool,
@@ -326,6 +329,7 @@ impl HypergraphForming {
             fixed_alpha: cfg.fixed_alpha as f32,
             fixed_beta: cfg.fixed_beta as f32,
             beta_max: cfg.beta_max,
+            beta_min: cfg.beta_min,
             ste_temperature: cfg.ste_temperature,
             alpha_context: cfg.alpha_context,
             neuromodulator,
@@ -424,6 +428,9 @@ impl HypergraphForming {
                 let zb = pb.forward(fa)?.squeeze(2)?;
                 let (beta, logit_beta) = if !self.small_world {
                     (zb.zeros_like()?, zb)
+                } else if self.beta_min > 0.0 {
+                    let (beta, logit_beta) = floored_beta(&zb, self.beta_min, self.beta_max)?;
+                    (beta.mul(&valid)?, logit_beta)
                 } else if self.beta_max >= 1.0 {
                     (candle_nn::ops::sigmoid(&zb)?.mul(&valid)?, zb)
                 } else {
@@ -639,6 +646,21 @@ pub fn bounded_beta(z: &Tensor, beta_max: f64) -> Result<(Tensor, Tensor)> {
     let beta = (candle_nn::ops::sigmoid(z)? * beta_max)?;
     let ln_one_minus = beta.affine(-1.0, 1.0)?.log()?;
     Ok((beta, (ln_beta - ln_one_minus)?))
+}
+
+/// `β = β_min + (β_max − β_min) · σ(z)` and its logit `ln β − ln(1 − β)`: a shortcut
+/// probability that stays in the Newman-Watts regime `[β_min, β_max]` (`0 < β_min < β_max ≤ 1`;
+/// with `β_max = 1` the logit is clamped at `1 − β ≥ 1e-7`).
+///
+/// # Shapes
+/// `z` any shape → `(β, logit β)` of the same shape.
+///
+/// # Errors
+/// [`ModelError::Candle`] on a tensor failure.
+pub fn floored_beta(z: &Tensor, beta_min: f64, beta_max: f64) -> Result<(Tensor, Tensor)> {
+    let beta = candle_nn::ops::sigmoid(z)?.affine(beta_max - beta_min, beta_min)?;
+    let logit_beta = (beta.log()? - beta.affine(-1.0, 1.0)?.clamp(1e-7, 1.0)?.log()?)?;
+    Ok((beta, logit_beta))
 }
 
 /// `x / ‖x‖₂` along the last axis (`‖x‖` floored at 1e-6).

@@ -60,7 +60,7 @@ pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
 pub use forming::{
     ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling, alpha_input,
-    bounded_beta,
+    bounded_beta, floored_beta,
 };
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};

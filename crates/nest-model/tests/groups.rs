@@ -15,7 +15,8 @@ use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
     ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
     HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
-    alpha_input, bounded_beta, decode_locations, membership_prior, membership_prior_members,
+    alpha_input, bounded_beta, decode_locations, floored_beta, membership_prior,
+    membership_prior_members,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -87,6 +88,48 @@ fn bounded_beta_and_its_logit() {
     }
     // z = 0: β = 0.025, logit = ln(0.025 / 0.975).
     close(logit[0] as f64, (0.025f64 / 0.975).ln(), 1e-5);
+}
+
+#[test]
+fn floored_beta_stays_in_the_newman_watts_band_with_its_logit() {
+    let dev = Device::Cpu;
+    let zs = [0f64, 2.0, -3.0, 40.0, -40.0];
+    let z = Tensor::new(&zs.map(|v| v as f32), &dev).unwrap();
+    let (lo, hi) = (0.01, 0.05);
+    let (beta, logit) = floored_beta(&z, lo, hi).unwrap();
+    let (beta, logit) = (flat(&beta), flat(&logit));
+    for (i, zi) in zs.into_iter().enumerate() {
+        let b = lo + (hi - lo) / (1.0 + (-zi).exp());
+        close(beta[i] as f64, b, 1e-7);
+        close(logit[i] as f64, (b / (1.0 - b)).ln(), 1e-4);
+        assert!(beta[i] as f64 >= lo - 1e-9 && beta[i] as f64 <= hi + 1e-9);
+    }
+    // z = −40: the floor itself, ln(0.01 / 0.99); z = 0: the middle of the band, 0.03.
+    close(beta[4] as f64, 0.01, 1e-9);
+    close(beta[0] as f64, 0.03, 1e-7);
+    // The forming module with the floor: every valid agent's β in [β_min, β_max].
+    let cfg = NestConfig {
+        beta_min: lo,
+        ..group_cfg()
+    };
+    let varmap = VarMap::new();
+    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    for scale in [1.0f32, 1000.0] {
+        let s = scenes(scale);
+        let g = f
+            .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
+            .unwrap();
+        for (b, v) in flat(&g.beta).into_iter().zip(flat(&s.valid)) {
+            if v > 0.5 {
+                assert!(
+                    (lo as f32 - 1e-7..=hi as f32 + 1e-7).contains(&b),
+                    "β = {b}"
+                );
+            } else {
+                assert_eq!(b, 0.0);
+            }
+        }
+    }
 }
 
 #[test]
@@ -391,6 +434,7 @@ fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
     assert_eq!(old.vertex_update, VertexUpdate::Mlp);
     assert_eq!(old.alpha_context, AlphaContext::Row);
     assert_eq!(old.size_prior_members, None);
+    assert_eq!(old.beta_min, 0.0);
     assert_eq!(old.decoder, nest_model::Decoder::Offsets);
     assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
     assert_eq!(old.wta_epsilon, 0.0);
@@ -408,6 +452,8 @@ fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
         (r#"{"size_prior_weight": -0.1}"#, "size_prior_weight"),
         (r#"{"size_prior_density": 1.5}"#, "size_prior_density"),
         (r#"{"size_prior_members": 0.0}"#, "size_prior_members"),
+        (r#"{"beta_min": 0.05, "beta_max": 0.05}"#, "beta_min"),
+        (r#"{"beta_min": -0.01}"#, "beta_min"),
     ] {
         match NestConfig::from_json(json) {
             Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field, "{json}"),
