@@ -606,6 +606,19 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
         "{} {want}",
         s(&parts.total)
     );
+    // With a target number of members the loss uses membership_prior_members.
+    let members = NestLoss {
+        size_prior_members: Some(2.0),
+        ..criterion
+    };
+    let (out_m, parts_m) = model
+        .loss(&batch, Sampling::Eval { seed: 7 }, &members)
+        .unwrap();
+    let graph_m = out_m.hypergraph.as_ref().unwrap();
+    let prior_m =
+        nest_model::membership_prior_members(&graph_m.membership, &batch.agent_valid, 2.0).unwrap();
+    assert_eq!(s(&parts_m.prior), s(&prior_m));
+    assert_ne!(s(&prior_m), s(&prior));
     // Without the weight the prior is not computed (0) and the total is NLL + CE.
     let (_, plain) = model
         .loss(&batch, Sampling::Eval { seed: 7 }, &NestLoss::default())
