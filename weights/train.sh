@@ -32,11 +32,13 @@ fi
 #    (weights/eth_ucy-groups.json: centred-cosine C with T_c 0.07, beta in [0.01, 0.05],
 #    residual vertex update, target readout, kinematic decoder, relaxed WTA with epsilon 0.1,
 #    a size prior of 3 members per hyperedge, Pi_alpha with the scene's C statistics), 4 epochs
-#    over every training sample.
+#    over every training sample; univ, whose training split is a third the size of the others',
+#    8 epochs (chosen on its validation split, weights/README.md).
 if has folds; then
   for f in eth hotel univ zara1 zara2; do
+    e=4; [[ $f == univ ]] && e=8
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 4 \
+    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs $e \
       --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
