@@ -225,21 +225,35 @@ fn cosine_c_cannot_saturate_and_beta_stays_below_beta_max() {
     }
 }
 
-#[test]
-fn membership_prior_reaches_c_and_alpha_through_the_ste() {
-    let cfg = group_cfg();
+/// The forming module of `cfg` on [`scenes`], and the summed absolute gradient of the size prior
+/// (`ρ` 0.3) for each parameter in `names`.
+fn prior_gradients(cfg: &NestConfig, names: &[&str]) -> (VarMap, Vec<f32>) {
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let f = HypergraphForming::with_mode(cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
     let s = scenes(1.0);
     let g = f
         .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
         .unwrap();
     let prior = membership_prior(&g.membership, &s.valid, 0.3).unwrap();
     let grads = prior.backward().unwrap();
-    let vars = varmap.data().lock().unwrap();
-    for name in ["prototypes", "w_q.weight", "pi_alpha.2.weight"] {
-        let v = vars.get(name).unwrap();
-        let gsum: f32 = flat(&grads.get(v).unwrap().abs().unwrap()).iter().sum();
+    let sums = {
+        let vars = varmap.data().lock().unwrap();
+        names
+            .iter()
+            .map(|name| {
+                let v = vars.get(*name).unwrap();
+                flat(&grads.get(v).unwrap().abs().unwrap()).iter().sum()
+            })
+            .collect()
+    };
+    (varmap, sums)
+}
+
+#[test]
+fn membership_prior_reaches_c_and_alpha_through_the_ste() {
+    let names = ["prototypes", "w_q.weight", "pi_alpha.2.weight"];
+    let (_, sums) = prior_gradients(&group_cfg(), &names);
+    for (name, gsum) in names.iter().zip(sums) {
         assert!(gsum > 0.0, "no gradient for {name}");
     }
 }
@@ -398,31 +412,15 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
         clustering_score: ClusteringScore::CentredCosine,
         ..group_cfg()
     };
-    let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let (varmap, sums) = prior_gradients(&cfg, &["pi_alpha.0.weight"]);
     assert_eq!(
         varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
         &[cfg.hidden, 3 * cfg.hyperedges + 1]
     );
-    let s = scenes(1.0);
-    let g = f
-        .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
-        .unwrap();
-    let prior = membership_prior(&g.membership, &s.valid, 0.3).unwrap();
-    let grads = prior.backward().unwrap();
-    let vars = varmap.data().lock().unwrap();
-    let gsum: f32 = flat(
-        &grads
-            .get(&vars["pi_alpha.0.weight"])
-            .unwrap()
-            .abs()
-            .unwrap(),
-    )
-    .iter()
-    .sum();
     assert!(
-        gsum > 0.0 && gsum.is_finite(),
-        "gradient of pi_alpha.0: {gsum}"
+        sums[0] > 0.0 && sums[0].is_finite(),
+        "gradient of pi_alpha.0: {}",
+        sums[0]
     );
 }
 
