@@ -1,6 +1,7 @@
 //! The options that make the groups form and the generators trajectories, against hand
-//! computations (the relaxed winner-takes-all NLL is in `tests/loss.rs`): the hyperedge size + coverage prior,
-//! `β = β_max σ(z)` and its logit, the kinematic decoder, the cosine `C` (bounded whatever the
+//! computations (the relaxed winner-takes-all NLL is in `tests/loss.rs`): the hyperedge size + coverage prior
+//! (a fraction, or a number of members), `β = β_max σ(z)` and the floored `β` with their logits,
+//! `Π_α`'s scene input, the kinematic decoder, the cosine `C` (bounded whatever the
 //! features' scale), the definite memberships of [`Hypergraph::membership`], the target
 //! readout, the prior inside [`NestModel::loss`], and defaults that keep the shipped
 //! behaviour.
