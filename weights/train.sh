@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: clustering folds highway groups (default:
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner, prototypes, both settings files use; `groups` trains the seeds 1 and 2
 # of the highway seed study of issue 12 into runs/highd-{F,B,C}-seed{1,2}, and copies nothing
@@ -45,18 +45,25 @@ if has folds; then
 fi
 
 # 3. Highway: generated highD-format recordings (5 x 300 s; split by recording: 3 train, 1 val,
-#    1 test), full NEST and the ablations A-E with the settings of issue 12
+#    1 test), full NEST and the ablations A-C with the settings of issue 12
 #    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps and epsilon
-#    0.05) and the same budget, seed 0.
-if has highway; then
+#    0.05) and the same budget, seed 0. The step `highway-de` trains the ablations D and E the
+#    same way; they are not shipped (not retrained for issue 12, weights/README.md).
+highway_runs() {
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
-  for ab in F A B C D E; do
+  for ab in "$@"; do
     rm -rf runs/highd-$ab-seed0
     $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
       --ablation $ab --epochs 6 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab-seed0
   done
+}
+if has highway; then
+  highway_runs F A B C
   cp runs/highd-F-seed0/best.safetensors weights/highway.safetensors
-  for ab in A B C D E; do cp runs/highd-$ab-seed0/best.safetensors weights/highway-ablation-$ab.safetensors; done
+  for ab in A B C; do cp runs/highd-$ab-seed0/best.safetensors weights/highway-ablation-$ab.safetensors; done
+fi
+if has highway-de; then
+  highway_runs D E
 fi
 
 # 4. The seed study of issue 12: F and the ablations B and C at seeds 1 and 2 with the budget of
