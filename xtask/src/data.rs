@@ -8,6 +8,7 @@
 //! cargo xtask data inspect --dataset ngsim-mat --path TestSet.mat --split test
 //! cargo xtask data inspect --dataset ngsim-csv --path DIR --split test [--ngsim-split file]
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
+//! cargo xtask data batch --checkpoint weights/eth_ucy-zara1.safetensors --split test --samples 8 --out b.safetensors
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
 //! ```
 //! With no `--path`, `eth_ucy` means the bundled copy and `av2` the bundled scenario of the
@@ -61,6 +62,26 @@ enum Command {
     },
     /// Write highD-format recordings of simulated highway traffic (IDM + MOBIL).
     GenerateHighd(GenerateArgs),
+    /// Write evenly spaced samples of a checkpoint's data, built with its configuration's
+    /// sample spec, as one collated batch (safetensors, `nest_data::batch_file`): the inputs
+    /// of the PyTorch twin's golden vectors and of `bench --compare-torch`.
+    Batch(BatchArgs),
+}
+
+/// Arguments of `data batch`.
+#[derive(clap::Args)]
+struct BatchArgs {
+    /// The checkpoint whose configuration decides the sample spec (agents kept, t_h, t_f).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    #[command(flatten)]
+    data: crate::eval::CheckpointData,
+    /// Samples in the batch: indices `i · n / samples` of the split's `n` samples.
+    #[arg(long, default_value_t = 8)]
+    samples: usize,
+    /// The safetensors file to write.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// Arguments of `data generate-highd`; the fields map onto `GeneratorConfig`.
@@ -158,7 +179,41 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Command::Inspect { source, json } => inspect(source, json.as_ref()),
         Command::Export { source, out, cache } => export(source, out, cache.as_ref()),
         Command::GenerateHighd(g) => generate(g),
+        Command::Batch(b) => write_batch(b),
     }
+}
+
+fn write_batch(args: &BatchArgs) -> anyhow::Result<()> {
+    let ckpt = nest_model::Checkpoint::read(&args.checkpoint, &candle_core::Device::Cpu)
+        .with_context(|| format!("reading checkpoint {}", args.checkpoint.display()))?;
+    let data = args.data.resolve(&ckpt, &args.checkpoint)?;
+    let split = args.data.split()?;
+    let all = data.samples(split, &ckpt.config)?;
+    let n = all.len();
+    let k = args.samples.clamp(1, n);
+    let picked: Vec<nest_data::Sample> = (0..k).map(|i| all[i * n / k].clone()).collect();
+    let batch = nest_data::Batch::collate(&picked, &candle_core::Device::Cpu)?;
+    let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let extra = std::collections::BTreeMap::from([
+        ("command".to_string(), format!("cargo xtask {command}")),
+        ("dataset".to_string(), data.run_name()),
+        ("split".to_string(), split.to_string()),
+        (
+            "checkpoint".to_string(),
+            args.checkpoint.display().to_string(),
+        ),
+    ]);
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    batch.write_safetensors(&args.out, &extra)?;
+    println!(
+        "wrote {k} of {n} {split} samples of {} ({} agents padded) to {}",
+        data.run_name(),
+        batch.agents.dim(1)?,
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn generate(args: &GenerateArgs) -> anyhow::Result<()> {

@@ -20,6 +20,7 @@
 
 pub mod av2;
 pub mod batch;
+pub mod batch_file;
 pub mod cache;
 pub mod dataset;
 mod error;
