@@ -63,8 +63,11 @@ fn record(path: &Path, field: &str, message: impl Into<String>) -> DataError {
     }
 }
 
-/// The batch's tensors as `(name, dtype, shape, little-endian bytes)`.
-fn stored(batch: &Batch) -> Result<Vec<(&'static str, Dtype, Vec<usize>, Vec<u8>)>> {
+/// One stored tensor: name, dtype, shape, little-endian bytes.
+type Stored = (&'static str, Dtype, Vec<usize>, Vec<u8>);
+
+/// The batch's tensors as stored.
+fn stored(batch: &Batch) -> Result<Vec<Stored>> {
     let f32_bytes = |t: &Tensor| -> Result<Vec<u8>> {
         Ok(t.to_dtype(DType::F32)?
             .flatten_all()?

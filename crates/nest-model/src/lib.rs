@@ -37,6 +37,7 @@ pub mod config;
 pub mod diagnostics;
 pub mod encoder;
 mod error;
+pub mod fast;
 pub mod forming;
 pub mod fusion;
 pub mod init;
@@ -58,6 +59,7 @@ pub use config::{
 pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
+pub use fast::{FastHypergraph, FastNest, FastOutput};
 pub use forming::{
     ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling, alpha_input,
     bounded_beta, floored_beta,

@@ -1,0 +1,156 @@
+//! The inference fast path (`nest_model::FastNest`) equals the candle model it was taken from,
+//! on every shipped checkpoint: the five ETH/UCY folds on 64 evenly spaced test samples of
+//! their own fold (bundled data), the four highway models on the 48 real test samples of
+//! `tests/golden/batches/highway-test-48.safetensors` (made by `cargo xtask data batch`, see
+//! `tests/golden/README.md`).
+//!
+//! Compared: `loc`, `scale`, `probs`, `F_a`, `F_i`, `F_c` to a relative 1e-5
+//! (`|fast − candle| ≤ 1e-5 · max(1, |candle|)`), and the hard incidence entry by entry.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use nest::data::eth_ucy::{EthUcy, Fold, bundled_root};
+use nest::data::{Batch, Dataset, SampleSpec, Split};
+use nest::model::{Checkpoint, FastNest, NestModel, Sampling};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn load(path: &Path) -> (NestModel, FastNest) {
+    let ckpt = Checkpoint::read(path, &Device::Cpu).unwrap();
+    let varmap = VarMap::new();
+    let model = NestModel::new(
+        &ckpt.config,
+        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+    )
+    .unwrap();
+    ckpt.load_into(&varmap).unwrap();
+    let fast = FastNest::from_checkpoint(&ckpt).unwrap();
+    (model, fast)
+}
+
+fn host(t: &Tensor) -> Vec<f32> {
+    t.to_dtype(DType::F32)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap()
+}
+
+/// The largest `|a − b| / max(1, |b|)`.
+fn worst(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| f64::from((x - y).abs()) / f64::from(y.abs()).max(1.0))
+        .fold(0.0, f64::max)
+}
+
+fn compare(label: &str, model: &NestModel, fast: &FastNest, batch: &Batch) {
+    let want = model.forward(batch, Sampling::Eval { seed: 0 }).unwrap();
+    let got = fast.forward(batch).unwrap();
+    let checks = [
+        ("loc", host(&want.prediction.loc), &got.loc),
+        ("scale", host(&want.prediction.scale), &got.scale),
+        ("probs", host(&want.prediction.probs), &got.probs),
+        ("F_a", host(&want.agent_features), &got.agent_features),
+        ("F_i", host(&want.interaction), &got.interaction),
+        ("F_c", host(&want.context), &got.context),
+    ];
+    for (what, candle, fast) in &checks {
+        let w = worst(fast, candle);
+        eprintln!("{label}: {what} worst relative difference {w:.2e}");
+        assert!(w <= 1e-5, "{label}: {what} differs by {w:e} (relative)");
+    }
+    if let Some(graph) = &want.hypergraph {
+        let (n, s) = (graph.agents, graph.hyperedges);
+        let mut dense = vec![0u8; graph.batch * n * s];
+        for (v, e, _) in graph.incidence.incidence.entries() {
+            dense[v * s + e % s] = 1;
+        }
+        let fast_dense: Vec<u8> = got
+            .hypergraphs
+            .iter()
+            .flat_map(|g| g.incidence.iter().copied())
+            .collect();
+        let differ = dense
+            .iter()
+            .zip(&fast_dense)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differ, 0, "{label}: {differ} memberships differ");
+        let c = host(&graph.clustering);
+        let fast_c: Vec<f32> = got
+            .hypergraphs
+            .iter()
+            .flat_map(|g| g.clustering.iter().copied())
+            .collect();
+        let w = worst(&fast_c, &c);
+        assert!(w <= 1e-5, "{label}: C differs by {w:e}");
+    } else {
+        assert!(
+            got.hypergraphs.is_empty(),
+            "{label}: no hypergraph expected"
+        );
+    }
+}
+
+#[test]
+fn fast_path_equals_candle_on_every_eth_ucy_fold() {
+    for fold in Fold::ALL {
+        let path = root().join(format!("weights/eth_ucy-{}.safetensors", fold.name()));
+        let (model, fast) = load(&path);
+        let spec = model.config().sample_spec(&SampleSpec::eth_ucy()).unwrap();
+        let data = EthUcy::load(&bundled_root(), fold, Split::Test, &spec).unwrap();
+        let n = data.len();
+        let samples: Vec<_> = (0..64).map(|i| data.get(i * n / 64).unwrap()).collect();
+        for (k, chunk) in samples.chunks(32).enumerate() {
+            let batch = Batch::collate(chunk, &Device::Cpu).unwrap();
+            compare(&format!("{} batch {k}", fold.name()), &model, &fast, &batch);
+        }
+    }
+}
+
+#[test]
+fn fast_path_equals_candle_on_every_highway_model() {
+    let (batch, _) = Batch::read_safetensors(
+        &root().join("tests/golden/batches/highway-test-48.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap();
+    assert!(batch.lanes.is_some(), "the highway batch has lanes");
+    for name in [
+        "highway",
+        "highway-ablation-A",
+        "highway-ablation-B",
+        "highway-ablation-C",
+    ] {
+        let (model, fast) = load(&root().join(format!("weights/{name}.safetensors")));
+        compare(name, &model, &fast, &batch);
+    }
+}
+
+#[test]
+fn fast_path_is_independent_of_batching_and_threads() {
+    let path = root().join("weights/eth_ucy-zara1.safetensors");
+    let (_, fast) = load(&path);
+    let (batch, _) = Batch::read_safetensors(
+        &root().join("tests/golden/batches/eth_ucy-zara1-test.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let whole = fast.forward(&batch).unwrap();
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| fast.forward(&batch).unwrap());
+    assert_eq!(whole.loc, one_thread.loc);
+    assert_eq!(whole.probs, one_thread.probs);
+}
