@@ -246,30 +246,38 @@ impl Attention {
         let d = self.d;
         let dh = d / self.heads;
         let scale = (1.0 / (dh as f64).sqrt()) as f32;
+        // Per head, the keys transposed to `[d_h, L_k]` so that a query's scores accumulate
+        // over `c` with all keys in one vector (the same order per score as a plain dot).
         scores.clear();
-        scores.resize(lk, 0.0);
+        scores.resize(lk * (dh + 1) + dh, 0.0);
+        let (kt, rest) = scores.split_at_mut(dh * lk);
+        let (row, qs_buf) = rest.split_at_mut(lk);
         for h in 0..self.heads {
             let c0 = h * dh;
-            for i in 0..lq {
-                let qi = &q[i * qs + c0..i * qs + c0 + dh];
-                let mut max = f32::NEG_INFINITY;
-                for (j, s) in scores.iter_mut().enumerate() {
-                    let kj = &k[j * kvs + c0..j * kvs + c0 + dh];
-                    let mut dot = 0f32;
-                    for (a, b) in qi.iter().zip(kj) {
-                        dot += (a * scale) * b;
-                    }
-                    *s = dot;
-                    max = max.max(dot);
+            for j in 0..lk {
+                for c in 0..dh {
+                    kt[c * lk + j] = k[j * kvs + c0 + c];
                 }
+            }
+            for i in 0..lq {
+                for (qv, &x) in qs_buf.iter_mut().zip(&q[i * qs + c0..i * qs + c0 + dh]) {
+                    *qv = x * scale;
+                }
+                row.fill(0.0);
+                for (c, &qc) in qs_buf.iter().enumerate() {
+                    for (s, &kv) in row.iter_mut().zip(&kt[c * lk..(c + 1) * lk]) {
+                        *s += qc * kv;
+                    }
+                }
+                let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
                 let mut sum = 0f32;
-                for s in scores.iter_mut() {
+                for s in row.iter_mut() {
                     *s = (*s - max).exp();
                     sum += *s;
                 }
                 let out = &mut merged[i * d + c0..i * d + c0 + dh];
                 out.fill(0.0);
-                for (j, s) in scores.iter().enumerate() {
+                for (j, s) in row.iter().enumerate() {
                     let w = s / sum;
                     let vj = &v[j * kvs + c0..j * kvs + c0 + dh];
                     for (o, x) in out.iter_mut().zip(vj) {

@@ -1,0 +1,309 @@
+"""The model configuration :class:`NestConfig`, the twin of ``nest_model::config``.
+
+Every field, its serde default and the validation of ``NestConfig::validate`` are those of
+``crates/nest-model/src/config.rs``. The JSON form is the one stored in the ``config``
+metadata of every checkpoint: snake_case enum values, every field present, unknown fields
+rejected (``#[serde(deny_unknown_fields)]``), missing fields taking their default
+(``#[serde(default)]``).
+
+Symbols are the paper's: ``d = hidden``, ``s = hyperedges``, ``K = modes``,
+``H = pooling_iterations``, ``τ = tau``, ``t_h``, ``t_f``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Optional
+
+__all__ = [
+    "ABLATIONS",
+    "ABLATION_LETTERS",
+    "ConfigError",
+    "NestConfig",
+]
+
+#: Ablation methods in the paper's order A..F (serde snake_case names).
+ABLATIONS: tuple[str, ...] = (
+    "no_neuromodulator",
+    "no_small_world",
+    "pairwise_graph",
+    "no_context_fusion",
+    "single_mode",
+    "full",
+)
+#: The paper's letter of every ablation.
+ABLATION_LETTERS: dict[str, str] = dict(zip(ABLATIONS, "ABCDEF"))
+
+_ENUMS: dict[str, tuple[str, ...]] = {
+    "ablation": ABLATIONS,
+    "clustering": ("prototypes", "anchored"),
+    "clustering_score": ("sigmoid_dot", "cosine", "centred_cosine"),
+    "readout": ("mean", "target"),
+    "vertex_update": ("mlp", "residual"),
+    "alpha_context": ("row", "scene"),
+    "decoder": ("offsets", "kinematic"),
+}
+
+_INT_FIELDS = (
+    "hidden",
+    "heads",
+    "encoder_layers",
+    "ffn_hidden",
+    "lane_layers",
+    "hyperedges",
+    "modes",
+    "pooling_iterations",
+    "t_h",
+    "t_f",
+    "lane_points",
+)
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; ``field`` names the offending field (as ``ModelError::Config``)."""
+
+    def __init__(self, field_name: str, reason: str) -> None:
+        super().__init__(f"invalid configuration field {field_name}: {reason}")
+        self.field = field_name
+        self.reason = reason
+
+
+@dataclass
+class NestConfig:
+    """Hyper-parameters of the NEST network (field for field ``nest_model::NestConfig``)."""
+
+    hidden: int = 64
+    heads: int = 4
+    encoder_layers: int = 2
+    ffn_hidden: int = 128
+    lane_layers: int = 3
+    hyperedges: int = 8
+    modes: int = 10
+    pooling_iterations: int = 2
+    tau: float = 0.5
+    t_h: int = 5
+    t_f: int = 12
+    lane_points: int = 20
+    min_scale: float = 0.01
+    fixed_alpha: float = 0.5
+    fixed_beta: float = 0.1
+    max_agents: Optional[int] = None
+    cv_prior: bool = True
+    clustering: str = "prototypes"
+    clustering_score: str = "sigmoid_dot"
+    clustering_temperature: float = 0.25
+    ste_temperature: float = 0.1
+    beta_max: float = 1.0
+    beta_min: float = 0.0
+    readout: str = "mean"
+    vertex_update: str = "mlp"
+    alpha_context: str = "row"
+    decoder: str = "offsets"
+    wta_epsilon: float = 0.0
+    size_prior_weight: float = 0.0
+    size_prior_density: float = 0.3
+    size_prior_members: Optional[float] = None
+    ablation: str = "full"
+
+    # ----------------------------------------------------------------- presets
+    @classmethod
+    def eth_ucy(cls) -> "NestConfig":
+        """ETH/UCY: ``K = 20``, 8 → 12 steps, 16 agents (``NestConfig::eth_ucy``)."""
+        return cls(modes=20, max_agents=16, t_h=8, t_f=12)
+
+    @classmethod
+    def nuscenes(cls) -> "NestConfig":
+        """nuScenes: ``K = 10``, 5 → 12 steps (``NestConfig::nuscenes``)."""
+        return cls(modes=10, t_h=5, t_f=12)
+
+    @classmethod
+    def highway(cls) -> "NestConfig":
+        """highD / MoCAD: ``K = 6``, 16 → 25 steps, 16 agents (``NestConfig::highway``)."""
+        return cls(modes=6, max_agents=16, t_h=16, t_f=25)
+
+    @classmethod
+    def argoverse2(cls) -> "NestConfig":
+        """Argoverse 2: ``K = 6``, 50 → 60 steps, 32 agents (``NestConfig::argoverse2``)."""
+        return cls(modes=6, max_agents=32, t_h=50, t_f=60)
+
+    # --------------------------------------------------------------- switches
+    def uses_neuromodulator(self) -> bool:
+        """Whether ``α = Π_α(C)`` and ``β = Π_β(F_a)`` are learned (D, E, F)."""
+        return self.ablation in ("no_context_fusion", "single_mode", "full")
+
+    def uses_small_world(self) -> bool:
+        """Whether uncertain pairs are re-wired with probability ``β`` (not B, C)."""
+        return self.ablation not in ("no_small_world", "pairwise_graph")
+
+    def uses_hypergraph(self) -> bool:
+        """Whether interactions are pooled on a hypergraph (not C)."""
+        return self.ablation != "pairwise_graph"
+
+    def uses_context_fusion(self) -> bool:
+        """Whether lanes are encoded and fused into ``F_c`` (not D)."""
+        return self.ablation != "no_context_fusion"
+
+    def multi_modal(self) -> bool:
+        """Whether the predictor has ``K`` generators (not E)."""
+        return self.ablation != "single_mode"
+
+    def predictor_modes(self) -> int:
+        """Generators of the predictor: ``K``, or 1 under ablation E."""
+        return self.modes if self.multi_modal() else 1
+
+    def head_dim(self) -> int:
+        """Width of one attention head, ``d / heads``."""
+        return self.hidden // max(self.heads, 1)
+
+    def ablation_letter(self) -> str:
+        """The paper's letter ``'A'..'F'``."""
+        return ABLATION_LETTERS[self.ablation]
+
+    # ------------------------------------------------------------- validation
+    def validate(self) -> "NestConfig":
+        """Checks every field's range as ``NestConfig::validate`` does; returns ``self``.
+
+        Raises:
+            ConfigError: naming the first offending field (the Rust order of checks).
+        """
+        for name, choices in _ENUMS.items():
+            value = getattr(self, name)
+            if value not in choices:
+                raise ConfigError(name, f"unknown variant {value!r}, expected one of {choices}")
+        for name in _INT_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(name, f"must be a non-negative integer, got {value!r}")
+        for name in (
+            "hidden",
+            "heads",
+            "encoder_layers",
+            "ffn_hidden",
+            "lane_layers",
+            "hyperedges",
+            "modes",
+            "pooling_iterations",
+            "t_h",
+            "t_f",
+        ):
+            if getattr(self, name) == 0:
+                raise ConfigError(name, "must be at least 1")
+        if self.max_agents is not None and self.max_agents == 0:
+            raise ConfigError("max_agents", "must be at least 1 (the target)")
+        if self.lane_points == 0:
+            raise ConfigError("lane_points", "must be at least 1")
+        if self.hidden % 2 != 0:
+            raise ConfigError("hidden", f"must be even, got {self.hidden}")
+        if self.hidden % self.heads != 0:
+            raise ConfigError("heads", f"must divide hidden = {self.hidden}, got {self.heads}")
+        if not (math.isfinite(self.tau) and self.tau > 0.0):
+            raise ConfigError("tau", f"must be finite and > 0, got {self.tau}")
+        if not (math.isfinite(self.min_scale) and self.min_scale > 0.0):
+            raise ConfigError("min_scale", f"must be finite and > 0, got {self.min_scale}")
+        if not (0.0 <= self.fixed_alpha <= 1.0):
+            raise ConfigError("fixed_alpha", f"must lie in [0, 1], got {self.fixed_alpha}")
+        tc, ste, eps = self.clustering_temperature, self.ste_temperature, self.wta_epsilon
+        bm, w, rho = self.beta_max, self.size_prior_weight, self.size_prior_density
+        ranges = (
+            ("clustering_temperature", tc, math.isfinite(tc) and tc > 0.0, "finite and > 0"),
+            ("ste_temperature", ste, math.isfinite(ste) and ste > 0.0, "finite and > 0"),
+            ("beta_max", bm, 0.0 < bm <= 1.0, "in (0, 1]"),
+            ("wta_epsilon", eps, 0.0 <= eps < 1.0, "in [0, 1)"),
+            ("size_prior_weight", w, math.isfinite(w) and w >= 0.0, "finite and >= 0"),
+            ("size_prior_density", rho, 0.0 <= rho <= 1.0, "in [0, 1]"),
+        )
+        for name, value, ok, text in ranges:
+            if not ok:
+                raise ConfigError(name, f"must be {text}, got {value}")
+        if not (self.beta_min >= 0.0 and self.beta_min < self.beta_max):
+            raise ConfigError(
+                "beta_min", f"must be in [0, beta_max = {self.beta_max}), got {self.beta_min}"
+            )
+        if self.size_prior_members is not None:
+            m = self.size_prior_members
+            if not (math.isfinite(m) and m > 0.0):
+                raise ConfigError("size_prior_members", f"must be finite and > 0, got {m}")
+        if not (0.0 <= self.fixed_beta <= 1.0):
+            raise ConfigError("fixed_beta", f"must lie in [0, 1], got {self.fixed_beta}")
+        return self
+
+    # ------------------------------------------------------------------- JSON
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "NestConfig":
+        """A configuration from a parsed JSON object (missing fields default), validated.
+
+        Raises:
+            ConfigError: ``field = "json"`` for an unknown field or a value of the wrong type,
+                or the field :meth:`validate` rejects.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError("json", f"expected an object, got {type(data).__name__}")
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ConfigError("json", f"unknown field `{unknown[0]}`")
+        kwargs: dict[str, Any] = {}
+        for name, value in data.items():
+            kwargs[name] = _coerce(name, value, cls.__dataclass_fields__[name].default)
+        return cls(**kwargs).validate()
+
+    @classmethod
+    def from_json(cls, text: str) -> "NestConfig":
+        """Parses and validates JSON text (``NestConfig::from_json``)."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError("json", str(e)) from e
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field in declaration order (the Rust serialisation order)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def to_json(self, pretty: bool = False) -> str:
+        """JSON text: compact as ``serde_json::to_string`` (the checkpoint metadata) or pretty."""
+        data = self.to_dict()
+        for name in ("tau", "min_scale", "fixed_alpha", "fixed_beta", "clustering_temperature",
+                     "ste_temperature", "beta_max", "beta_min", "wta_epsilon",
+                     "size_prior_weight", "size_prior_density"):
+            data[name] = float(data[name])
+        if data["size_prior_members"] is not None:
+            data["size_prior_members"] = float(data["size_prior_members"])
+        if pretty:
+            return json.dumps(data, indent=2)
+        return json.dumps(data, separators=(",", ":"))
+
+    def replace(self, **changes: Any) -> "NestConfig":
+        """A validated copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes).validate()
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """Checks a JSON value's type against the field's and converts ints to floats."""
+    if name in _INT_FIELDS:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError("json", f"{name}: expected an unsigned integer, got {value!r}")
+        return value
+    if name == "max_agents":
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError("json", f"{name}: expected an integer or null, got {value!r}")
+        return value
+    if name == "cv_prior":
+        if not isinstance(value, bool):
+            raise ConfigError("json", f"{name}: expected a boolean, got {value!r}")
+        return value
+    if name in _ENUMS:
+        if not isinstance(value, str) or value not in _ENUMS[name]:
+            raise ConfigError("json", f"{name}: unknown variant {value!r}")
+        return value
+    if name == "size_prior_members" and value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError("json", f"{name}: expected a number, got {value!r}")
+    return float(value)
+

@@ -1,0 +1,153 @@
+"""The training loss (twin of ``loss.rs`` and ``NestModel::loss``).
+
+Per sample with future ``y [t_f, 2]``, mask ``m [t_f]``, ``n = Σ_t m_t``:
+
+1. ``ADE_k = (1/n) Σ_t m_t ‖μ_{k,t} − y_t‖``, winner ``k* = argmin_k ADE_k`` (detached, ties to
+   the lowest index);
+2. ``NLL_k = (1/n) Σ_t m_t Σ_c [ln(2 b) + |y − μ| / b]``; relaxed WTA:
+   ``(1 − ε) NLL_{k*} + ε/(K − 1) Σ_{k ≠ k*} NLL_k`` (``ε = 0`` or ``K = 1``: the winner's);
+3. ``CE = −log_softmax(logits)_{k*}``.
+
+Batch values are means over the samples with a valid step; ``total = NLL + ce_weight · CE``
+(+ ``size_prior_weight ·`` :func:`membership_prior` of the hypergraph's memberships).
+
+Shapes: ``loc``, ``scale [B, K, t_f, 2]``, ``logits [B, K]``, ``future [B, t_f, 2]``,
+``future_mask [B, t_f]`` → scalars; ``winner``, ``min_ade [B]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from torch import Tensor
+
+from .batch import Batch
+from .config import NestConfig
+from .model import NestModel, NestOutput
+
+__all__ = ["LossParts", "NestLoss", "membership_prior", "model_loss"]
+
+
+@dataclass
+class LossParts:
+    """The loss and its parts (``total``, ``nll``, ``ce``, ``prior`` scalars; ``winner``,
+    ``min_ade [B]``)."""
+
+    total: Tensor
+    nll: Tensor
+    ce: Tensor
+    winner: Tensor
+    min_ade: Tensor
+    prior: Tensor
+
+
+@dataclass
+class NestLoss:
+    """Winner-takes-all Laplace NLL + mode cross-entropy (+ the size prior)."""
+
+    ce_weight: float = 1.0
+    wta_epsilon: float = 0.0
+    size_prior_weight: float = 0.0
+    size_prior_density: float = 0.3
+    size_prior_members: Optional[float] = None
+
+    @classmethod
+    def for_config(cls, cfg: NestConfig) -> "NestLoss":
+        """The loss a model of ``cfg`` is trained with (``NestLoss::for_config``)."""
+        return cls(
+            ce_weight=1.0,
+            wta_epsilon=cfg.wta_epsilon,
+            size_prior_weight=cfg.size_prior_weight,
+            size_prior_density=cfg.size_prior_density,
+            size_prior_members=cfg.size_prior_members,
+        )
+
+    def __call__(
+        self, loc: Tensor, scale: Tensor, logits: Tensor, future: Tensor, future_mask: Tensor
+    ) -> LossParts:
+        """The loss of a prediction against the target futures (see the module docs)."""
+        b, k, tf, _ = loc.shape
+        mask = future_mask.reshape(b, 1, tf)
+        count = future_mask.sum(1, keepdim=True)  # [B, 1]
+        has = (count > 0.0).to(future.dtype).squeeze(1)  # [B]
+        denom = count.clamp(min=1.0)
+        future = torch.where((future_mask > 0.5).unsqueeze(2), future, torch.zeros_like(future))
+        diff = loc - future.unsqueeze(1)  # [B, K, T, 2]
+        dist = diff.detach().square().sum(-1).sqrt()  # [B, K, T]
+        ade = (dist * mask).sum(2) / denom  # [B, K]
+        winner = ade.argmin(dim=1)  # [B]
+        one_hot = torch.nn.functional.one_hot(winner, k).to(future.dtype)
+        min_ade = (ade * one_hot).sum(1)
+        per_coord = torch.log(scale * 2.0) + diff.abs() / scale
+        nll_modes = ((per_coord.sum(-1) * mask).sum(2)) / denom  # [B, K]
+        if self.wta_epsilon > 0.0 and k > 1:
+            eps = self.wta_epsilon
+            w = one_hot * (1.0 - eps) + (1.0 - one_hot) * (eps / (k - 1))
+            nll_b = (nll_modes * w).sum(1)
+        else:
+            nll_b = (nll_modes * one_hot).sum(1)
+        log_p = torch.log_softmax(logits, dim=-1)
+        ce_b = -(log_p * one_hot).sum(1)
+        n_samples = has.sum().clamp(min=1.0)
+        nll = (nll_b * has).sum() / n_samples
+        ce = (ce_b * has).sum() / n_samples
+        total = nll + ce * self.ce_weight
+        return LossParts(total, nll, ce, winner, min_ade, loc.new_zeros(()))
+
+
+def membership_prior(
+    membership: Tensor,
+    agent_valid: Tensor,
+    density: float = 0.3,
+    members: Optional[float] = None,
+) -> Tensor:
+    """The hyperedge-size prior plus the coverage term (``loss.rs``'s ``prior``).
+
+    ``membership [B, N, s]`` (soft, 0 on padded rows), ``agent_valid [B, N]`` → scalar. With
+    ``members = m`` the target fraction is ``ρ_b = min(m / n_b, 1)``, else ``density``.
+    """
+    b, n, s = membership.shape
+    valid = agent_valid.to(membership.dtype)
+    count = valid.sum(1, keepdim=True)  # [B, 1]
+    eligible = (count >= 2.0).to(membership.dtype)
+    p = membership * valid.unsqueeze(2)
+    count1 = count.clamp(min=1.0)
+    m = p.sum(1) / count1  # [B, s]
+    if members is None:
+        rho = torch.ones_like(count1) * density
+    else:
+        rho = (count1.reciprocal() * members).clamp(0.0, 1.0)
+    sq = (m - rho).square() * eligible
+    cells = (eligible.sum() * s).clamp(min=1.0)
+    size = sq.sum() / cells
+    agents = valid * eligible
+    uncovered = (1.0 - p.sum(2)).relu().square() * agents
+    coverage = uncovered.sum() / agents.sum().clamp(min=1.0)
+    return size + coverage
+
+
+def model_loss(
+    model: NestModel,
+    batch: Batch,
+    criterion: Optional[NestLoss] = None,
+    sampling: str = "train",
+    generator: Optional[torch.Generator] = None,
+    seed: Optional[int] = None,
+) -> tuple[NestOutput, LossParts]:
+    """``NestModel::loss``: the forward pass, the loss, and the weighted size prior of the
+    hypergraph's memberships when ``size_prior_weight > 0`` (and there is a hypergraph)."""
+    criterion = criterion or NestLoss.for_config(model.config)
+    out = model(batch, sampling=sampling, seed=seed, generator=generator)
+    parts = criterion(out.loc, out.scale, out.logits, batch.future, batch.future_mask)
+    if criterion.size_prior_weight > 0.0 and out.hypergraph is not None:
+        prior = membership_prior(
+            out.hypergraph.membership,
+            batch.agent_valid,
+            criterion.size_prior_density,
+            criterion.size_prior_members,
+        )
+        parts.total = parts.total + prior * criterion.size_prior_weight
+        parts.prior = prior
+    return out, parts

@@ -1,0 +1,715 @@
+"""Parity tests of ``nest_torch`` (pytest; skipped cleanly without torch).
+
+- every shipped checkpoint loads strictly (``load_state_dict(strict=True)``, same keys);
+- the package reproduces the golden files under ``tests/golden/`` (written by
+  ``python/scripts/make_golden.py``), including the one-AdamW-step checkpoint;
+- ``EtaKey`` reproduces draws printed by the Rust ``nest_hypergraph::EtaKey`` bit for bit;
+- ``save`` → ``load`` round-trips tensors and metadata;
+- the configuration's JSON and validation; every ablation and option builds and runs; the
+  masking semantics (padded agents, fully masked queries, batch independence).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+torch = pytest.importorskip("torch")
+np = pytest.importorskip("numpy")
+safetensors_torch = pytest.importorskip("safetensors.torch")
+
+import nest_torch  # noqa: E402
+from nest_torch import NestConfig, NestModel  # noqa: E402
+from nest_torch.batch import Batch  # noqa: E402
+from nest_torch.config import ConfigError  # noqa: E402
+from nest_torch.eta import EtaKey, eta_matrix, fnv1a64  # noqa: E402
+from nest_torch.layers import MultiHeadAttention  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+WEIGHTS = REPO / "weights"
+GOLDEN = REPO / "tests" / "golden"
+SHIPPED = sorted(WEIGHTS.glob("*.safetensors"))
+#: Parameter counts of the shipped models (weights/README.md).
+PARAMETERS = {"eth_ucy": 507_046, "highway.safetensors": 305_784}
+DISCRETE = ("incidence", "shortcut", "eta")
+INPUTS = ("agents", "agent_mask", "agent_valid", "agent_class", "lanes", "lane_valid",
+          "future", "future_mask")
+
+# Printed by a throwaway Rust program (nest_hypergraph::EtaKey, rand_chacha 0.9.0) outside the
+# repository; each draw as the integer k with η = k / 2^24.
+#: (seed, sample id, FNV-1a stream, EtaKey::from_name(seed, id).draws(n) · 2^24)
+ETA_FROM_NAME: list[tuple[int, str, int, list[int]]] = [
+    (
+        0,
+        'zara1/000123',
+        9557859331933252009,
+        [
+            5133238, 13995380, 14138226, 7524607, 3061848, 3110166, 722236, 7707278, 10221118,
+            9090943, 11876068, 4924768, 13685274, 178547, 15893191, 12684169, 3842238, 3819064,
+            8705132, 1118893, 5319011, 11379932, 1639170, 13172025, 1125131, 3069036, 12006842,
+            4702211, 8772311, 1725714, 215832, 10187514, 10386408, 9538250, 10893304, 12692658,
+            5539854, 3001506, 8970023, 402814
+        ],
+    ),
+    (
+        7,
+        '',
+        14695981039346656037,
+        [
+            12195625, 6367583, 9824535, 8898713, 2701244, 9074478, 8945710, 2768507, 5602504,
+            15312871, 1467931, 13193337, 2584516, 4949308, 8592142, 13409556, 5310007, 2822490,
+            5891312, 15712511
+        ],
+    ),
+    (
+        0,
+        'eth_ucy-zara1:crowds_zara01:t=120:agent=7',
+        7236575459628382565,
+        [
+            14375119, 10679757, 598119, 9858284, 3445590, 3515860, 8256786, 1374505, 11409967,
+            3565537, 11107672, 6449424, 12495808, 14826951, 14279633, 8651418, 8536032, 15541959,
+            16300623, 9921556, 1055596, 9868132, 3404485, 6450309, 14991420, 2533295, 16236047,
+            10547011, 3820821, 11512276, 6225826, 1182021, 14012080, 6464443, 15910584, 7025499,
+            13527223, 10427754, 12580270, 15881621, 14936962, 10684902, 9341376, 11767837, 2806426,
+            202703, 13475927, 13662987, 10659152, 12012471, 14827509, 4464043, 6255539, 5901460,
+            13625858, 3065546, 4443161, 3080313, 4901095, 9145657, 15675469, 10422337, 15536968,
+            7813536, 4677690, 219632, 7081191, 7381235, 9629125, 13730820, 3778351, 16141331,
+            11172960, 3851533, 8420652, 1059612, 13771344, 5541671, 11983201, 4495466, 7881782,
+            16052779, 1700151, 10697159, 14543415, 6306793, 5924693, 15251529, 7745269, 11191071,
+            1161858, 11469744, 12068761, 5788949, 2121163, 2772458, 11122983, 150728, 2228346,
+            12049590, 6162673, 1664835, 8344233, 4737881, 545760, 7982029, 2747306, 10414077,
+            15455578, 16022755, 9878159, 2632319, 14651014, 2469556, 9742556, 7239975, 16078380,
+            12449279, 5750543, 1982076, 16410740, 6627100, 7142978, 14233674, 6728864, 496800,
+            8793019, 6527418, 6571068, 14932772
+        ],
+    ),
+    (
+        18446744073709551615,
+        'highd/01/42',
+        14174261801243384298,
+        [
+            4526298, 12502029, 3413305, 15554823, 6582297, 10665642, 7020550, 2376831, 4059914,
+            2000106, 2039093, 12171050, 1381801, 4438490, 13455390, 7217788, 16236141
+        ],
+    ),
+    (
+        12345678901234,
+        'tok',
+        6267241675612331965,
+        [
+            3071645, 8403988, 1177207, 9723889, 3941417, 13735278, 12621834, 9542151, 4143050,
+            9666556, 310418, 7854831, 10287470, 6740846, 15837421, 4833292, 11247911, 16186083,
+            5068923, 982471, 12725833, 2727079, 14579923, 11357089, 16224260, 10636630, 9536823,
+            6837925, 680958, 3411599, 4042881, 12730869, 7316379, 629364, 7405794, 13439883,
+            15399132, 13007797, 7363953, 12507534, 7330735, 11705153, 9219638, 2124708, 7969656,
+            11289029, 8224295, 4206044, 5253674, 13328490, 13715011, 7778789, 9888592, 6080982,
+            1225082, 15722105, 15535374, 7140017, 3766810, 541642, 5432583, 14218248, 10569204,
+            13643752, 15975346, 5465553, 15463345, 4919763, 14245075, 13623254
+        ],
+    ),
+]
+#: (seed, stream, index, EtaKey::new(seed, stream).eta(index) · 2^24)
+ETA_AT: list[tuple[int, int, int, int]] = [
+    (3, 5, 0, 2739592),
+    (3, 5, 15, 14797334),
+    (3, 5, 16, 1755622),
+    (3, 5, 63, 10841664),
+    (3, 5, 64, 1081321),
+    (3, 5, 1000003, 7175260),
+    (1, 18446744073709551615, 77, 216359),
+]
+
+
+# ------------------------------------------------------------------ Rust reference values
+# Printed by a throwaway Rust program outside the repository (nest_model at commit 4f2d019:
+# `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed: 0 })`, and
+# `NestModel::loss` + `backward` under the same sampling) on the full 8-sample batch files.
+#: (checkpoint stem, batch stem, checksums of the Rust outputs)
+RUST_OUTPUTS: list[tuple[str, str, dict]] = [
+    (
+        'eth_ucy-eth',
+        'eth_ucy-eth-test',
+        {'loc_sum': 5811.02402933602,
+         'loc_abs_sum': 6451.455011075728,
+         'scale_sum': 724.6107254698873,
+         'logits_sum': -54.13040543999523,
+         'best': [14, 14, 14, 14, 14, 14, 14, 14],
+         'fa_abs_sum': 3087.6349273916094,
+         'entries': 215,
+         'shortcuts': 5,
+         'alpha_sum': 117.71149557828903,
+         'clustering_sum': 326.8724451927701},
+    ),
+    (
+        'eth_ucy-zara1',
+        'eth_ucy-zara1-test',
+        {'loc_sum': 4670.117836055544,
+         'loc_abs_sum': 5251.719775639163,
+         'scale_sum': 805.2667582994327,
+         'logits_sum': -106.11319270730019,
+         'best': [7, 7, 7, 7, 7, 7, 7, 7],
+         'fa_abs_sum': 1754.6145896459348,
+         'entries': 199,
+         'shortcuts': 6,
+         'alpha_sum': 123.2674817442894,
+         'clustering_sum': 258.17295299925445},
+    ),
+    (
+        'eth_ucy-hotel',
+        'eth_ucy-zara1-test',
+        {'loc_sum': 4584.827999732488,
+         'loc_abs_sum': 5225.227177365932,
+         'scale_sum': 758.1317243054509,
+         'logits_sum': -101.72709330916405,
+         'best': [8, 8, 8, 8, 8, 8, 8, 8],
+         'fa_abs_sum': 2892.3628858109587,
+         'entries': 199,
+         'shortcuts': 5,
+         'alpha_sum': 117.78903758525848,
+         'clustering_sum': 281.31362801524665},
+    ),
+    (
+        'eth_ucy-univ',
+        'eth_ucy-eth-test',
+        {'loc_sum': 5780.522297972755,
+         'loc_abs_sum': 6531.146447776431,
+         'scale_sum': 733.5641933809966,
+         'logits_sum': -155.27269873023033,
+         'best': [1, 1, 1, 1, 1, 1, 1, 1],
+         'fa_abs_sum': 3692.9063339860295,
+         'entries': 277,
+         'shortcuts': 13,
+         'alpha_sum': 62.552149057388306,
+         'clustering_sum': 315.2512154504657},
+    ),
+    (
+        'eth_ucy-zara2',
+        'eth_ucy-zara1-test',
+        {'loc_sum': 4611.733272291156,
+         'loc_abs_sum': 5225.621928330729,
+         'scale_sum': 765.0000982582569,
+         'logits_sum': -57.81486389040947,
+         'best': [5, 5, 5, 5, 5, 5, 5, 5],
+         'fa_abs_sum': 2639.0146758283954,
+         'entries': 208,
+         'shortcuts': 5,
+         'alpha_sum': 115.86890012025833,
+         'clustering_sum': 274.71772938460344},
+    ),
+    (
+        'highway',
+        'highway-test',
+        {'loc_sum': 77537.57857036407,
+         'loc_abs_sum': 77554.5255218695,
+         'scale_sum': 439.40954862721264,
+         'logits_sum': -74.72019022703171,
+         'best': [4, 1, 1, 1, 1, 4, 0, 1],
+         'fa_abs_sum': 4044.6011966245715,
+         'entries': 217,
+         'shortcuts': 11,
+         'alpha_sum': 58.85047650337219,
+         'clustering_sum': 328.6588458567858},
+    ),
+    (
+        'highway-ablation-A',
+        'highway-test',
+        {'loc_sum': 77631.3156183462,
+         'loc_abs_sum': 77643.75497604726,
+         'scale_sum': 435.1715058721602,
+         'logits_sum': -59.25522366166115,
+         'best': [2, 2, 2, 2, 0, 2, 0, 2],
+         'fa_abs_sum': 4130.322512182407,
+         'entries': 265,
+         'shortcuts': 39,
+         'alpha_sum': 56.0,
+         'clustering_sum': 293.20600665779784},
+    ),
+    (
+        'highway-ablation-B',
+        'highway-test',
+        {'loc_sum': 77623.94678916049,
+         'loc_abs_sum': 77635.22099721624,
+         'scale_sum': 450.94076252542436,
+         'logits_sum': -65.96827566623688,
+         'best': [2, 2, 0, 2, 3, 2, 3, 2],
+         'fa_abs_sum': 4093.3394297882915,
+         'entries': 204,
+         'shortcuts': 0,
+         'alpha_sum': 56.0,
+         'clustering_sum': 297.722682680469},
+    ),
+    (
+        'highway-ablation-C',
+        'highway-test',
+        {'loc_sum': 76957.27946704344,
+         'loc_abs_sum': 77677.83260506242,
+         'scale_sum': 892.180596745573,
+         'logits_sum': -39.43268474191427,
+         'best': [0, 0, 0, 0, 0, 2, 0, 2],
+         'fa_abs_sum': 4107.357600730727},
+    ),
+]
+#: (checkpoint stem, Rust loss total, size prior, L2 norms of some gradients)
+RUST_GRADIENTS: list[tuple[str, float, float, dict[str, float]]] = [
+    (
+        'eth_ucy-zara1',
+        1.9002846479415894,
+        0.021154651418328285,
+        {'agent_encoder.input_proj.weight': 0.04245574726601809,
+         'predictor.generators.0.head.weight': 0.2406894131488735,
+         'forming.pi_alpha.0.weight': 0.012724017823089061,
+         'forming.pi_beta.0.weight': 0.005524144977894301,
+         'forming.prototypes': 0.0034691912278558053,
+         'pooling.layers.0.lambda.0.weight': 0.0021270178132762945,
+         'pooling.layers.1.vertex.0.weight': 0.3141005754367569},
+    ),
+    (
+        'highway',
+        -2.7198567390441895,
+        0.018582284450531006,
+        {'agent_encoder.input_proj.weight': 32.42885882333673,
+         'predictor.generators.0.head.weight': 31.30762999051574,
+         'forming.pi_alpha.0.weight': 0.020392303467667378,
+         'forming.pi_beta.0.weight': 4.513697521807794e-05,
+         'forming.prototypes': 0.005881190240976186,
+         'pooling.layers.0.lambda.0.weight': 0.004818301770108109,
+         'pooling.layers.1.vertex.0.weight': 0.6516240771389578,
+         'lane_encoder.layers.0.linear.weight': 2.430136693852384},
+    ),
+    (
+        'highway-ablation-A',
+        -3.0773813724517822,
+        0.03156029433012009,
+        {'agent_encoder.input_proj.weight': 23.531768257654505,
+         'predictor.generators.0.head.weight': 31.903527423369834,
+         'forming.prototypes': 0.001913423487362198,
+         'pooling.layers.0.lambda.0.weight': 0.0033102668315046005,
+         'pooling.layers.1.vertex.0.weight': 0.7004109440421415,
+         'lane_encoder.layers.0.linear.weight': 3.3836148432079867},
+    ),
+    (
+        'highway-ablation-C',
+        -2.8558573722839355,
+        0.0,
+        {'agent_encoder.input_proj.weight': 0.20078443184895084,
+         'predictor.generators.0.head.weight': 55.29342524538058,
+         'pairwise.layers.0.attn.in_proj_weight': 0.4150256587963931,
+         'lane_encoder.layers.0.linear.weight': 0.7145803230497266},
+    ),
+]
+
+
+# ------------------------------------------------------------------------------ helpers
+def golden_files() -> list[Path]:
+    return sorted(p for p in GOLDEN.glob("*.safetensors") if p.name != "torch-step.safetensors")
+
+
+def read_golden(path: Path) -> tuple[dict, dict]:
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        return {k: f.get_tensor(k) for k in f.keys()}, dict(f.metadata())
+
+
+def batch_from_golden(tensors: dict, meta: dict) -> Batch:
+    return Batch(
+        agents=tensors["agents"],
+        agent_mask=tensors["agent_mask"],
+        agent_valid=tensors["agent_valid"],
+        agent_class=tensors["agent_class"],
+        future=tensors["future"],
+        future_mask=tensors["future_mask"],
+        lanes=tensors.get("lanes"),
+        lane_valid=tensors.get("lane_valid"),
+        sample_ids=json.loads(meta["sample_ids"]),
+        dt=float(meta["dt"]),
+    )
+
+
+def assert_outputs_match(out: nest_torch.NestOutput, golden: dict, tol: float = 2e-5) -> None:
+    names = [k for k in nest_torch.NestOutput.FIELDS if k in golden]
+    assert set(out.tensors()) == set(names), (sorted(out.tensors()), names)
+    for name in names:
+        got, want = out.tensors()[name].float(), golden[name].float()
+        assert got.shape == want.shape, name
+        if name in DISCRETE:
+            assert torch.equal(got, want), name
+        else:
+            err = (got - want).abs().max().item()
+            scale = max(1.0, want.abs().max().item())
+            assert err <= tol * scale, f"{name}: max |Δ| = {err}"
+
+
+def fake_batch(cfg: NestConfig, b: int = 3, n: int = 5, lanes: int = 0, seed: int = 0) -> Batch:
+    g = torch.Generator().manual_seed(seed)
+    valid = torch.zeros(b, n)
+    for i in range(b):
+        valid[i, : max(1, n - i)] = 1.0
+    mask = (torch.rand(b, n, cfg.t_h, generator=g) > 0.2).float() * valid.unsqueeze(2)
+    mask[:, 0, -1] = 1.0
+    agents = torch.randn(b, n, cfg.t_h, 8, generator=g) * mask.unsqueeze(3)
+    cls = torch.randint(0, 4, (b, n), generator=g) * valid.long()
+    batch = Batch(
+        agents=agents,
+        agent_mask=mask,
+        agent_valid=valid,
+        agent_class=cls,
+        future=torch.randn(b, cfg.t_f, 2, generator=g),
+        future_mask=torch.ones(b, cfg.t_f),
+        sample_ids=[f"fake/{seed}/{i}" for i in range(b)],
+        dt=0.4,
+    )
+    if lanes:
+        batch.lanes = torch.randn(b, lanes, cfg.lane_points, 4, generator=g)
+        batch.lane_valid = torch.ones(b, lanes)
+        batch.lane_valid[-1] = 0.0
+    return batch
+
+
+# ------------------------------------------------------------------------- checkpoints
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_checkpoint_loads_strictly(path: Path) -> None:
+    model = nest_torch.load(path)
+    _, tensors, meta = nest_torch.io.read_checkpoint(path)
+    assert set(model.state_dict()) == set(tensors)
+    for key, value in model.state_dict().items():
+        assert torch.equal(value, tensors[key].float()), key
+    assert meta["format_version"] == "1"
+    assert NestConfig.from_json(meta["config"]) == model.config
+    count = sum(p.numel() for p in model.parameters())
+    if path.name.startswith("eth_ucy"):
+        assert count == PARAMETERS["eth_ucy"]
+    if path.name == "highway.safetensors":
+        assert count == PARAMETERS["highway.safetensors"]
+    model.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
+
+
+def test_mismatched_checkpoint_is_rejected(tmp_path: Path) -> None:
+    model = nest_torch.load(WEIGHTS / "highway.safetensors")
+    state = {k: v.contiguous() for k, v in model.state_dict().items()}
+    del state["forming.prototypes"]
+    state["extra.weight"] = torch.zeros(2)
+    bad = tmp_path / "bad.safetensors"
+    safetensors_torch.save_file(
+        state, str(bad), metadata={"format_version": "1", "config": model.config.to_json()}
+    )
+    with pytest.raises(nest_torch.CheckpointError, match="1 missing.*1 unexpected"):
+        nest_torch.load(bad)
+    safetensors_torch.save_file(state, str(bad), metadata={"format_version": "2"})
+    with pytest.raises(nest_torch.CheckpointError, match="format_version"):
+        nest_torch.load(bad)
+
+
+# ------------------------------------------------------------------------------ golden
+@pytest.mark.parametrize("path", golden_files(), ids=lambda p: p.name)
+def test_golden_outputs(path: Path) -> None:
+    tensors, meta = read_golden(path)
+    model = nest_torch.load(REPO / meta["checkpoint"])
+    batch = batch_from_golden(tensors, meta)
+    out = model.predict(batch, seed=int(meta["eval_seed"]))
+    assert_outputs_match(out, tensors)
+    # The inputs are the batch file's first samples.
+    source = nest_torch.load_batch(REPO / meta["batch"])
+    assert source.sample_ids[: len(batch)] == batch.sample_ids
+    for name in INPUTS:
+        if name in tensors:
+            assert torch.equal(getattr(source, name)[: len(batch)], tensors[name]), name
+
+
+def test_torch_step_golden_is_reproduced(tmp_path: Path) -> None:
+    """One AdamW step from the zara1 checkpoint reproduces ``torch-step.safetensors``."""
+    step = GOLDEN / "torch-step.safetensors"
+    if not step.exists():
+        pytest.skip("no torch-step golden")
+    stepped = nest_torch.load(step)
+    meta = stepped.metadata  # type: ignore[attr-defined]
+    assert meta["format_version"] == "1" and meta["run.steps"] == "1"
+    from nest_torch.bench_worker import make_optimizer, train_step
+
+    torch.manual_seed(int(meta["run.step_seed"]))
+    model = nest_torch.load(REPO / meta["run.source"])
+    full = nest_torch.load_batch(REPO / meta["run.batch"])
+    outputs, out_meta = read_golden(GOLDEN / "torch-step-outputs.safetensors")
+    batch = full.select(list(range(len(json.loads(out_meta["sample_ids"])))))
+    info = train_step(
+        model,
+        make_optimizer(model),
+        batch,
+        torch.Generator().manual_seed(int(meta["run.step_seed"])),
+    )
+    assert abs(info["loss"] - float(meta["run.loss"])) < 1e-4
+    # Adam's first step is about lr · sign(g): an entry whose gradient is at rounding level
+    # may move by up to 2 lr on another machine or thread count; nearly all agree to 1e-6.
+    source = nest_torch.load(REPO / meta["run.source"]).state_dict()
+    changed = 0
+    total = close = 0
+    for key, value in stepped.state_dict().items():
+        diff = (model.state_dict()[key] - value).abs()
+        assert diff.max().item() <= 2.5e-3, key
+        total += diff.numel()
+        close += int((diff <= 1e-6).sum())
+        changed += int(not torch.equal(value, source[key]))
+    assert close >= 0.999 * total, f"{total - close} of {total} entries differ by > 1e-6"
+    assert changed > 0.9 * len(source)  # the step moved (almost) every tensor
+    out = stepped.predict(batch_from_golden(outputs, out_meta))
+    assert_outputs_match(out, outputs)
+
+
+# --------------------------------------------------------------------------------- eta
+@pytest.mark.parametrize("case", ETA_FROM_NAME, ids=lambda c: repr(c[1]))
+def test_eta_from_name_matches_rust(case: tuple[int, str, int, list[int]]) -> None:
+    seed, name, stream, words = case
+    key = EtaKey.from_name(seed, name)
+    assert key.stream == stream == fnv1a64(name)
+    draws = key.draws(len(words))
+    assert draws.dtype == np.float32
+    assert (draws * np.float32(16777216.0)).astype(np.int64).tolist() == words
+    assert np.all((draws > 0) & (draws <= 1))
+
+
+@pytest.mark.parametrize("case", ETA_AT, ids=lambda c: f"{c[1]}@{c[2]}")
+def test_eta_random_access_matches_rust(case: tuple[int, int, int, int]) -> None:
+    seed, stream, index, word = case
+    assert EtaKey(seed, stream).eta(index) * 16777216.0 == word
+    # Random access agrees with a sequential fill from an earlier position.
+    start = max(0, index - 20)
+    assert EtaKey(seed, stream).fill(start, index - start + 1)[-1] * 16777216.0 == word
+
+
+def test_eta_matrix_is_per_sample_draws() -> None:
+    ids = [c[1] for c in ETA_FROM_NAME if c[0] == 0]
+    m = eta_matrix(0, ids, 4, 5)
+    for i, name in enumerate(ids):
+        assert np.array_equal(m[i].reshape(-1), EtaKey.from_name(0, name).draws(20))
+
+
+# ----------------------------------------------------------------------- save and load
+def test_save_load_round_trip(tmp_path: Path) -> None:
+    model = nest_torch.load(WEIGHTS / "highway-ablation-C.safetensors")
+    path = tmp_path / "copy.safetensors"
+    nest_torch.save(model, path, run_info={"seed": "3", "run.command": "pytest", "epochs": 2})
+    again = nest_torch.load(path)
+    assert again.config == model.config
+    for key, value in model.state_dict().items():
+        assert torch.equal(value, again.state_dict()[key]), key
+    meta = again.metadata  # type: ignore[attr-defined]
+    assert meta["format_version"] == "1"
+    assert meta["run.seed"] == "3" and meta["run.command"] == "pytest" and meta["run.epochs"] == "2"
+    assert json.loads(meta["config"]) == model.config.to_dict()
+    assert not path.with_name(path.name + ".tmp").exists()
+
+
+def test_batch_file_round_trip(tmp_path: Path) -> None:
+    batch = nest_torch.load_batch(REPO / "tests/golden/batches/highway-test.safetensors")
+    path = tmp_path / "b.safetensors"
+    nest_torch.save_batch(batch, path)
+    again = nest_torch.load_batch(path)
+    assert again.sample_ids == batch.sample_ids and again.dt == batch.dt
+    assert again.agent_ids == batch.agent_ids and again.frames == batch.frames
+    for name, t in batch.tensors().items():
+        assert torch.equal(t, getattr(again, name)), name
+
+
+# ------------------------------------------------------------------------------ config
+def test_config_json_round_trip_and_defaults() -> None:
+    cfg = NestConfig.eth_ucy()
+    assert NestConfig.from_json(cfg.to_json()) == cfg
+    assert NestConfig.from_json(cfg.to_json(pretty=True)) == cfg
+    assert NestConfig.from_json("{}") == NestConfig()
+    shipped = json.loads(nest_torch.io.read_checkpoint(WEIGHTS / "highway.safetensors")[2]["config"])
+    assert list(shipped) == list(NestConfig().to_dict())  # the Rust field order
+    assert NestConfig.from_dict(shipped).to_dict() == shipped
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ('{"hidden": 63}', "hidden"),
+        ('{"heads": 3}', "heads"),
+        ('{"modes": 0}', "modes"),
+        ('{"tau": 0}', "tau"),
+        ('{"beta_max": 0}', "beta_max"),
+        ('{"beta_min": 1.0}', "beta_min"),
+        ('{"wta_epsilon": 1.0}', "wta_epsilon"),
+        ('{"max_agents": 0}', "max_agents"),
+        ('{"fixed_beta": 2}', "fixed_beta"),
+        ('{"size_prior_members": -1}', "size_prior_members"),
+        ('{"bogus": 1}', "json"),
+        ('{"readout": "max"}', "json"),
+        ('{"hidden": 6.5}', "json"),
+    ],
+)
+def test_config_validation(text: str, field: str) -> None:
+    with pytest.raises(ConfigError) as err:
+        NestConfig.from_json(text)
+    assert err.value.field == field
+
+
+# ----------------------------------------------------------------- options and ablations
+VARIANTS = [
+    {"ablation": a} for a in nest_torch.config.ABLATIONS
+] + [
+    {"clustering": "anchored"},
+    {"clustering_score": "cosine"},
+    {"clustering_score": "centred_cosine", "alpha_context": "scene"},
+    {"beta_max": 0.05},
+    {"beta_max": 0.05, "beta_min": 0.01},
+    {"readout": "target", "vertex_update": "residual"},
+    {"decoder": "kinematic", "cv_prior": False},
+    {"wta_epsilon": 0.1, "size_prior_weight": 1.0, "size_prior_members": 3.0},
+    {"size_prior_weight": 0.5},
+]
+
+
+@pytest.mark.parametrize(
+    "changes", VARIANTS, ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items())
+)
+def test_every_variant_runs_and_trains(changes: dict) -> None:
+    torch.manual_seed(0)
+    cfg = NestConfig(hidden=16, heads=2, ffn_hidden=32, hyperedges=4, modes=3, t_h=4, t_f=5,
+                     lane_points=6).replace(**changes)
+    model = NestModel(cfg)
+    batch = fake_batch(cfg, lanes=2)
+    out = model.predict(batch)
+    k = cfg.predictor_modes()
+    assert out.loc.shape == out.scale.shape == (3, k, cfg.t_f, 2)
+    assert out.probs.shape == (3, k) and torch.allclose(out.probs.sum(1), torch.ones(3))
+    assert torch.isfinite(out.loc).all() and (out.scale >= cfg.min_scale).all()
+    assert (out.fa[batch.agent_valid == 0] == 0).all()
+    if cfg.uses_hypergraph():
+        assert out.clustering is not None and out.incidence is not None
+        valid = batch.agent_valid.unsqueeze(2)
+        assert (out.incidence * (1 - valid) == 0).all()
+        assert (out.shortcut <= out.incidence).all()
+        assert (out.eta is None) == (not cfg.uses_small_world())
+    else:
+        assert out.clustering is None and out.incidence is None
+    if not cfg.uses_context_fusion():
+        assert torch.equal(out.context, out.interaction)
+    model.train()
+    _, parts = nest_torch.model_loss(model, batch, generator=torch.Generator().manual_seed(1))
+    assert torch.isfinite(parts.total)
+    parts.total.backward()
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+
+
+def test_attention_masking_semantics() -> None:
+    torch.manual_seed(0)
+    attn = MultiHeadAttention(8, 2)
+    torch.nn.init.normal_(attn.in_proj_bias)
+    torch.nn.init.normal_(attn.out_proj.bias)
+    q, kv = torch.randn(2, 3, 8), torch.randn(2, 4, 8)
+    valid = torch.tensor([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    out, w = attn.forward_with_weights(q, kv, kv, valid)
+    assert torch.equal(out[1], torch.zeros(3, 8))  # fully masked: exactly zero, no bias
+    assert torch.equal(w[0, :, :, 2:], torch.zeros(2, 3, 2))  # masked keys: exactly zero
+    # The masked keys' values do not matter.
+    kv2 = kv.clone()
+    kv2[0, 2:] = 1e3
+    fast = attn(q, kv, kv, valid)
+    assert torch.equal(attn(q, kv2, kv2, valid)[0], fast[0])
+    # The fused (scaled_dot_product_attention) path equals the explicit one.
+    assert torch.equal(fast[1], torch.zeros(3, 8))
+    assert torch.allclose(fast, out, atol=1e-6)
+    # Without padding the layer equals torch.nn.MultiheadAttention with the same weights.
+    ref = torch.nn.MultiheadAttention(8, 2, batch_first=True)
+    ref.load_state_dict(attn.state_dict())
+    want, _ = ref(q, kv, kv, need_weights=False)
+    assert torch.allclose(attn(q, kv, kv, torch.ones(2, 4)), want, atol=1e-6)
+
+
+def test_eval_is_independent_of_batching_and_padding() -> None:
+    model = nest_torch.load(WEIGHTS / "eth_ucy-zara1.safetensors")
+    full = nest_torch.load_batch(REPO / "tests/golden/batches/eth_ucy-zara1-test.safetensors")
+    together = model.predict(full)
+    alone = model.predict(full.select([5]))
+    for name in ("loc", "scale", "probs", "fa", "clustering", "alpha"):
+        got = getattr(alone, name)[0]
+        want = getattr(together, name)[5]
+        assert torch.allclose(got, want, atol=1e-5), name
+    assert torch.equal(alone.incidence[0], together.incidence[5])
+    # Trimming the padded width: n real agents of sample 0, padding removed.
+    n = int(full.agent_valid[0].sum())
+    trimmed = full.select([0])
+    for name in ("agents", "agent_mask", "agent_valid", "agent_class"):
+        setattr(trimmed, name, getattr(trimmed, name)[:, :n])
+    small = model.predict(trimmed)
+    assert torch.allclose(small.loc[0], together.loc[0], atol=1e-5)
+    assert torch.equal(small.incidence[0], together.incidence[0, :n])
+
+
+def test_readme_example_runs(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import re
+
+    text = (REPO / "python" / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)  # type: ignore[union-attr]
+    assert len(code.strip().splitlines()) <= 10
+    monkeypatch.chdir(REPO)
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out.splitlines()
+    assert len(printed) == 8 and all(": mode " in line for line in printed)
+
+
+@pytest.mark.parametrize("case", RUST_OUTPUTS, ids=lambda c: c[0])
+def test_outputs_match_rust_reference(case: tuple[str, str, dict]) -> None:
+    stem, batch_stem, want = case
+    model = nest_torch.load(WEIGHTS / f"{stem}.safetensors")
+    batch = nest_torch.load_batch(GOLDEN / "batches" / f"{batch_stem}.safetensors")
+    out = model.predict(batch)
+    got = {
+        "loc_sum": out.loc.double().sum().item(),
+        "loc_abs_sum": out.loc.double().abs().sum().item(),
+        "scale_sum": out.scale.double().sum().item(),
+        "logits_sum": out.logits.double().sum().item(),
+        "fa_abs_sum": out.fa.double().abs().sum().item(),
+    }
+    for key, value in got.items():
+        assert value == pytest.approx(want[key], rel=1e-5, abs=1e-4), key
+    assert out.probs.argmax(1).tolist() == want["best"]
+    if "entries" in want:
+        assert int(out.incidence.sum()) == want["entries"]
+        assert int(out.shortcut.sum()) == want["shortcuts"]
+        assert out.alpha.double().sum().item() == pytest.approx(want["alpha_sum"], rel=1e-6)
+        assert out.clustering.double().sum().item() == pytest.approx(
+            want["clustering_sum"], rel=1e-6
+        )
+
+
+@pytest.mark.parametrize("case", RUST_GRADIENTS, ids=lambda c: c[0])
+def test_gradients_match_rust_reference(case: tuple[str, float, float, dict]) -> None:
+    """Eval sampling with autograd on: the loss and the STE gradients equal Rust's."""
+    stem, total, prior, norms = case
+    model = nest_torch.load(WEIGHTS / f"{stem}.safetensors")
+    name = "highway-test" if stem.startswith("highway") else f"{stem}-test"
+    batch = nest_torch.load_batch(GOLDEN / "batches" / f"{name}.safetensors")
+    _, parts = nest_torch.model_loss(model, batch, sampling="eval", seed=0)
+    assert parts.total.item() == pytest.approx(total, rel=1e-5, abs=1e-5)
+    assert parts.prior.item() == pytest.approx(prior, rel=1e-5, abs=1e-7)
+    parts.total.backward()
+    params = dict(model.named_parameters())
+    for key, norm in norms.items():
+        grad = params[key].grad
+        assert grad is not None, key
+        assert grad.double().norm().item() == pytest.approx(norm, rel=1e-3), key
+
+
+def test_training_gradients_reach_the_neuromodulators() -> None:
+    """Train sampling: the straight-through weights carry gradient to C, Π_α and Π_β."""
+    model = nest_torch.load(WEIGHTS / "highway.safetensors").train()
+    batch = nest_torch.load_batch(GOLDEN / "batches" / "highway-test.safetensors")
+    g = torch.Generator().manual_seed(0)
+    out, parts = nest_torch.model_loss(model, batch, sampling="train", generator=g)
+    parts.total.backward()
+    for key in ("forming.pi_alpha.0.weight", "forming.pi_beta.0.weight", "forming.prototypes",
+                "forming.w_q.weight", "pooling.layers.0.lambda.0.weight"):
+        grad = dict(model.named_parameters())[key].grad
+        assert grad is not None and grad.abs().sum() > 0, key
+    # Train draws come from the generator: a second generator state gives other draws.
+    again = model(batch, sampling="train", generator=g)
+    assert not torch.equal(again.eta, out.eta)
+    assert torch.all((out.eta > 0) & (out.eta <= 1))
