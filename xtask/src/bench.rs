@@ -42,7 +42,7 @@
 //! training: `[64, N, 8, 8]`; scaling: `[1, n, t_h, 8]`.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -52,8 +52,8 @@ use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest_data::{Batch, Dataset, Sample, SampleSpec, Split};
 use nest_model::train::{AdamW, OptimConfig};
 use nest_model::{
-    Ablation, Checkpoint, HypergraphForming, HypergraphPooling, NestConfig, NestLoss, NestModel,
-    PairwiseInteraction, Sampling, seeded_var_builder,
+    Ablation, Checkpoint, FastNest, HypergraphForming, HypergraphPooling, NestConfig, NestLoss,
+    NestModel, PairwiseInteraction, Sampling, seeded_var_builder,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -95,6 +95,14 @@ pub struct Args {
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Time the PyTorch twin (`python/nest_torch`) on the same weights and batches in the same
+    /// run, alternating in blocks, with this Python (default `python3`; it needs torch,
+    /// safetensors and numpy). Without them the Rust side runs alone.
+    #[arg(long, num_args = 0..=1, default_missing_value = "python3", value_name = "PYTHON")]
+    compare_torch: Option<String>,
+    /// Repetitions per contender and block when alternating.
+    #[arg(long, default_value_t = 10)]
+    block: usize,
 }
 
 /// Wall-clock statistics of one measurement, milliseconds.
@@ -244,19 +252,23 @@ fn spaced_samples(
 pub struct ScalingRow {
     /// Agents `n` of the sample (target included).
     pub agents: usize,
-    /// Forward pass of the full model.
+    /// Forward pass of the model on the inference fast path ([`FastNest`]).
+    pub fast: Timing,
+    /// Forward pass of ablation C on the fast path.
+    pub fast_pairwise: Timing,
+    /// Forward pass of the model on the candle path.
     pub full: Timing,
-    /// Forward pass of ablation C.
+    /// Forward pass of ablation C on the candle path.
     pub pairwise: Timing,
-    /// Hypergraph forming + pooling alone on `F_a`.
+    /// Hypergraph forming + pooling alone on `F_a` (candle path).
     pub full_interaction: Timing,
-    /// Pairwise attention alone on `F_a`.
+    /// Pairwise attention alone on `F_a` (candle path).
     pub pairwise_interaction: Timing,
 }
 
-/// A batch measurement.
+/// One case timed side by side: the same batch through each contender, alternating in blocks.
 #[derive(Debug, Clone, Serialize)]
-pub struct BatchTiming {
+pub struct CaseTiming {
     /// Where the samples come from.
     pub source: String,
     /// Samples in the batch `B`.
@@ -265,10 +277,22 @@ pub struct BatchTiming {
     pub padded_agents: usize,
     /// Mean real agents per sample.
     pub mean_agents: f64,
-    /// The timing.
-    pub timing: Timing,
-    /// `B / median`.
-    pub samples_per_s: f64,
+    /// Per contender (`rust-fast`, `rust-candle`, `torch-eager`): its timing.
+    pub timings: BTreeMap<String, Timing>,
+    /// Per contender: `B / median`.
+    pub samples_per_s: BTreeMap<String, f64>,
+    /// Rust's median over PyTorch eager's (the fast path for inference, candle for the
+    /// training step), when PyTorch ran.
+    pub rust_over_torch: Option<f64>,
+}
+
+/// What the PyTorch side reported about itself.
+#[derive(Debug, Clone, Serialize)]
+pub struct TorchInfo {
+    /// The Python interpreter.
+    pub python: String,
+    /// `nest_torch.bench_worker`'s `info` answer (torch version, threads, device).
+    pub info: serde_json::Value,
 }
 
 /// Everything `cargo xtask bench` measures.
@@ -278,6 +302,8 @@ pub struct Report {
     pub device: String,
     /// `candle_core::utils::get_num_threads()`.
     pub candle_threads: usize,
+    /// Threads of the fast path's rayon pool.
+    pub rayon_threads: usize,
     /// `RAYON_NUM_THREADS`, when set.
     pub rayon_num_threads: Option<String>,
     /// `CANDLE_NUM_THREADS`, when set.
@@ -294,20 +320,27 @@ pub struct Report {
     pub parameters: BTreeMap<String, usize>,
     /// Warm-up repetitions before each measurement.
     pub warmup: usize,
+    /// Repetitions per contender and block when alternating.
+    pub block: usize,
+    /// The PyTorch side (`--compare-torch`), or why it did not run.
+    pub torch: Result<TorchInfo, String>,
     /// (1) every agent of a 12-agent scene in one batch.
-    pub scene_latency: BatchTiming,
+    pub scene_latency: CaseTiming,
     /// (2) batched throughput.
-    pub throughput: BatchTiming,
+    pub throughput: CaseTiming,
     /// (3) one training step.
-    pub train_step: BatchTiming,
+    pub train_step: CaseTiming,
     /// (4) forward time against the number of agents, with `s` fixed.
     pub scaling: Vec<ScalingRow>,
     /// Least-squares slope of `log t` over `log n` per column of `scaling`.
     pub scaling_exponent: BTreeMap<String, f64>,
+    /// Least-squares slope of `log t` over `log n` for `n ≥ 64` per column.
+    pub scaling_exponent_from_64: BTreeMap<String, f64>,
     /// The hyperedges `s` of the scaling measurement.
     pub hyperedges: usize,
 }
 
+/// `/proc/loadavg`'s three averages.
 fn load_average() -> Option<Vec<f64>> {
     let text = std::fs::read_to_string("/proc/loadavg").ok()?;
     text.split_whitespace()
@@ -344,24 +377,238 @@ fn param_count(varmap: &VarMap) -> usize {
         .sum()
 }
 
-fn batch_timing(
+/// The PyTorch twin's benchmark worker (`python -m nest_torch.bench_worker`), a child process
+/// answering one JSON line per JSON command line.
+struct TorchWorker {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+    stdout: std::io::BufReader<std::process::ChildStdout>,
+}
+
+impl TorchWorker {
+    /// Starts the worker on `checkpoint` with `threads` intra-op threads; `python/` of this
+    /// repository is put first on `PYTHONPATH`, so the package needs no install.
+    fn start(python: &str, checkpoint: &Path, threads: usize) -> anyhow::Result<(Self, TorchInfo)> {
+        use std::process::{Command, Stdio};
+        let package = Path::new(env!("CARGO_MANIFEST_DIR")).join("../python");
+        let path = match std::env::var_os("PYTHONPATH") {
+            Some(old) => {
+                let mut p = package.into_os_string();
+                p.push(":");
+                p.push(old);
+                p
+            }
+            None => package.into_os_string(),
+        };
+        let mut child = Command::new(python)
+            .args(["-m", "nest_torch.bench_worker", "--checkpoint"])
+            .arg(checkpoint)
+            .args(["--threads", &threads.to_string()])
+            .env("PYTHONPATH", path)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("starting {python}"))?;
+        let stdin = child.stdin.take().context("no stdin")?;
+        let stdout = std::io::BufReader::new(child.stdout.take().context("no stdout")?);
+        let mut worker = TorchWorker {
+            child,
+            stdin,
+            stdout,
+        };
+        let info = worker.call(&serde_json::json!({"cmd": "info"}))?;
+        Ok((
+            worker,
+            TorchInfo {
+                python: python.to_string(),
+                info,
+            },
+        ))
+    }
+
+    fn call(&mut self, request: &serde_json::Value) -> anyhow::Result<serde_json::Value> {
+        use std::io::{BufRead, Write};
+        writeln!(self.stdin, "{request}")?;
+        self.stdin.flush()?;
+        let mut line = String::new();
+        if self.stdout.read_line(&mut line)? == 0 {
+            bail!("the PyTorch worker exited (see its messages above)");
+        }
+        let answer: serde_json::Value = serde_json::from_str(&line)
+            .with_context(|| format!("the PyTorch worker answered {line:?}"))?;
+        if let Some(e) = answer.get("error") {
+            bail!("the PyTorch worker: {e}");
+        }
+        Ok(answer)
+    }
+
+    fn load_batch(&mut self, name: &str, batch: &Batch, dir: &Path) -> anyhow::Result<()> {
+        let path = dir.join(format!("{name}.safetensors"));
+        batch.write_safetensors(&path, &BTreeMap::new())?;
+        self.call(&serde_json::json!({"cmd": "load_batch", "name": name, "path": path}))?;
+        Ok(())
+    }
+
+    /// `iters` timed repetitions of `cmd` (`forward` or `train_step`) on batch `name`, ms.
+    fn time(&mut self, cmd: &str, name: &str, iters: usize) -> anyhow::Result<Vec<f64>> {
+        let answer = self.call(&serde_json::json!({"cmd": cmd, "name": name, "iters": iters}))?;
+        let ms: Vec<f64> = serde_json::from_value(answer["ms"].clone())
+            .with_context(|| format!("the PyTorch worker's {cmd} answer {answer}"))?;
+        if ms.len() != iters {
+            bail!("the PyTorch worker timed {} of {iters} runs", ms.len());
+        }
+        Ok(ms)
+    }
+}
+
+impl Drop for TorchWorker {
+    fn drop(&mut self) {
+        use std::io::Write;
+        let _ = writeln!(self.stdin, "{}", serde_json::json!({"cmd": "quit"}));
+        let _ = self.stdin.flush();
+        let _ = self.child.wait();
+    }
+}
+
+/// One contender of an alternating measurement.
+enum Side<'a> {
+    /// A Rust closure, timed here per repetition.
+    Rust(&'static str, Box<dyn FnMut() -> anyhow::Result<()> + 'a>),
+    /// The PyTorch worker's `cmd` on its batch `name`, timed inside the worker.
+    Torch {
+        cmd: &'static str,
+        name: &'static str,
+    },
+}
+
+/// Times every side on the same work: `warmup` untimed repetitions each, then rounds of
+/// `block` repetitions per side, side after side, until each has `runs` (so a drift of the
+/// machine's load touches every side alike). Returns each side's timing by name.
+fn alternate(
+    label: &str,
+    warmup: usize,
+    runs: usize,
+    block: usize,
+    device: &Device,
+    sides: &mut [Side<'_>],
+    mut torch: Option<&mut TorchWorker>,
+) -> anyhow::Result<BTreeMap<String, Timing>> {
+    let runs = runs.max(1);
+    let block = block.clamp(1, runs);
+    let rounds = runs.div_ceil(block);
+    let bar = Progress::new(label, rounds as u64 + 1);
+    let mut ms: Vec<Vec<f64>> = vec![Vec::with_capacity(runs); sides.len()];
+    let rust = |f: &mut Box<dyn FnMut() -> anyhow::Result<()> + '_>,
+                n: usize,
+                out: Option<&mut Vec<f64>>|
+     -> anyhow::Result<()> {
+        let mut got = Vec::with_capacity(n);
+        for _ in 0..n {
+            let start = Instant::now();
+            f()?;
+            device.synchronize()?;
+            got.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        if let Some(out) = out {
+            out.extend(got);
+        }
+        Ok(())
+    };
+    for side in sides.iter_mut() {
+        match side {
+            Side::Rust(_, f) => rust(f, warmup, None)?,
+            Side::Torch { cmd, name } => {
+                if let Some(w) = torch.as_deref_mut() {
+                    w.time(cmd, name, warmup.max(1))?;
+                }
+            }
+        }
+    }
+    bar.step(1, "warm-up");
+    for round in 0..rounds {
+        let n = block.min(runs - round * block);
+        for (side, out) in sides.iter_mut().zip(ms.iter_mut()) {
+            match side {
+                Side::Rust(_, f) => rust(f, n, Some(out))?,
+                Side::Torch { cmd, name } => {
+                    if let Some(w) = torch.as_deref_mut() {
+                        out.extend(w.time(cmd, name, n)?);
+                    }
+                }
+            }
+        }
+        bar.step(
+            round as u64 + 2,
+            &format!("round {} of {rounds}", round + 1),
+        );
+    }
+    bar.finish();
+    Ok(sides
+        .iter()
+        .zip(&ms)
+        .filter(|(_, ms)| !ms.is_empty())
+        .map(|(side, ms)| {
+            let name = match side {
+                Side::Rust(name, _) => name.to_string(),
+                Side::Torch { .. } => TORCH.to_string(),
+            };
+            (name, Timing::of(ms))
+        })
+        .collect())
+}
+
+/// A column of the scaling table: its median for a row.
+type Column<'a> = &'a dyn Fn(&ScalingRow) -> f64;
+
+/// Contender names in the report.
+const FAST: &str = "rust-fast";
+const CANDLE: &str = "rust-candle";
+const TORCH: &str = "torch-eager";
+
+fn case_timing(
     source: String,
     samples: &[Sample],
-    timing: Timing,
     padded_agents: usize,
-) -> BatchTiming {
+    timings: BTreeMap<String, Timing>,
+    rust: &str,
+) -> CaseTiming {
     let b = samples.len();
-    BatchTiming {
+    let samples_per_s = timings
+        .iter()
+        .map(|(k, t)| (k.clone(), b as f64 / (t.median_ms / 1e3)))
+        .collect();
+    let rust_over_torch = match (timings.get(rust), timings.get(TORCH)) {
+        (Some(r), Some(t)) => Some(r.median_ms / t.median_ms),
+        _ => None,
+    };
+    CaseTiming {
         source,
         samples: b,
         padded_agents,
         mean_agents: samples.iter().map(|s| s.agents.len()).sum::<usize>() as f64 / b.max(1) as f64,
-        samples_per_s: b as f64 / (timing.median_ms / 1e3),
-        timing,
+        timings,
+        samples_per_s,
+        rust_over_torch,
     }
 }
 
-/// Runs the task.
+fn print_case(what: &str, case: &CaseTiming) {
+    println!(
+        "{what}, {} samples (N = {}, {}):",
+        case.samples, case.padded_agents, case.source
+    );
+    for (name, t) in &case.timings {
+        println!(
+            "    {name:<12} median {:>8.2} ms, p95 {:>8.2} ms, {:>8.0} samples/s over {} runs",
+            t.median_ms, t.p95_ms, case.samples_per_s[name], t.runs
+        );
+    }
+    if let Some(r) = case.rust_over_torch {
+        println!("    Rust / PyTorch eager: {r:.2}");
+    }
+}
+
 /// `--batch-size` samples for the throughput (`Split::Test`) and training-step (`Split::Val`)
 /// timings: evenly spaced zara1 samples of that split, or, for a configuration with other
 /// `t_h` / `t_f`, a synthetic scene; with a description of the source.
@@ -389,6 +636,7 @@ fn batch_samples(
     })
 }
 
+/// Runs the task.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.runs < 100 {
         eprintln!(
@@ -405,10 +653,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         load.insert("start".to_string(), l);
     }
     let threads = candle_core::utils::get_num_threads();
+    let rayon_threads = rayon::current_num_threads();
     let rayon = std::env::var("RAYON_NUM_THREADS").ok();
     let candle_env = std::env::var("CANDLE_NUM_THREADS").ok();
     println!(
-        "device {}, {threads} candle threads{}{}, load average {}",
+        "device {}, {threads} candle threads, {rayon_threads} fast-path threads{}{}, load average {}",
         args.device,
         rayon
             .as_deref()
@@ -443,6 +692,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .load_into(&full_map)
             .with_context(|| format!("loading {}", path.display()))?;
     }
+    let fast = FastNest::from_varmap(&config, &full_map)?.with_eval_seed(full.eval_seed());
     let pair_config = NestConfig {
         ablation: Ablation::PairwiseGraph,
         ..config.clone()
@@ -450,6 +700,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let pair_map = VarMap::new();
     let pair_vb = seeded_var_builder(&pair_map, args.seed, DType::F32, &device);
     let pairwise = NestModel::new(&pair_config, pair_vb.clone())?;
+    let fast_pairwise = FastNest::from_varmap(&pair_config, &pair_map)?;
     let mut parameters = BTreeMap::new();
     parameters.insert(format!("{:?}", config.ablation), param_count(&full_map));
     parameters.insert("PairwiseGraph".to_string(), param_count(&pair_map));
@@ -466,6 +717,33 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let eth_ucy_sizes = config.t_h == 8 && config.t_f == 12;
 
+    // The PyTorch twin, on a checkpoint of exactly these weights.
+    let scratch = std::env::temp_dir().join(format!("nest-bench-{}", std::process::id()));
+    let mut torch_worker = None;
+    let torch: Result<TorchInfo, String> = match &args.compare_torch {
+        None => Err("not asked for (--compare-torch [PYTHON])".to_string()),
+        Some(python) => {
+            let started = (|| -> anyhow::Result<(TorchWorker, TorchInfo)> {
+                std::fs::create_dir_all(&scratch)?;
+                let ckpt = scratch.join("model.safetensors");
+                nest_model::checkpoint::save(&full_map, &config, &ckpt)?;
+                TorchWorker::start(python, &ckpt, threads)
+            })();
+            match started {
+                Ok((w, info)) => {
+                    println!("PyTorch: {} via {python}", info.info);
+                    torch_worker = Some(w);
+                    Ok(info)
+                }
+                Err(e) => {
+                    let why = format!("{e:#}");
+                    println!("PyTorch side not available ({why}); timing the Rust side alone");
+                    Err(why)
+                }
+            }
+        }
+    };
+
     // (1) Scene latency.
     let scene = if eth_ucy_sizes {
         twelve_agent_scene(&config)?
@@ -481,32 +759,73 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let batch = Batch::collate(&scene, &device)?;
     let n_pad = batch.agents.dims4()?.1;
-    let timing = measure("scene latency", args.warmup, args.runs, &device, || {
-        forward(&full, &batch)
-    })?;
-    let scene_latency = batch_timing(scene_source, &scene, timing, n_pad);
-    println!(
-        "(1) scene latency, {} samples ({}): median {:.2} ms, p95 {:.2} ms over {} runs",
-        scene_latency.samples, scene_latency.source, timing.median_ms, timing.p95_ms, timing.runs
-    );
+    if let Some(w) = torch_worker.as_mut() {
+        w.load_batch("scene", &batch, &scratch)?;
+    }
+    let timings = alternate(
+        "scene latency",
+        args.warmup,
+        args.runs,
+        args.block,
+        &device,
+        &mut [
+            Side::Rust(
+                FAST,
+                Box::new(|| {
+                    fast.forward(&batch)?;
+                    Ok(())
+                }),
+            ),
+            Side::Rust(CANDLE, Box::new(|| forward(&full, &batch))),
+            Side::Torch {
+                cmd: "forward",
+                name: "scene",
+            },
+        ],
+        torch_worker.as_mut(),
+    )?;
+    let scene_latency = case_timing(scene_source, &scene, n_pad, timings, FAST);
+    print_case("(1) scene latency", &scene_latency);
 
     // (2) Throughput.
     let (samples, source) = batch_samples(&config, args, eth_ucy_sizes, Split::Test)?;
     let batch = Batch::collate(&samples, &device)?;
     let n_pad = batch.agents.dims4()?.1;
-    let timing = measure("throughput", args.warmup, args.runs, &device, || {
-        forward(&full, &batch)
-    })?;
-    let throughput = batch_timing(source, &samples, timing, n_pad);
-    println!(
-        "(2) throughput, batch {} (N = {n_pad}): median {:.2} ms, p95 {:.2} ms: {:.0} samples/s",
-        throughput.samples, timing.median_ms, timing.p95_ms, throughput.samples_per_s
-    );
+    if let Some(w) = torch_worker.as_mut() {
+        w.load_batch("throughput", &batch, &scratch)?;
+    }
+    let timings = alternate(
+        "throughput",
+        args.warmup,
+        args.runs,
+        args.block,
+        &device,
+        &mut [
+            Side::Rust(
+                FAST,
+                Box::new(|| {
+                    fast.forward(&batch)?;
+                    Ok(())
+                }),
+            ),
+            Side::Rust(CANDLE, Box::new(|| forward(&full, &batch))),
+            Side::Torch {
+                cmd: "forward",
+                name: "throughput",
+            },
+        ],
+        torch_worker.as_mut(),
+    )?;
+    let throughput = case_timing(source, &samples, n_pad, timings, FAST);
+    print_case("(2) throughput", &throughput);
 
-    // (3) Training step.
+    // (3) Training step (candle's autograd; PyTorch's on its own copy of the weights).
     let (samples, source) = batch_samples(&config, args, eth_ucy_sizes, Split::Val)?;
     let batch = Batch::collate(&samples, &device)?;
     let n_pad = batch.agents.dims4()?.1;
+    if let Some(w) = torch_worker.as_mut() {
+        w.load_batch("train", &batch, &scratch)?;
+    }
     let train_map = VarMap::new();
     let train_model = NestModel::new(
         &config,
@@ -516,26 +835,37 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Checkpoint::read(path, &device)?.load_into(&train_map)?;
     }
     let mut optim = AdamW::new(&train_map, OptimConfig::default())?;
-    let criterion = NestLoss::default();
+    let criterion = NestLoss::for_config(&config);
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let timing = measure(
+    let timings = alternate(
         "train step",
         args.warmup.min(3),
         args.train_runs,
+        args.block.min(5),
         &device,
-        || {
-            let (_, parts) = train_model.loss(&batch, Sampling::Train(&mut rng), &criterion)?;
-            let grads = parts.total.backward()?;
-            let norm = optim.grad_norm(&grads)?;
-            optim.step(&grads, 1e-4, (1.0 / (norm + 1e-6)).min(1.0))?;
-            Ok(())
-        },
+        &mut [
+            Side::Rust(
+                CANDLE,
+                Box::new(|| {
+                    let (_, parts) =
+                        train_model.loss(&batch, Sampling::Train(&mut rng), &criterion)?;
+                    let grads = parts.total.backward()?;
+                    let norm = optim.grad_norm(&grads)?;
+                    optim.step(&grads, 1e-4, (1.0 / (norm + 1e-6)).min(1.0))?;
+                    Ok(())
+                }),
+            ),
+            Side::Torch {
+                cmd: "train_step",
+                name: "train",
+            },
+        ],
+        torch_worker.as_mut(),
     )?;
-    let train_step = batch_timing(source, &samples, timing, n_pad);
-    println!(
-        "(3) training step, batch {} (N = {n_pad}): median {:.1} ms, p95 {:.1} ms: {:.0} samples/s",
-        train_step.samples, timing.median_ms, timing.p95_ms, train_step.samples_per_s
-    );
+    let train_step = case_timing(source, &samples, n_pad, timings, CANDLE);
+    print_case("(3) training step", &train_step);
+    drop(torch_worker);
+    let _ = std::fs::remove_dir_all(&scratch);
 
     // (4) Scaling with n.
     let forming = if config.ablation.uses_hypergraph() {
@@ -552,6 +882,20 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let samples = synthetic_samples(n, 0..1, &config, args.seed)?;
         let batch = Batch::collate(&samples, &device)?;
         let runs = args.scaling_runs;
+        let fast_t = measure(&format!("fast n={n}"), args.warmup, runs, &device, || {
+            fast.forward(&batch)?;
+            Ok(())
+        })?;
+        let fast_pair_t = measure(
+            &format!("fast pairwise n={n}"),
+            args.warmup,
+            runs,
+            &device,
+            || {
+                fast_pairwise.forward(&batch)?;
+                Ok(())
+            },
+        )?;
         let full_t = measure(&format!("full n={n}"), args.warmup, runs, &device, || {
             forward(&full, &batch)
         })?;
@@ -594,42 +938,59 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             },
         )?;
         println!(
-            "(4) n = {n:>5}: full {:>9.2} ms (forming+pooling {:>8.2} ms), pairwise C {:>9.2} ms (attention {:>8.2} ms)",
-            full_t.median_ms, full_i.median_ms, pair_t.median_ms, pair_i.median_ms
+            "(4) n = {n:>5}: fast {:>8.2} ms (pairwise C {:>8.2} ms); candle: full {:>8.2} ms (forming+pooling {:>7.2} ms), pairwise C {:>8.2} ms (attention {:>7.2} ms)",
+            fast_t.median_ms,
+            fast_pair_t.median_ms,
+            full_t.median_ms,
+            full_i.median_ms,
+            pair_t.median_ms,
+            pair_i.median_ms
         );
         scaling.push(ScalingRow {
             agents: n,
+            fast: fast_t,
+            fast_pairwise: fast_pair_t,
             full: full_t,
             pairwise: pair_t,
             full_interaction: full_i,
             pairwise_interaction: pair_i,
         });
     }
-    let column = |f: &dyn Fn(&ScalingRow) -> f64| {
-        log_log_slope(
-            &scaling
-                .iter()
-                .map(|r| (r.agents as f64, f(r)))
-                .collect::<Vec<_>>(),
-        )
+    let columns: [(&str, Column); 6] = [
+        ("fast", &|r| r.fast.median_ms),
+        ("fast_pairwise", &|r| r.fast_pairwise.median_ms),
+        ("full", &|r| r.full.median_ms),
+        ("pairwise", &|r| r.pairwise.median_ms),
+        ("full_interaction", &|r| r.full_interaction.median_ms),
+        ("pairwise_interaction", &|r| {
+            r.pairwise_interaction.median_ms
+        }),
+    ];
+    let slopes = |from: usize| -> BTreeMap<String, f64> {
+        columns
+            .iter()
+            .map(|(name, f)| {
+                let points: Vec<(f64, f64)> = scaling
+                    .iter()
+                    .filter(|r| r.agents >= from)
+                    .map(|r| (r.agents as f64, f(r)))
+                    .collect();
+                (name.to_string(), log_log_slope(&points))
+            })
+            .collect()
     };
-    let mut exponent = BTreeMap::new();
-    exponent.insert("full".to_string(), column(&|r| r.full.median_ms));
-    exponent.insert("pairwise".to_string(), column(&|r| r.pairwise.median_ms));
-    exponent.insert(
-        "full_interaction".to_string(),
-        column(&|r| r.full_interaction.median_ms),
-    );
-    exponent.insert(
-        "pairwise_interaction".to_string(),
-        column(&|r| r.pairwise_interaction.median_ms),
-    );
+    let exponent = slopes(0);
+    let exponent_64 = slopes(64);
     println!(
-        "    growth exponent of the median over n (log-log slope): full {:.2}, pairwise {:.2}, forming+pooling {:.2}, pairwise attention {:.2}",
+        "    growth exponent of the median over n (log-log slope), all n / n >= 64: fast {:.2} / {:.2}, fast pairwise {:.2} / {:.2}, candle full {:.2} / {:.2}, candle pairwise {:.2} / {:.2}",
+        exponent["fast"],
+        exponent_64["fast"],
+        exponent["fast_pairwise"],
+        exponent_64["fast_pairwise"],
         exponent["full"],
+        exponent_64["full"],
         exponent["pairwise"],
-        exponent["full_interaction"],
-        exponent["pairwise_interaction"]
+        exponent_64["pairwise"],
     );
     if let Some(l) = load_average() {
         load.insert("end".to_string(), l);
@@ -637,6 +998,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let report = Report {
         device: args.device.clone(),
         candle_threads: threads,
+        rayon_threads,
         rayon_num_threads: rayon,
         candle_num_threads: candle_env,
         available_parallelism: std::thread::available_parallelism().map_or(1, usize::from),
@@ -645,11 +1007,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         config: config.clone(),
         parameters,
         warmup: args.warmup,
+        block: args.block,
+        torch,
         scene_latency,
         throughput,
         train_step,
         scaling,
         scaling_exponent: exponent,
+        scaling_exponent_from_64: exponent_64,
         hyperedges: config.hyperedges,
     };
     if let Some(path) = &args.json {

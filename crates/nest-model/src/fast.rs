@@ -159,6 +159,24 @@ impl Dense {
     }
 }
 
+/// `Σ f(x_i)` with 16 partial sums (one AVX-512 register; a single running sum would not
+/// vectorise).
+fn lane_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    let mut acc = [0f32; 16];
+    let chunks = x.chunks_exact(16);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(v);
+        }
+    }
+    let mut total = acc.iter().sum::<f32>();
+    for &v in tail {
+        total += f(v);
+    }
+    total
+}
+
 fn relu(x: &mut [f32]) {
     for v in x {
         *v = v.max(0.0);
@@ -198,13 +216,11 @@ impl Norm {
         let inv_d = (1.0 / d as f64) as f32;
         let eps = LayerNorm::EPS as f32;
         for row in x.chunks_exact_mut(d) {
-            let mean = row.iter().sum::<f32>() * inv_d;
-            let mut var = 0f32;
+            let mean = lane_sum(row, |v| v) * inv_d;
             for v in row.iter_mut() {
                 *v -= mean;
-                var += *v * *v;
             }
-            let denom = (var * inv_d + eps).sqrt();
+            let denom = (lane_sum(row, |v| v * v) * inv_d + eps).sqrt();
             for ((v, w), b) in row.iter_mut().zip(&self.weight).zip(&self.bias) {
                 *v = (*v / denom) * w + b;
             }
@@ -674,7 +690,11 @@ impl FastNest {
         // Phase 1: the encoder over chunks of agents balanced by observed steps.
         let rows: Vec<usize> = (0..view.b * view.n).filter(|&r| view.valid[r]).collect();
         let weight: Vec<usize> = rows.iter().map(|&r| view.observed(r).max(1)).collect();
-        let chunks = balanced(&weight, threads, 64);
+        // At least one chunk per thread, and none much above 1024 tokens (its `[T, 3d]`
+        // activations then stay in a core's L2 cache).
+        let total: usize = weight.iter().sum();
+        let parts = threads.max(total.div_ceil(1024));
+        let chunks = balanced(&weight, parts, 64);
         let encoded: Vec<Vec<f32>> = chunks
             .par_iter()
             .map(|range| self.encode(&view, &rows[range.clone()]))
@@ -722,90 +742,100 @@ impl FastNest {
     fn encode(&self, view: &View, rows: &[usize]) -> Vec<f32> {
         let (d, th, f) = (self.config.hidden, view.th, crate::encoder::AGENT_FEATURES);
         let enc = &self.encoder;
-        // Observed tokens only, each agent's a contiguous run.
-        let mut starts = Vec::with_capacity(rows.len() + 1);
-        let mut x = Vec::new();
-        let mut steps = Vec::new();
-        let mut classes = Vec::new();
-        for &r in rows {
-            starts.push(steps.len());
-            for t in 0..th {
-                if view.mask[r * th + t] > 0.5 {
-                    x.extend_from_slice(&view.agents[(r * th + t) * f..(r * th + t + 1) * f]);
-                    steps.push(t);
-                    classes.push(view.class[r] as usize);
+        ENCODER_BUFFERS.with(|cell| {
+            let mut guard = cell.borrow_mut();
+            let EncoderBuffers {
+                starts,
+                x,
+                steps,
+                classes,
+                h,
+                qkv,
+                merged,
+                a,
+                ff,
+                ff2,
+                scores,
+            } = &mut *guard;
+            // Observed tokens only, each agent's a contiguous run.
+            starts.clear();
+            x.clear();
+            steps.clear();
+            classes.clear();
+            for &r in rows {
+                starts.push(steps.len());
+                for t in 0..th {
+                    if view.mask[r * th + t] > 0.5 {
+                        x.extend_from_slice(&view.agents[(r * th + t) * f..(r * th + t + 1) * f]);
+                        steps.push(t);
+                        classes.push(view.class[r] as usize);
+                    }
                 }
             }
-        }
-        starts.push(steps.len());
-        let tokens = steps.len();
-        let mut h = enc.input_proj.forward(&x, tokens);
-        for (tok, row) in h.chunks_exact_mut(d).enumerate() {
-            let pos = &enc.pos[steps[tok] * d..(steps[tok] + 1) * d];
-            let class = &enc.class[classes[tok] * d..(classes[tok] + 1) * d];
-            for ((v, p), c) in row.iter_mut().zip(pos).zip(class) {
-                *v = (*v + p) + c;
+            starts.push(steps.len());
+            let tokens = steps.len();
+            enc.input_proj.apply(x, tokens, h);
+            for (tok, row) in h.chunks_exact_mut(d).enumerate() {
+                let pos = &enc.pos[steps[tok] * d..(steps[tok] + 1) * d];
+                let class = &enc.class[classes[tok] * d..(classes[tok] + 1) * d];
+                for ((v, p), c) in row.iter_mut().zip(pos).zip(class) {
+                    *v = (*v + p) + c;
+                }
             }
-        }
-        let (mut qkv, mut merged, mut a, mut ff, mut ff2, mut scores) = (
-            Vec::new(),
-            vec![0f32; tokens * d],
-            Vec::new(),
-            Vec::new(),
-            Vec::new(),
-            Vec::new(),
-        );
-        for layer in &enc.layers {
-            layer.attn.qkv.apply(&h, tokens, &mut qkv);
-            for w in starts.windows(2) {
+            merged.clear();
+            merged.resize(tokens * d, 0.0);
+            for layer in &enc.layers {
+                layer.attn.qkv.apply(h, tokens, qkv);
+                for w in starts.windows(2) {
+                    let (o, len) = (w[0], w[1] - w[0]);
+                    if len == 0 {
+                        continue;
+                    }
+                    let q = &qkv[o * 3 * d..];
+                    layer.attn.attend(
+                        q,
+                        3 * d,
+                        len,
+                        &q[d..],
+                        &q[2 * d..],
+                        3 * d,
+                        len,
+                        &mut merged[o * d..(o + len) * d],
+                        scores,
+                    );
+                }
+                layer.attn.out.apply(merged, tokens, a);
+                for (v, x) in h.iter_mut().zip(a.iter()) {
+                    *v += x;
+                }
+                layer.norm1.apply(h);
+                layer.linear1.apply(h, tokens, ff);
+                relu(ff);
+                layer.linear2.apply(ff, tokens, ff2);
+                for (v, x) in h.iter_mut().zip(ff2.iter()) {
+                    *v += x;
+                }
+                layer.norm2.apply(h);
+            }
+            let mut out = vec![0f32; rows.len() * d];
+            for (slot, w) in starts.windows(2).enumerate() {
                 let (o, len) = (w[0], w[1] - w[0]);
                 if len == 0 {
                     continue;
                 }
-                let q = &qkv[o * 3 * d..];
-                layer.attn.attend(
-                    q,
-                    3 * d,
-                    len,
-                    &q[d..],
-                    &q[2 * d..],
-                    3 * d,
-                    len,
-                    &mut merged[o * d..(o + len) * d],
-                    &mut scores,
-                );
-            }
-            layer.attn.out.apply(&merged, tokens, &mut a);
-            for (v, x) in h.iter_mut().zip(&a) {
-                *v += x;
-            }
-            layer.norm1.apply(&mut h);
-            layer.linear1.apply(&h, tokens, &mut ff);
-            relu(&mut ff);
-            layer.linear2.apply(&ff, tokens, &mut ff2);
-            for (v, x) in h.iter_mut().zip(&ff2) {
-                *v += x;
-            }
-            layer.norm2.apply(&mut h);
-        }
-        let mut out = vec![0f32; rows.len() * d];
-        for (slot, w) in starts.windows(2).enumerate() {
-            let (o, len) = (w[0], w[1] - w[0]);
-            if len == 0 {
-                continue;
-            }
-            let dst = &mut out[slot * d..(slot + 1) * d];
-            for t in 0..len {
-                for (acc, v) in dst.iter_mut().zip(&h[(o + t) * d..(o + t + 1) * d]) {
-                    *acc += v;
+                let dst = &mut out[slot * d..(slot + 1) * d];
+                for t in 0..len {
+                    for (acc, v) in dst.iter_mut().zip(&h[(o + t) * d..(o + t + 1) * d]) {
+                        *acc += v;
+                    }
+                }
+                let count = len as f32;
+                for v in dst.iter_mut() {
+                    *v /= count;
                 }
             }
-            let count = len as f32;
-            for v in dst.iter_mut() {
-                *v /= count;
-            }
-        }
-        out
+            out
+        })
     }
 
     /// Phase 2 for the samples `range` of the batch.
@@ -1429,6 +1459,28 @@ impl FastNest {
         }
         fc
     }
+}
+
+/// The encoder's working buffers, kept per thread across calls (no allocation, no page
+/// faults once warm).
+#[derive(Default)]
+struct EncoderBuffers {
+    starts: Vec<usize>,
+    x: Vec<f32>,
+    steps: Vec<usize>,
+    classes: Vec<usize>,
+    h: Vec<f32>,
+    qkv: Vec<f32>,
+    merged: Vec<f32>,
+    a: Vec<f32>,
+    ff: Vec<f32>,
+    ff2: Vec<f32>,
+    scores: Vec<f32>,
+}
+
+thread_local! {
+    static ENCODER_BUFFERS: std::cell::RefCell<EncoderBuffers> =
+        std::cell::RefCell::new(EncoderBuffers::default());
 }
 
 /// What one chunk of samples produces.
