@@ -24,7 +24,7 @@ use nest_eval::predictor::{predict_dataset, predict_dataset_with};
 use nest_eval::report::{ReportRow, horizon_markdown, metrics_json, metrics_markdown};
 use nest_eval::{Accumulator, Baseline, BaselinePredictor, MetricsConfig, Predictor, Summary};
 use nest_model::checkpoint::Checkpoint;
-use nest_model::{HypergraphMode, NestModel};
+use nest_model::{FastNest, HypergraphMode, NestModel};
 use serde_json::{Value, json};
 
 use crate::progress::Progress;
@@ -118,6 +118,11 @@ pub struct Args {
     /// predictions file.
     #[arg(long)]
     with_hypergraph: bool,
+    /// Evaluate on the candle path instead of the inference fast path (`nest_model::fast`;
+    /// the two agree to 1e-5, `tests/fast.rs`). The candle path is always used for
+    /// `--hypergraph empty|random` and `--with-hypergraph`.
+    #[arg(long)]
+    candle: bool,
     /// Counterfactual: drop every surrounding agent, so the model sees only the target (the
     /// baselines never use them). Tells whether a model uses its neighbours at all, whatever
     /// its interaction module (also ablation C).
@@ -183,6 +188,19 @@ impl CheckpointData {
     }
 }
 
+/// The inference fast path of `ckpt`, unless `--candle` or the configuration is one it does
+/// not cover (then `None`, and the candle path evaluates).
+fn fast_path(args: &Args, ckpt: &Checkpoint) -> anyhow::Result<Option<FastNest>> {
+    if args.candle {
+        return Ok(None);
+    }
+    match FastNest::from_checkpoint(ckpt) {
+        Ok(f) => Ok(Some(f)),
+        Err(nest_model::ModelError::Config { .. }) => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// A loaded checkpoint as a model on the CPU.
 pub fn load_model(path: &Path) -> anyhow::Result<(NestModel, Checkpoint)> {
     load_model_on(path, &Device::Cpu)
@@ -216,6 +234,7 @@ pub fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<S
 /// The model and the baselines on `samples`: rows in table order, and the model's records.
 fn evaluate(
     model: &NestModel,
+    fast: Option<&FastNest>,
     samples: &Vec<Sample>,
     batch_size: usize,
     label: &str,
@@ -228,7 +247,13 @@ fn evaluate(
         ks
     };
     let progress = Progress::new(label, 3);
-    let records = predict_dataset_with(model, samples, batch_size, with_hypergraph)?;
+    // The inference fast path computes the same predictions (`tests/fast.rs`); the candle path
+    // is kept for what only it records (counterfactual hypergraphs, per-sample hyperedges).
+    let predictor: &dyn nest_eval::Predictor = match fast {
+        Some(f) if !with_hypergraph && model.hypergraph_mode() == HypergraphMode::Learned => f,
+        _ => model,
+    };
+    let records = predict_dataset_with(predictor, samples, batch_size, with_hypergraph)?;
     progress.step(1, &format!("{} on {} samples", model.name(), records.len()));
     let name = match model.hypergraph_mode() {
         HypergraphMode::Learned => model.name(),
@@ -274,6 +299,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     let (model, ckpt) = load_model(path)?;
     let model = model.with_hypergraph_mode(args.hypergraph);
+    let fast = fast_path(args, &ckpt)?;
     let data = args.data.resolve(&ckpt, path)?;
     let split = args.data.split()?;
     let mut samples = data.samples(split, model.config())?;
@@ -282,6 +308,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     }
     let (rows, records) = evaluate(
         &model,
+        fast.as_ref(),
         &samples,
         args.batch_size,
         &data.run_name(),
@@ -346,8 +373,9 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 path.display()
             );
         }
-        let (model, _) = load_model(&path)?;
+        let (model, ckpt) = load_model(&path)?;
         let model = model.with_hypergraph_mode(args.hypergraph);
+        let fast = fast_path(args, &ckpt)?;
         k = model.modes();
         let data = DatasetArgs {
             dataset: "eth_ucy".into(),
@@ -359,7 +387,14 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         if args.target_only {
             keep_target_only(&mut samples);
         }
-        let (rows, _) = evaluate(&model, &samples, args.batch_size, fold, false)?;
+        let (rows, _) = evaluate(
+            &model,
+            fast.as_ref(),
+            &samples,
+            args.batch_size,
+            fold,
+            false,
+        )?;
         let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
             match rows.get(i).map(|r| at(r, k)) {
                 Some((Some(a), Some(f))) => Ok((a, f)),
