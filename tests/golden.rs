@@ -135,21 +135,51 @@ fn check(label: &str, ckpt: &Path, file: &Path) {
             if let Some(eta) = &graph.eta {
                 assert_eq!(host(eta), want["eta"], "{label}: eta bit for bit");
             }
-            close(label, "C (candle)", &host(&graph.clustering), &want["clustering"], None);
-            close(label, "alpha (candle)", &host(&graph.alpha), &want["alpha"], Some(&valid));
-            close(label, "beta (candle)", &host(&graph.beta), &want["beta"], Some(&valid));
+            close(
+                label,
+                "C (candle)",
+                &host(&graph.clustering),
+                &want["clustering"],
+                None,
+            );
+            close(
+                label,
+                "alpha (candle)",
+                &host(&graph.alpha),
+                &want["alpha"],
+                Some(&valid),
+            );
+            close(
+                label,
+                "beta (candle)",
+                &host(&graph.beta),
+                &want["beta"],
+                Some(&valid),
+            );
             let fast_c: Vec<f32> = got
                 .hypergraphs
                 .iter()
                 .flat_map(|g| g.clustering.iter().copied())
                 .collect();
-            close(label, "C (fast)", &fast_c, &want["clustering"], Some(&valid_cells));
+            close(
+                label,
+                "C (fast)",
+                &fast_c,
+                &want["clustering"],
+                Some(&valid_cells),
+            );
             let fast_alpha: Vec<f32> = got
                 .hypergraphs
                 .iter()
                 .flat_map(|g| g.alpha.iter().copied())
                 .collect();
-            close(label, "alpha (fast)", &fast_alpha, &want["alpha"], Some(&valid));
+            close(
+                label,
+                "alpha (fast)",
+                &fast_alpha,
+                &want["alpha"],
+                Some(&valid),
+            );
         }
         None => assert!(
             !want.contains_key("incidence"),
@@ -183,8 +213,11 @@ fn a_checkpoint_saved_by_pytorch_after_one_step_loads_and_predicts_alike() {
     // Loads strictly (every key, every shape) through the ordinary checkpoint path.
     check("torch-step", &step, &file);
     // And it is a different model from the one it started from: the step moved the weights.
-    let before = Checkpoint::read(root().join("weights/eth_ucy-zara1.safetensors"), &Device::Cpu)
-        .unwrap();
+    let before = Checkpoint::read(
+        root().join("weights/eth_ucy-zara1.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap();
     let after = Checkpoint::read(&step, &Device::Cpu).unwrap();
     assert_eq!(before.config, after.config);
     let moved = before
@@ -196,5 +229,8 @@ fn a_checkpoint_saved_by_pytorch_after_one_step_loads_and_predicts_alike() {
             a != b
         })
         .count();
-    assert!(moved > before.names().len() / 2, "only {moved} tensors moved");
+    assert!(
+        moved > before.names().len() / 2,
+        "only {moved} tensors moved"
+    );
 }

@@ -181,3 +181,43 @@ fn xtask_alias_runs_optimised() {
     let manifest = toml("xtask/Cargo.toml");
     assert_eq!(manifest["package"]["publish"].as_bool(), Some(false));
 }
+
+/// `unsafe` is denied workspace-wide; the one exception is the `gemm` call of nest-model's
+/// fast path (`fast::gemm_strided`), allowed on that function alone.
+#[test]
+fn unsafe_code_lives_in_one_function() {
+    let lints = toml("Cargo.toml");
+    let level = lints["workspace"]["lints"]["rust"]["unsafe_code"].as_str();
+    assert_eq!(level, Some("deny"), "workspace lint unsafe_code");
+    let mut files = Vec::new();
+    for dir in ["crates", "xtask", "src", "tests"] {
+        rust_files(&root().join(dir), &mut files);
+    }
+    let fast = root().join("crates/nest-model/src/fast.rs");
+    let mut seen = 0;
+    for file in &files {
+        let text = read(file);
+        // Lines of code only: comments and strings that mention the word do not count.
+        let hits = text
+            .lines()
+            .map(str::trim_start)
+            .filter(|l| !l.starts_with("//"))
+            .filter(|l| {
+                l.contains("unsafe {")
+                    || l.contains("unsafe fn")
+                    || l.contains("unsafe impl")
+                    || l.contains("allow(unsafe_code")
+                    || l.contains("allow(clippy::too_many_arguments, unsafe_code)")
+            })
+            .count();
+        if file == &fast {
+            seen = hits;
+        } else if file.ends_with("tests/tidy.rs") {
+            // This test names the patterns it looks for.
+        } else {
+            assert_eq!(hits, 0, "{} uses unsafe code", file.display());
+        }
+    }
+    // The attribute and the block of `gemm_strided`.
+    assert_eq!(seen, 2, "fast.rs: expected one allow and one unsafe block");
+}

@@ -5,6 +5,8 @@
 //!   window whose samples have the fewest agents) in one batch;
 //! - `throughput`: 64 evenly spaced zara1 test samples in one batch (criterion reports
 //!   samples/s);
+//! - `scene12_fast`, `throughput_b64_fast`, `forward_vs_agents/fast/n`: the same on the
+//!   inference fast path (`FastNest`, same weights);
 //! - `forward_vs_agents/{full,pairwise}/n`: one sample with `n` agents (target + `n − 1`
 //!   neighbours) from a synthetic pedestrian scene, `n ∈ {12, 64, 256, 1024}`, `s = 8` fixed,
 //!   for the full model and ablation C (pairwise attention);
@@ -33,8 +35,8 @@ use criterion::{
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest_data::{Batch, Dataset, Sample, SampleSpec, Split};
 use nest_model::{
-    Ablation, HypergraphForming, HypergraphPooling, NestConfig, NestModel, PairwiseInteraction,
-    Sampling, seeded_var_builder,
+    Ablation, FastNest, HypergraphForming, HypergraphPooling, NestConfig, NestModel,
+    PairwiseInteraction, Sampling, seeded_var_builder,
 };
 
 type Res<T> = Result<T, Box<dyn Error>>;
@@ -85,6 +87,7 @@ fn run(c: &mut Criterion) -> Res<()> {
     let full_map = VarMap::new();
     let vb = seeded_var_builder(&full_map, 0, DType::F32, &dev);
     let full = NestModel::new(&cfg, vb.clone())?;
+    let fast = FastNest::from_varmap(&cfg, &full_map)?;
     let forming = HypergraphForming::new(&cfg, vb.pp("forming"))?;
     let pooling = HypergraphPooling::new(&cfg, vb.pp("pooling"))?;
     let pair_map = VarMap::new();
@@ -107,6 +110,10 @@ fn run(c: &mut Criterion) -> Res<()> {
     g.bench_function("throughput_b64", |b| {
         b.iter(|| full.forward(&spaced, eval()))
     });
+    g.throughput(Throughput::Elements(12));
+    g.bench_function("scene12_fast", |b| b.iter(|| fast.forward(&scene)));
+    g.throughput(Throughput::Elements(64));
+    g.bench_function("throughput_b64_fast", |b| b.iter(|| fast.forward(&spaced)));
     g.finish();
 
     let mut g = c.benchmark_group("forward_vs_agents");
@@ -122,6 +129,9 @@ fn run(c: &mut Criterion) -> Res<()> {
         });
         g.bench_with_input(BenchmarkId::new("pairwise", n), &batch, |b, batch| {
             b.iter(|| pairwise.forward(batch, eval()))
+        });
+        g.bench_with_input(BenchmarkId::new("fast", n), &batch, |b, batch| {
+            b.iter(|| fast.forward(batch))
         });
         batches.push((n, batch));
     }
