@@ -103,6 +103,12 @@ pub struct Args {
     /// Repetitions per contender and block when alternating.
     #[arg(long, default_value_t = 10)]
     block: usize,
+    /// Pause after each block (milliseconds). Off by default: on the CI machine a pause lets
+    /// the cores clock down, and the next block's first ~30 ms run slower (the medians by
+    /// position in a 10-run block of the 12-agent scene after a 100 ms pause fall from 4.2 to
+    /// 2.9 ms), which penalises the contender with the shortest runs.
+    #[arg(long, default_value_t = 0)]
+    pause_ms: u64,
 }
 
 /// Wall-clock statistics of one measurement, milliseconds.
@@ -322,6 +328,8 @@ pub struct Report {
     pub warmup: usize,
     /// Repetitions per contender and block when alternating.
     pub block: usize,
+    /// Pause after each block, milliseconds.
+    pub pause_ms: u64,
     /// The PyTorch side (`--compare-torch`), or why it did not run.
     pub torch: Result<TorchInfo, String>,
     /// (1) every agent of a 12-agent scene in one batch.
@@ -484,12 +492,15 @@ enum Side<'a> {
 
 /// Times every side on the same work: `warmup` untimed repetitions each, then rounds of
 /// `block` repetitions per side, side after side, until each has `runs` (so a drift of the
-/// machine's load touches every side alike). Returns each side's timing by name.
+/// machine's load touches every side alike), with `pause` after every block. Returns each
+/// side's timing by name.
+#[allow(clippy::too_many_arguments)]
 fn alternate(
     label: &str,
     warmup: usize,
     runs: usize,
     block: usize,
+    pause: std::time::Duration,
     device: &Device,
     sides: &mut [Side<'_>],
     mut torch: Option<&mut TorchWorker>,
@@ -536,6 +547,9 @@ fn alternate(
                         out.extend(w.time(cmd, name, n)?);
                     }
                 }
+            }
+            if !pause.is_zero() {
+                std::thread::sleep(pause);
             }
         }
         bar.step(
@@ -767,6 +781,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.warmup,
         args.runs,
         args.block,
+        std::time::Duration::from_millis(args.pause_ms),
         &device,
         &mut [
             Side::Rust(
@@ -799,6 +814,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.warmup,
         args.runs,
         args.block,
+        std::time::Duration::from_millis(args.pause_ms),
         &device,
         &mut [
             Side::Rust(
@@ -842,6 +858,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         args.warmup.min(3),
         args.train_runs,
         args.block.min(5),
+        std::time::Duration::from_millis(args.pause_ms),
         &device,
         &mut [
             Side::Rust(
@@ -1008,6 +1025,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         parameters,
         warmup: args.warmup,
         block: args.block,
+        pause_ms: args.pause_ms,
         torch,
         scene_latency,
         throughput,
