@@ -9,39 +9,13 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::Device;
+use common::{host, load, root};
 use nest::data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest::data::{Batch, Dataset, SampleSpec, Split};
-use nest::model::{Checkpoint, FastNest, NestModel, Sampling};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn load(path: &Path) -> (NestModel, FastNest) {
-    let ckpt = Checkpoint::read(path, &Device::Cpu).unwrap();
-    let varmap = VarMap::new();
-    let model = NestModel::new(
-        &ckpt.config,
-        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
-    )
-    .unwrap();
-    ckpt.load_into(&varmap).unwrap();
-    let fast = FastNest::from_checkpoint(&ckpt).unwrap();
-    (model, fast)
-}
-
-fn host(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap()
-}
+use nest::model::{FastNest, NestModel, Sampling};
 
 /// The largest `|a − b| / max(1, |b|)`.
 fn worst(a: &[f32], b: &[f32]) -> f64 {

@@ -14,18 +14,16 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::Device;
+use common::{host, load, root};
 use nest::data::Batch;
-use nest::model::{Checkpoint, FastNest, NestModel, Sampling};
+use nest::model::{Checkpoint, Sampling};
 use safetensors::{Dtype, SafeTensors};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// Every f32 tensor of a golden file, flattened, and its metadata.
 fn golden(path: &Path) -> (BTreeMap<String, Vec<f32>>, BTreeMap<String, String>) {
@@ -51,27 +49,6 @@ fn golden(path: &Path) -> (BTreeMap<String, Vec<f32>>, BTreeMap<String, String>)
         })
         .collect();
     (tensors, meta)
-}
-
-fn load(path: &Path) -> (NestModel, FastNest) {
-    let ckpt = Checkpoint::read(path, &Device::Cpu).unwrap();
-    let varmap = VarMap::new();
-    let model = NestModel::new(
-        &ckpt.config,
-        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
-    )
-    .unwrap();
-    ckpt.load_into(&varmap).unwrap();
-    (model, FastNest::from_checkpoint(&ckpt).unwrap())
-}
-
-fn host(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap()
 }
 
 /// Asserts `|got − want| ≤ 1e-5 · max(1, |want|)` everywhere (where `keep` is true).

@@ -771,68 +771,62 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "synthetic 12-agent scene (every agent a target)".to_string(),
         ),
     };
-    let batch = Batch::collate(&scene, &device)?;
-    let n_pad = batch.agents.dims4()?.1;
-    if let Some(w) = torch_worker.as_mut() {
-        w.load_batch("scene", &batch, &scratch)?;
-    }
-    let timings = alternate(
+    // One inference case: the same batch through the fast path, the candle path and PyTorch.
+    let inference = |name: &'static str,
+                     label: &str,
+                     samples: &[Sample],
+                     source: String,
+                     torch_worker: Option<&mut TorchWorker>|
+     -> anyhow::Result<CaseTiming> {
+        let batch = Batch::collate(samples, &device)?;
+        let n_pad = batch.agents.dims4()?.1;
+        let mut torch_worker = torch_worker;
+        if let Some(w) = torch_worker.as_deref_mut() {
+            w.load_batch(name, &batch, &scratch)?;
+        }
+        let timings = alternate(
+            label,
+            args.warmup,
+            args.runs,
+            args.block,
+            std::time::Duration::from_millis(args.pause_ms),
+            &device,
+            &mut [
+                Side::Rust(
+                    FAST,
+                    Box::new(|| {
+                        fast.forward(&batch)?;
+                        Ok(())
+                    }),
+                ),
+                Side::Rust(CANDLE, Box::new(|| forward(&full, &batch))),
+                Side::Torch {
+                    cmd: "forward",
+                    name,
+                },
+            ],
+            torch_worker,
+        )?;
+        Ok(case_timing(source, samples, n_pad, timings, FAST))
+    };
+    let scene_latency = inference(
+        "scene",
         "scene latency",
-        args.warmup,
-        args.runs,
-        args.block,
-        std::time::Duration::from_millis(args.pause_ms),
-        &device,
-        &mut [
-            Side::Rust(
-                FAST,
-                Box::new(|| {
-                    fast.forward(&batch)?;
-                    Ok(())
-                }),
-            ),
-            Side::Rust(CANDLE, Box::new(|| forward(&full, &batch))),
-            Side::Torch {
-                cmd: "forward",
-                name: "scene",
-            },
-        ],
+        &scene,
+        scene_source,
         torch_worker.as_mut(),
     )?;
-    let scene_latency = case_timing(scene_source, &scene, n_pad, timings, FAST);
     print_case("(1) scene latency", &scene_latency);
 
     // (2) Throughput.
     let (samples, source) = batch_samples(&config, args, eth_ucy_sizes, Split::Test)?;
-    let batch = Batch::collate(&samples, &device)?;
-    let n_pad = batch.agents.dims4()?.1;
-    if let Some(w) = torch_worker.as_mut() {
-        w.load_batch("throughput", &batch, &scratch)?;
-    }
-    let timings = alternate(
+    let throughput = inference(
         "throughput",
-        args.warmup,
-        args.runs,
-        args.block,
-        std::time::Duration::from_millis(args.pause_ms),
-        &device,
-        &mut [
-            Side::Rust(
-                FAST,
-                Box::new(|| {
-                    fast.forward(&batch)?;
-                    Ok(())
-                }),
-            ),
-            Side::Rust(CANDLE, Box::new(|| forward(&full, &batch))),
-            Side::Torch {
-                cmd: "forward",
-                name: "throughput",
-            },
-        ],
+        "throughput",
+        &samples,
+        source,
         torch_worker.as_mut(),
     )?;
-    let throughput = case_timing(source, &samples, n_pad, timings, FAST);
     print_case("(2) throughput", &throughput);
 
     // (3) Training step (candle's autograd; PyTorch's on its own copy of the weights).

@@ -305,6 +305,60 @@ impl Attention {
     }
 }
 
+impl Attention {
+    /// Self-attention within each run `starts[k]..starts[k + 1]` of rows of the fused
+    /// projection `qkv [R, 3d]` (each run one sequence, every key valid), heads merged into
+    /// `merged [R, d]`; empty runs are left as they are.
+    fn attend_runs(
+        &self,
+        qkv: &[f32],
+        starts: &[usize],
+        merged: &mut [f32],
+        scores: &mut Vec<f32>,
+    ) {
+        let d = self.d;
+        for w in starts.windows(2) {
+            let (o, len) = (w[0], w[1] - w[0]);
+            if len == 0 {
+                continue;
+            }
+            let q = &qkv[o * 3 * d..];
+            self.attend(
+                q,
+                3 * d,
+                len,
+                &q[d..],
+                &q[2 * d..],
+                3 * d,
+                len,
+                &mut merged[o * d..(o + len) * d],
+                scores,
+            );
+        }
+    }
+}
+
+/// The mean of each run `starts[k]..starts[k + 1]` of the rows of `v [R, d]`, `[runs, d]`
+/// (zeros for an empty run).
+fn run_means(v: &[f32], starts: &[usize], d: usize) -> Vec<f32> {
+    let runs = starts.len().saturating_sub(1);
+    let mut out = vec![0f32; runs * d];
+    for (k, w) in starts.windows(2).enumerate() {
+        let (o, len) = (w[0], w[1] - w[0]);
+        let dst = &mut out[k * d..(k + 1) * d];
+        for r in o..o + len {
+            for (acc, x) in dst.iter_mut().zip(&v[r * d..(r + 1) * d]) {
+                *acc += x;
+            }
+        }
+        let count = (len as f32).max(1.0);
+        for acc in dst.iter_mut() {
+            *acc /= count;
+        }
+    }
+    out
+}
+
 /// One `torch.nn.TransformerEncoderLayer` (post-norm, ReLU).
 #[derive(Debug, Clone)]
 struct EncoderLayer {
@@ -786,24 +840,7 @@ impl FastNest {
             merged.resize(tokens * d, 0.0);
             for layer in &enc.layers {
                 layer.attn.qkv.apply(h, tokens, qkv);
-                for w in starts.windows(2) {
-                    let (o, len) = (w[0], w[1] - w[0]);
-                    if len == 0 {
-                        continue;
-                    }
-                    let q = &qkv[o * 3 * d..];
-                    layer.attn.attend(
-                        q,
-                        3 * d,
-                        len,
-                        &q[d..],
-                        &q[2 * d..],
-                        3 * d,
-                        len,
-                        &mut merged[o * d..(o + len) * d],
-                        scores,
-                    );
-                }
+                layer.attn.attend_runs(qkv, starts, merged, scores);
                 layer.attn.out.apply(merged, tokens, a);
                 for (v, x) in h.iter_mut().zip(a.iter()) {
                     *v += x;
@@ -817,24 +854,8 @@ impl FastNest {
                 }
                 layer.norm2.apply(h);
             }
-            let mut out = vec![0f32; rows.len() * d];
-            for (slot, w) in starts.windows(2).enumerate() {
-                let (o, len) = (w[0], w[1] - w[0]);
-                if len == 0 {
-                    continue;
-                }
-                let dst = &mut out[slot * d..(slot + 1) * d];
-                for t in 0..len {
-                    for (acc, v) in dst.iter_mut().zip(&h[(o + t) * d..(o + t + 1) * d]) {
-                        *acc += v;
-                    }
-                }
-                let count = len as f32;
-                for v in dst.iter_mut() {
-                    *v /= count;
-                }
-            }
-            out
+            // Masked mean over the observed steps (zeros for an agent without one).
+            run_means(h, starts, d)
         })
     }
 
@@ -1271,30 +1292,19 @@ impl FastNest {
                 }
             }
         }
-        let mut fi = vec![0f32; bc * d];
-        for slot in 0..bc {
-            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-            let dst = &mut fi[slot * d..(slot + 1) * d];
-            match cfg.readout {
-                Readout::Target => {
-                    if len > 0 && members[o] == 0 {
-                        dst.copy_from_slice(&v[o * d..(o + 1) * d]);
+        match cfg.readout {
+            Readout::Mean => run_means(&v, &starts[..=bc], d),
+            Readout::Target => {
+                let mut fi = vec![0f32; bc * d];
+                for slot in 0..bc {
+                    let o = starts[slot];
+                    if starts[slot + 1] > o && members[o] == 0 {
+                        fi[slot * d..(slot + 1) * d].copy_from_slice(&v[o * d..(o + 1) * d]);
                     }
                 }
-                Readout::Mean => {
-                    for r in o..o + len {
-                        for (a, x) in dst.iter_mut().zip(&v[r * d..(r + 1) * d]) {
-                            *a += x;
-                        }
-                    }
-                    let count = (len as f32).max(1.0);
-                    for a in dst.iter_mut() {
-                        *a /= count;
-                    }
-                }
+                fi
             }
         }
-        fi
     }
 
     /// Ablation C's pairwise attention and mean; `F_i [Bc, d]`.
@@ -1311,45 +1321,14 @@ impl FastNest {
         let mut merged = vec![0f32; rows * d];
         for (attn, norm) in layers {
             attn.qkv.apply(&v, rows, &mut qkv);
-            for slot in 0..bc {
-                let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-                if len == 0 {
-                    continue;
-                }
-                let q = &qkv[o * 3 * d..];
-                attn.attend(
-                    q,
-                    3 * d,
-                    len,
-                    &q[d..],
-                    &q[2 * d..],
-                    3 * d,
-                    len,
-                    &mut merged[o * d..(o + len) * d],
-                    &mut scores,
-                );
-            }
+            attn.attend_runs(&qkv, starts, &mut merged, &mut scores);
             attn.out.apply(&merged, rows, &mut a);
             for (x, y) in v.iter_mut().zip(&a) {
                 *x += y;
             }
             norm.apply(&mut v);
         }
-        let mut fi = vec![0f32; bc * d];
-        for slot in 0..bc {
-            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-            let dst = &mut fi[slot * d..(slot + 1) * d];
-            for r in o..o + len {
-                for (acc, x) in dst.iter_mut().zip(&v[r * d..(r + 1) * d]) {
-                    *acc += x;
-                }
-            }
-            let count = (len as f32).max(1.0);
-            for acc in dst.iter_mut() {
-                *acc /= count;
-            }
-        }
-        fi
+        run_means(&v, &starts[..=bc], d)
     }
 
     /// Lane encoder and context fusion; `F_c [Bc, d]`.
@@ -1639,41 +1618,15 @@ impl nest_eval::Predictor for FastNest {
         let out = self
             .forward(batch)
             .map_err(|e| nest_eval::EvalError::Invalid(format!("nest: {e}")))?;
-        let (kk, tf) = (out.modes, out.horizon);
-        Ok(batch
-            .transforms
-            .iter()
-            .enumerate()
-            .map(|(b, frame)| {
-                (0..kk)
-                    .map(|g| {
-                        let o = (b * kk + g) * tf * 2;
-                        nest_eval::Mode {
-                            prob: f64::from(out.probs[b * kk + g]),
-                            generator: Some(g),
-                            xy: (0..tf)
-                                .map(|t| {
-                                    frame.to_world([
-                                        f64::from(out.loc[o + 2 * t]),
-                                        f64::from(out.loc[o + 2 * t + 1]),
-                                    ])
-                                })
-                                .collect(),
-                            scale: Some(
-                                (0..tf)
-                                    .map(|t| {
-                                        [
-                                            f64::from(out.scale[o + 2 * t]),
-                                            f64::from(out.scale[o + 2 * t + 1]),
-                                        ]
-                                    })
-                                    .collect(),
-                            ),
-                        }
-                    })
-                    .collect()
-            })
-            .collect())
+        let wide = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| f64::from(x)).collect() };
+        Ok(crate::model::world_modes(
+            &wide(&out.loc),
+            &wide(&out.scale),
+            &wide(&out.probs),
+            &batch.transforms,
+            out.modes,
+            out.horizon,
+        ))
     }
 }
 

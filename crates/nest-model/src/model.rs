@@ -398,34 +398,61 @@ impl NestModel {
             _ => None,
         };
         let pred = &out.prediction;
-        let loc = to_vec4(&pred.loc)?;
-        let scale = to_vec4(&pred.scale)?;
-        let probs = pred
-            .probs
-            .to_dtype(candle_core::DType::F64)?
-            .to_vec2::<f64>()?;
-        let modes = loc
-            .iter()
-            .zip(&scale)
-            .zip(&probs)
-            .zip(&batch.transforms)
-            .map(|(((loc_b, scale_b), probs_b), frame)| {
-                loc_b
-                    .iter()
-                    .zip(scale_b)
-                    .zip(probs_b)
-                    .enumerate()
-                    .map(|(generator, ((loc_k, scale_k), &prob))| nest_eval::Mode {
-                        prob,
-                        generator: Some(generator),
-                        xy: loc_k.iter().map(|p| frame.to_world([p[0], p[1]])).collect(),
-                        scale: Some(scale_k.iter().map(|s| [s[0], s[1]]).collect()),
-                    })
-                    .collect()
-            })
-            .collect();
+        let flat = |t: &Tensor| -> candle_core::Result<Vec<f64>> {
+            t.to_dtype(candle_core::DType::F64)?
+                .flatten_all()?
+                .to_vec1::<f64>()
+        };
+        let modes = world_modes(
+            &flat(&pred.loc)?,
+            &flat(&pred.scale)?,
+            &flat(&pred.probs)?,
+            &batch.transforms,
+            self.modes(),
+            horizon,
+        );
         Ok((modes, graphs))
     }
+}
+
+/// Every sample's modes in world coordinates, in generator order: locations mapped with the
+/// sample's `Frame2::to_world`, scales as predicted (target frame; see the `Predictor`
+/// implementation of [`NestModel`]).
+///
+/// # Shapes
+/// `loc`, `scale [B, K, t_f, 2]`, `probs [B, K]` (flat, row-major), `transforms [B]` →
+/// `B` lists of `K` modes.
+pub(crate) fn world_modes(
+    loc: &[f64],
+    scale: &[f64],
+    probs: &[f64],
+    transforms: &[nest_data::Frame2],
+    modes: usize,
+    horizon: usize,
+) -> Vec<Vec<nest_eval::Mode>> {
+    transforms
+        .iter()
+        .enumerate()
+        .map(|(b, frame)| {
+            (0..modes)
+                .map(|g| {
+                    let o = (b * modes + g) * horizon * 2;
+                    nest_eval::Mode {
+                        prob: probs[b * modes + g],
+                        generator: Some(g),
+                        xy: (0..horizon)
+                            .map(|t| frame.to_world([loc[o + 2 * t], loc[o + 2 * t + 1]]))
+                            .collect(),
+                        scale: Some(
+                            (0..horizon)
+                                .map(|t| [scale[o + 2 * t], scale[o + 2 * t + 1]])
+                                .collect(),
+                        ),
+                    }
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// The constant-velocity extrapolation of each target in its own frame, `v₀ · t · Δt` for
@@ -476,15 +503,4 @@ pub fn decode_locations(a: &Tensor, dt: f64) -> Result<Tensor> {
     let m = Tensor::from_vec(m, (1, tf, tf), a.device())?.to_dtype(a.dtype())?;
     let flat = a.reshape((b * k, tf, c))?;
     Ok(m.broadcast_matmul(&flat)?.reshape((b, k, tf, c))?)
-}
-
-/// A `[B, K, T, C]` tensor as f64 nested vectors.
-fn to_vec4(t: &Tensor) -> candle_core::Result<Vec<Vec<Vec<Vec<f64>>>>> {
-    let (b, k, tt, c) = t.dims4()?;
-    let flat = t
-        .to_dtype(candle_core::DType::F64)?
-        .reshape((b * k, tt, c))?
-        .to_vec3::<f64>()?;
-    let mut it = flat.into_iter();
-    Ok((0..b).map(|_| it.by_ref().take(k).collect()).collect())
 }
