@@ -49,8 +49,7 @@ use nest_hypergraph::EtaKey;
 use rayon::prelude::*;
 
 use crate::config::{
-    Ablation, AlphaContext, ClusteringMode, ClusteringScore, Decoder, NestConfig, Readout,
-    VertexUpdate,
+    AlphaContext, ClusteringMode, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
 };
 use crate::error::{ModelError, Result};
 use crate::forming::ALPHA_SD_EPS;
@@ -1601,20 +1600,11 @@ fn balanced(weights: &[usize], parts: usize, min_weight: usize) -> Vec<std::ops:
 /// World-frame modes of every sample, as [`crate::NestModel`]'s evaluation returns them.
 impl nest_eval::Predictor for FastNest {
     fn name(&self) -> String {
-        match self.config.ablation {
-            Ablation::Full => "nest".to_string(),
-            other => format!("nest-{}", other.letter()),
-        }
+        crate::model::predictor_name(self.config.ablation)
     }
 
     fn predict(&self, batch: &Batch) -> nest_eval::Result<Vec<Vec<nest_eval::Mode>>> {
-        let horizon = batch.future.dims3()?.1;
-        if horizon != self.config.t_f {
-            return Err(nest_eval::EvalError::Shape(format!(
-                "batch has {horizon} future steps, the model predicts t_f = {}",
-                self.config.t_f
-            )));
-        }
+        crate::model::check_horizon(batch, self.config.t_f)?;
         let out = self
             .forward(batch)
             .map_err(|e| nest_eval::EvalError::Invalid(format!("nest: {e}")))?;

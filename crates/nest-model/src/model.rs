@@ -340,10 +340,7 @@ impl NestModel {
 /// from them are only exact for a target heading of 0 (or a multiple of π/2).
 impl nest_eval::Predictor for NestModel {
     fn name(&self) -> String {
-        match self.config.ablation {
-            Ablation::Full => "nest".to_string(),
-            other => format!("nest-{}", other.letter()),
-        }
+        predictor_name(self.config.ablation)
     }
 
     fn predict(&self, batch: &Batch) -> nest_eval::Result<Vec<Vec<nest_eval::Mode>>> {
@@ -376,13 +373,7 @@ impl NestModel {
         Option<Vec<nest_eval::SampleHypergraph>>,
     )> {
         let to_eval = |e: crate::ModelError| nest_eval::EvalError::Invalid(format!("nest: {e}"));
-        let horizon = batch.future.dims3()?.1;
-        if horizon != self.config.t_f {
-            return Err(nest_eval::EvalError::Shape(format!(
-                "batch has {horizon} future steps, the model predicts t_f = {}",
-                self.config.t_f
-            )));
-        }
+        let horizon = check_horizon(batch, self.config.t_f)?;
         let out = self
             .forward(
                 batch,
@@ -413,6 +404,28 @@ impl NestModel {
         );
         Ok((modes, graphs))
     }
+}
+
+/// The `nest_eval::Predictor` name of a model: `nest`, or `nest-A` .. `nest-E` for an ablation.
+pub(crate) fn predictor_name(ablation: Ablation) -> String {
+    match ablation {
+        Ablation::Full => "nest".to_string(),
+        other => format!("nest-{}", other.letter()),
+    }
+}
+
+/// `t_f` of `batch`, which must be the model's.
+///
+/// # Errors
+/// [`nest_eval::EvalError::Shape`] when the batch has another number of future steps.
+pub(crate) fn check_horizon(batch: &Batch, t_f: usize) -> nest_eval::Result<usize> {
+    let horizon = batch.future.dims3()?.1;
+    if horizon != t_f {
+        return Err(nest_eval::EvalError::Shape(format!(
+            "batch has {horizon} future steps, the model predicts t_f = {t_f}"
+        )));
+    }
+    Ok(horizon)
 }
 
 /// Every sample's modes in world coordinates, in generator order: locations mapped with the
