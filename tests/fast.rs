@@ -12,7 +12,7 @@
 mod common;
 
 use candle_core::Device;
-use common::{host, load, root};
+use common::{gather, host, load, root};
 use nest::data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest::data::{Batch, Dataset, SampleSpec, Split};
 use nest::model::{FastNest, NestModel, Sampling};
@@ -48,11 +48,7 @@ fn compare(label: &str, model: &NestModel, fast: &FastNest, batch: &Batch) {
         for (v, e, _) in graph.incidence.incidence.entries() {
             dense[v * s + e % s] = 1;
         }
-        let fast_dense: Vec<u8> = got
-            .hypergraphs
-            .iter()
-            .flat_map(|g| g.incidence.iter().copied())
-            .collect();
+        let fast_dense: Vec<u8> = gather(&got.hypergraphs, |g| &g.incidence);
         let differ = dense
             .iter()
             .zip(&fast_dense)
@@ -60,11 +56,7 @@ fn compare(label: &str, model: &NestModel, fast: &FastNest, batch: &Batch) {
             .count();
         assert_eq!(differ, 0, "{label}: {differ} memberships differ");
         let c = host(&graph.clustering);
-        let fast_c: Vec<f32> = got
-            .hypergraphs
-            .iter()
-            .flat_map(|g| g.clustering.iter().copied())
-            .collect();
+        let fast_c: Vec<f32> = gather(&got.hypergraphs, |g| &g.clustering);
         let w = worst(&fast_c, &c);
         assert!(w <= 1e-5, "{label}: C differs by {w:e}");
     } else {

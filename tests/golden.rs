@@ -20,7 +20,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use candle_core::Device;
-use common::{host, load, root};
+use common::{gather, host, load, root};
 use nest::data::Batch;
 use nest::model::{Checkpoint, Sampling};
 use safetensors::{Dtype, SafeTensors};
@@ -103,10 +103,9 @@ fn check(label: &str, ckpt: &Path, file: &Path) {
             }
             assert_eq!(incidence, want["incidence"], "{label}: incidence (candle)");
             assert_eq!(shortcut, want["shortcut"], "{label}: shortcuts (candle)");
-            let fast_inc: Vec<f32> = got
-                .hypergraphs
-                .iter()
-                .flat_map(|g| g.incidence.iter().map(|&x| f32::from(x)))
+            let fast_inc: Vec<f32> = gather(&got.hypergraphs, |g| &g.incidence)
+                .into_iter()
+                .map(f32::from)
                 .collect();
             assert_eq!(fast_inc, want["incidence"], "{label}: incidence (fast)");
             if let Some(eta) = &graph.eta {
@@ -133,11 +132,7 @@ fn check(label: &str, ckpt: &Path, file: &Path) {
                 &want["beta"],
                 Some(&valid),
             );
-            let fast_c: Vec<f32> = got
-                .hypergraphs
-                .iter()
-                .flat_map(|g| g.clustering.iter().copied())
-                .collect();
+            let fast_c: Vec<f32> = gather(&got.hypergraphs, |g| &g.clustering);
             close(
                 label,
                 "C (fast)",
@@ -145,11 +140,7 @@ fn check(label: &str, ckpt: &Path, file: &Path) {
                 &want["clustering"],
                 Some(&valid_cells),
             );
-            let fast_alpha: Vec<f32> = got
-                .hypergraphs
-                .iter()
-                .flat_map(|g| g.alpha.iter().copied())
-                .collect();
+            let fast_alpha: Vec<f32> = gather(&got.hypergraphs, |g| &g.alpha);
             close(
                 label,
                 "alpha (fast)",

@@ -177,19 +177,8 @@ class NestConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ConfigError(name, f"must be a non-negative integer, got {value!r}")
-        for name in (
-            "hidden",
-            "heads",
-            "encoder_layers",
-            "ffn_hidden",
-            "lane_layers",
-            "hyperedges",
-            "modes",
-            "pooling_iterations",
-            "t_h",
-            "t_f",
-        ):
-            if getattr(self, name) == 0:
+        for name in _INT_FIELDS:
+            if name != "lane_points" and getattr(self, name) == 0:
                 raise ConfigError(name, "must be at least 1")
         if self.max_agents is not None and self.max_agents == 0:
             raise ConfigError("max_agents", "must be at least 1 (the target)")

@@ -35,3 +35,14 @@ pub fn host(t: &Tensor) -> Vec<f32> {
         .to_vec1::<f32>()
         .unwrap()
 }
+
+/// One field of every sample's fast-path hypergraph, concatenated (`[B, N, s]` or `[B, N]`).
+pub fn gather<T: Copy>(
+    graphs: &[nest::model::FastHypergraph],
+    field: impl Fn(&nest::model::FastHypergraph) -> &[T],
+) -> Vec<T> {
+    graphs
+        .iter()
+        .flat_map(|g| field(g).iter().copied())
+        .collect()
+}

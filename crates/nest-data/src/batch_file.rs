@@ -33,18 +33,6 @@ use crate::frame::Frame2;
 /// The value of the `format` metadata key of a batch file.
 pub const BATCH_FORMAT: &str = "nest-batch-1";
 
-/// The tensor names of a batch file, in [`Batch`] field order (`lanes`, `lane_valid` optional).
-pub const BATCH_TENSORS: [&str; 8] = [
-    "agents",
-    "agent_mask",
-    "agent_valid",
-    "agent_class",
-    "lanes",
-    "lane_valid",
-    "future",
-    "future_mask",
-];
-
 fn bad(path: &Path, what: impl Into<String>) -> DataError {
     DataError::Record {
         path: path.to_path_buf(),
@@ -66,74 +54,41 @@ fn record(path: &Path, field: &str, message: impl Into<String>) -> DataError {
 /// One stored tensor: name, dtype, shape, little-endian bytes.
 type Stored = (&'static str, Dtype, Vec<usize>, Vec<u8>);
 
-/// The batch's tensors as stored.
+/// The batch's tensors as stored, in [`Batch`] field order (`lanes`, `lane_valid` only when
+/// the batch has both).
 fn stored(batch: &Batch) -> Result<Vec<Stored>> {
-    let f32_bytes = |t: &Tensor| -> Result<Vec<u8>> {
-        Ok(t.to_dtype(DType::F32)?
-            .flatten_all()?
-            .to_vec1::<f32>()?
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect())
+    let lanes = match (&batch.lanes, &batch.lane_valid) {
+        (Some(l), Some(v)) => Some((l, v)),
+        _ => None,
     };
-    let mut out = vec![
-        (
-            "agents",
-            Dtype::F32,
-            batch.agents.dims().to_vec(),
-            f32_bytes(&batch.agents)?,
-        ),
-        (
-            "agent_mask",
-            Dtype::F32,
-            batch.agent_mask.dims().to_vec(),
-            f32_bytes(&batch.agent_mask)?,
-        ),
-        (
-            "agent_valid",
-            Dtype::F32,
-            batch.agent_valid.dims().to_vec(),
-            f32_bytes(&batch.agent_valid)?,
-        ),
-        (
-            "agent_class",
-            Dtype::I64,
-            batch.agent_class.dims().to_vec(),
-            batch
-                .agent_class
-                .to_dtype(DType::I64)?
-                .flatten_all()?
-                .to_vec1::<i64>()?
-                .iter()
-                .flat_map(|v| v.to_le_bytes())
-                .collect(),
-        ),
-        (
-            "future",
-            Dtype::F32,
-            batch.future.dims().to_vec(),
-            f32_bytes(&batch.future)?,
-        ),
-        (
-            "future_mask",
-            Dtype::F32,
-            batch.future_mask.dims().to_vec(),
-            f32_bytes(&batch.future_mask)?,
-        ),
+    let tensors = [
+        ("agents", Some(&batch.agents)),
+        ("agent_mask", Some(&batch.agent_mask)),
+        ("agent_valid", Some(&batch.agent_valid)),
+        ("agent_class", Some(&batch.agent_class)),
+        ("lanes", lanes.map(|(l, _)| l)),
+        ("lane_valid", lanes.map(|(_, v)| v)),
+        ("future", Some(&batch.future)),
+        ("future_mask", Some(&batch.future_mask)),
     ];
-    if let (Some(lanes), Some(valid)) = (&batch.lanes, &batch.lane_valid) {
-        out.push((
-            "lanes",
-            Dtype::F32,
-            lanes.dims().to_vec(),
-            f32_bytes(lanes)?,
-        ));
-        out.push((
-            "lane_valid",
-            Dtype::F32,
-            valid.dims().to_vec(),
-            f32_bytes(valid)?,
-        ));
+    let mut out = Vec::with_capacity(tensors.len());
+    for (name, t) in tensors {
+        let Some(t) = t else { continue };
+        let flat = t.flatten_all()?;
+        let (dtype, bytes): (Dtype, Vec<u8>) = if name == "agent_class" {
+            let values = flat.to_dtype(DType::I64)?.to_vec1::<i64>()?;
+            (
+                Dtype::I64,
+                values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            )
+        } else {
+            let values = flat.to_dtype(DType::F32)?.to_vec1::<f32>()?;
+            (
+                Dtype::F32,
+                values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            )
+        };
+        out.push((name, dtype, t.dims().to_vec(), bytes));
     }
     Ok(out)
 }
