@@ -7,7 +7,11 @@
 # into weights/).
 # Every run is seeded; on the same machine and thread count the numbers repeat exactly. The
 # shipped weights were trained with RAYON_NUM_THREADS=1, two runs at a time (one core each) on
-# a 2-core machine.
+# a 2-core machine, with the reference training step (one candle graph per batch), which every
+# run here pins with `--step reference`. `cargo xtask train` defaults to the sharded step
+# (2 shards with fused CPU kernels, about 2.4x faster per step on 2 cores), which computes the
+# same gradient up to rounding but does not reproduce these files bit for bit
+# (crates/nest-model/README.md, "Training speed").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_TOP_PAD_=268435456
@@ -23,7 +27,7 @@ has() { for s in "${steps[@]}"; do [[ $s == "$1" ]] && return 0; done; return 1;
 if has clustering; then
   for c in prototypes anchored; do
     rm -rf runs/clustering-$c
-    $X train --dataset eth_ucy --fold zara1 --clustering $c --epochs 2 --train-limit 4000 \
+    $X train --step reference --dataset eth_ucy --fold zara1 --clustering $c --epochs 2 --train-limit 4000 \
       --val-limit 2000 --seed 0 --out runs/clustering-$c
   done
 fi
@@ -38,7 +42,7 @@ if has folds; then
   for f in eth hotel univ zara1 zara2; do
     e=4; [[ $f == univ ]] && e=8
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs $e \
+    $X train --step reference --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs $e \
       --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
@@ -53,7 +57,7 @@ highway_runs() {
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for ab in "$@"; do
     rm -rf runs/highd-$ab-seed0
-    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+    $X train --step reference --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
       --ablation $ab --epochs 6 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab-seed0
   done
 }
@@ -73,7 +77,7 @@ if has groups; then
   for s in 1 2; do
     for ab in F B C; do
       rm -rf runs/highd-$ab-seed$s
-      $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+      $X train --step reference --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
         --ablation $ab --epochs 6 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-$ab-seed$s
     done
   done

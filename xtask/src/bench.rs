@@ -53,7 +53,8 @@ use nest_data::{Batch, Dataset, Sample, SampleSpec, Split};
 use nest_model::train::{AdamW, OptimConfig};
 use nest_model::{
     Ablation, Checkpoint, FastNest, HypergraphForming, HypergraphPooling, NestConfig, NestLoss,
-    NestModel, PairwiseInteraction, Sampling, seeded_var_builder,
+    NestModel, PairwiseInteraction, Sampling, StepSampling, TrainOptions, TrainStep,
+    batch_gradients, seeded_var_builder,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -578,6 +579,8 @@ type Column<'a> = &'a dyn Fn(&ScalingRow) -> f64;
 /// Contender names in the report.
 const FAST: &str = "rust-fast";
 const CANDLE: &str = "rust-candle";
+/// The training step [`TrainStep::Sharded`] (the reference step is [`CANDLE`]).
+const SHARDED: &str = "rust-sharded";
 const TORCH: &str = "torch-eager";
 
 fn case_timing(
@@ -845,8 +848,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Checkpoint::read(path, &device)?.load_into(&train_map)?;
     }
     let mut optim = AdamW::new(&train_map, OptimConfig::default())?;
+    // The two Rust sides step the same weights, each with its own optimiser state (timing
+    // only; neither trains to a result).
+    let mut optim_ref = AdamW::new(&train_map, OptimConfig::default())?;
     let criterion = NestLoss::for_config(&config);
+    let vars = train_map.all_vars();
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut rng_ref = ChaCha8Rng::seed_from_u64(args.seed);
+    let shards = TrainOptions::default().shards;
     let timings = alternate(
         "train step",
         args.warmup.min(3),
@@ -856,13 +865,38 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         &device,
         &mut [
             Side::Rust(
-                CANDLE,
+                SHARDED,
                 Box::new(|| {
-                    let (_, parts) =
-                        train_model.loss(&batch, Sampling::Train(&mut rng), &criterion)?;
-                    let grads = parts.total.backward()?;
+                    let (grads, _) = batch_gradients(
+                        &train_model,
+                        &vars,
+                        &samples,
+                        &device,
+                        &criterion,
+                        TrainStep::Sharded,
+                        shards,
+                        StepSampling::Train(&mut rng),
+                    )?;
                     let norm = optim.grad_norm(&grads)?;
                     optim.step(&grads, 1e-4, (1.0 / (norm + 1e-6)).min(1.0))?;
+                    Ok(())
+                }),
+            ),
+            Side::Rust(
+                CANDLE,
+                Box::new(|| {
+                    let (grads, _) = batch_gradients(
+                        &train_model,
+                        &vars,
+                        &samples,
+                        &device,
+                        &criterion,
+                        TrainStep::Reference,
+                        1,
+                        StepSampling::Train(&mut rng_ref),
+                    )?;
+                    let norm = optim_ref.grad_norm(&grads)?;
+                    optim_ref.step(&grads, 1e-4, (1.0 / (norm + 1e-6)).min(1.0))?;
                     Ok(())
                 }),
             ),
@@ -873,7 +907,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ],
         torch_worker.as_mut(),
     )?;
-    let train_step = case_timing(source, &samples, n_pad, timings, CANDLE);
+    let train_step = case_timing(source, &samples, n_pad, timings, SHARDED);
     print_case("(3) training step", &train_step);
     drop(torch_worker);
     let _ = std::fs::remove_dir_all(&scratch);

@@ -26,7 +26,7 @@ use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::registry::Source;
 use nest_data::{Sample, Split};
-use nest_model::train::{EpochRecord, Observer, TrainOptions, Trainer};
+use nest_model::train::{EpochRecord, Observer, TrainOptions, TrainStep, Trainer};
 use nest_model::{Ablation, ClusteringMode, NestConfig, RunLock};
 use serde::{Deserialize, Serialize};
 
@@ -169,6 +169,15 @@ pub struct Args {
     /// --resume the run's).
     #[arg(long)]
     train_limit: Option<usize>,
+    /// How a step computes the gradient: sharded (default: the batch split into --shards
+    /// shards on their own threads, fused CPU kernels) or reference (one candle graph, the
+    /// step of the shipped checkpoints; weights/train.sh pins it).
+    #[arg(long, value_parser = ["sharded", "reference"])]
+    step: Option<String>,
+    /// Shards of each batch under --step sharded (default 2; fixed per run, so the numbers do
+    /// not depend on the machine's thread count).
+    #[arg(long)]
+    shards: Option<usize>,
     /// Continue the run in --out from its last completed epoch.
     #[arg(long)]
     resume: bool,
@@ -221,6 +230,15 @@ pub fn preset_options(dataset: &str) -> TrainOptions {
             val_limit: 2000,
             ..TrainOptions::default()
         },
+    }
+}
+
+/// `--step`: `sharded` or `reference`.
+fn parse_step(s: &str) -> anyhow::Result<TrainStep> {
+    match s {
+        "sharded" => Ok(TrainStep::Sharded),
+        "reference" => Ok(TrainStep::Reference),
+        other => bail!("--step: expected sharded or reference, got {other}"),
     }
 }
 
@@ -367,6 +385,9 @@ fn resume_differences(trainer: &Trainer, stored: &RunOptions, args: &Args) -> Ve
         args.rotation_deg.as_ref(),
     );
     differ(&mut d, "--val-limit", &o.val_limit, args.val_limit.as_ref());
+    let step = args.step.as_deref().and_then(|s| parse_step(s).ok());
+    differ(&mut d, "--step", &o.step, step.as_ref());
+    differ(&mut d, "--shards", &o.shards, args.shards.as_ref());
     if let Some(epochs) = args.epochs
         && epochs < o.epochs
     {
@@ -495,6 +516,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(v) = args.val_limit {
             options.val_limit = v;
         }
+        if let Some(v) = &args.step {
+            options.step = parse_step(v)?;
+        }
+        if let Some(v) = args.shards {
+            options.shards = v;
+        }
         let config = build_config(args, None)?;
         let train_limit = args.train_limit.unwrap_or(0);
         let mut t = Trainer::new(&config, &options, &out, &device)?;
@@ -622,6 +649,8 @@ pub(crate) mod tests {
             rotation_deg: None,
             val_limit: Some(16),
             train_limit: Some(32),
+            step: None,
+            shards: None,
             resume: false,
             device: "cpu".into(),
         }
@@ -647,6 +676,8 @@ pub(crate) mod tests {
             rotation_deg: None,
             val_limit: None,
             train_limit: None,
+            step: None,
+            shards: None,
             resume: true,
             device: "cpu".into(),
         }

@@ -141,11 +141,13 @@ impl MultiHeadAttention {
             let len = x.dim(1)?;
             // One 2-D product over the flattened rows: a broadcast matmul's backward would
             // materialise one weight gradient per batch row (see `crate::linear`).
-            let y = x.reshape((b * len, d))?.matmul(&w.t()?)?;
-            Ok(crate::linear::add_row(&y, &bias)?
-                .reshape((b, len, h, dh))?
-                .transpose(1, 2)?
-                .contiguous()?)
+            let x = x.reshape((b * len, d))?;
+            let y = if crate::kernels::usable(&x) {
+                crate::kernels::linear(&x, &w, Some(&bias))?
+            } else {
+                crate::linear::add_row(&x.matmul(&w.t()?)?, &bias)?
+            };
+            Ok(y.reshape((b, len, h, dh))?.transpose(1, 2)?.contiguous()?)
         };
         let q = (project(query, 0)? * (1.0 / (dh as f64).sqrt()))?;
         let k = project(key, 1)?;

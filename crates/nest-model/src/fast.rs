@@ -56,10 +56,95 @@ use crate::forming::ALPHA_SD_EPS;
 use crate::model::PAIRWISE_LAYERS;
 use crate::norm::LayerNorm;
 
-/// `y [rows, n] (+)= x [rows, k] · w [k, n]`, row-major, single-threaded, with a row stride
-/// `x_rs ≥ k` for `x`. The workspace's only `unsafe` code:
-/// the call of the `gemm` kernel, after an assertion that bounds every index it touches.
-#[allow(clippy::too_many_arguments, unsafe_code)]
+/// A strided matrix operand of [`gemm_view`]: element `(i, j)` is `data[i · rs + j · cs]`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Operand<'a> {
+    /// The elements.
+    pub data: &'a [f32],
+    /// Row stride.
+    pub rs: usize,
+    /// Column stride.
+    pub cs: usize,
+}
+
+impl<'a> Operand<'a> {
+    /// A row-major matrix of `cols` columns.
+    pub fn rows(data: &'a [f32], cols: usize) -> Self {
+        Operand {
+            data,
+            rs: cols,
+            cs: 1,
+        }
+    }
+
+    /// The transpose of a row-major matrix of `cols` columns.
+    pub fn transposed(data: &'a [f32], cols: usize) -> Self {
+        Operand {
+            data,
+            rs: 1,
+            cs: cols,
+        }
+    }
+
+    /// Whether every element of an `r × c` matrix lies inside `data`.
+    fn holds(&self, r: usize, c: usize) -> bool {
+        r == 0 || c == 0 || (r - 1) * self.rs + (c - 1) * self.cs < self.data.len()
+    }
+}
+
+/// `y [m, n] (+)= a [m, k] · b [k, n]`, `y` row-major, `a` and `b` strided, single-threaded.
+/// The workspace's only `unsafe` code: the call of the `gemm` kernel, after an assertion
+/// that bounds every index it touches.
+#[allow(unsafe_code)]
+pub(crate) fn gemm_view(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Operand,
+    b: Operand,
+    y: &mut [f32],
+    acc: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(a.holds(m, k) && b.holds(k, n) && y.len() >= m * n);
+    if k == 0 {
+        if !acc {
+            y[..m * n].fill(0.0);
+        }
+        return;
+    }
+    // SAFETY: the assertion above bounds every index the product reads and writes: `a` holds
+    // an `m × k` matrix of strides `(a.rs, a.cs)`, `b` a `k × n` one, `y` is `[m, n]`
+    // row-major, and `y` is a distinct mutable borrow, so it overlaps neither input.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            y.as_mut_ptr(),
+            1,
+            n as isize,
+            acc,
+            a.data.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.data.as_ptr(),
+            b.cs as isize,
+            b.rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+/// `y [rows, n] (+)= x [rows, k] · w [k, n]`, row-major, with a row stride `x_rs ≥ k` for `x`.
+#[allow(clippy::too_many_arguments)]
 fn gemm_strided(
     x: &[f32],
     x_rs: usize,
@@ -70,36 +155,19 @@ fn gemm_strided(
     y: &mut [f32],
     acc: bool,
 ) {
-    if rows == 0 || n == 0 {
-        return;
-    }
-    assert!(x.len() >= (rows - 1) * x_rs + k && w.len() >= k * n && y.len() >= rows * n);
-    // SAFETY: the assertion above bounds every index the product reads and writes: `x` holds
-    // `rows` rows of stride `x_rs` with `k` used columns, `w` is `[k, n]`, `y` is `[rows, n]`,
-    // all row-major and non-overlapping (`y` is a distinct mutable borrow).
-    unsafe {
-        gemm::gemm(
-            rows,
-            n,
-            k,
-            y.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            x.as_ptr(),
-            1,
-            x_rs as isize,
-            w.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        );
-    }
+    gemm_view(
+        rows,
+        n,
+        k,
+        Operand {
+            data: x,
+            rs: x_rs,
+            cs: 1,
+        },
+        Operand::rows(w, n),
+        y,
+        acc,
+    );
 }
 
 /// A dense layer `y = x Wᵀ + b` with `W` stored transposed, `[in, out]`.

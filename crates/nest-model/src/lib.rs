@@ -41,6 +41,7 @@ pub mod fast;
 pub mod forming;
 pub mod fusion;
 pub mod init;
+pub mod kernels;
 pub mod lane;
 pub mod linear;
 pub mod loss;
@@ -67,10 +68,16 @@ pub use forming::{
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
-pub use loss::{LossParts, NestLoss, membership_prior, membership_prior_members};
+pub use loss::{
+    LossNorm, LossParts, NestLoss, membership_prior, membership_prior_members,
+    membership_prior_normed,
+};
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};
 pub use run_lock::RunLock;
-pub use train::{AdamW, EpochRecord, Observer, Schedule, TrainOptions, Trainer};
+pub use train::{
+    AdamW, EpochRecord, Observer, Schedule, StepLosses, StepSampling, TrainOptions, TrainStep,
+    Trainer, batch_gradients,
+};

@@ -46,12 +46,15 @@ impl Module for Linear {
         let (lead, last) = dims.split_at(dims.len().saturating_sub(1));
         let in_dim = last.first().copied().unwrap_or(1);
         let rows: usize = lead.iter().product();
-        let y = x
-            .reshape((rows, in_dim))?
-            .matmul(&self.inner.weight().t()?)?;
-        let y = match self.inner.bias() {
-            Some(b) => add_row(&y, b)?,
-            None => y,
+        let x = x.reshape((rows, in_dim))?;
+        let y = if crate::kernels::usable(&x) {
+            crate::kernels::linear(&x, self.inner.weight(), self.inner.bias())?
+        } else {
+            let y = x.matmul(&self.inner.weight().t()?)?;
+            match self.inner.bias() {
+                Some(b) => add_row(&y, b)?,
+                None => y,
+            }
         };
         let mut out = lead.to_vec();
         out.push(y.dim(1)?);

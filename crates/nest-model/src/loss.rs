@@ -122,6 +122,26 @@ impl NestLoss {
         future: &Tensor,
         future_mask: &Tensor,
     ) -> Result<LossParts> {
+        self.forward_normed(prediction, future, future_mask, None)
+    }
+
+    /// [`NestLoss::forward`] with the batch means taken over `norm.samples` samples instead of
+    /// this batch's own count: the shard of a batch whose [`LossNorm`] is `norm` then gives
+    /// its share of the whole batch's loss, and the shards' losses (and gradients) add up to
+    /// the batch's.
+    ///
+    /// # Shapes
+    /// As [`NestLoss::forward`].
+    ///
+    /// # Errors
+    /// As [`NestLoss::forward`].
+    pub fn forward_normed(
+        &self,
+        prediction: &Prediction,
+        future: &Tensor,
+        future_mask: &Tensor,
+        norm: Option<&LossNorm>,
+    ) -> Result<LossParts> {
         let (b, k, tf, _) = prediction.loc.dims4()?;
         check_shape(
             &prediction.scale,
@@ -177,9 +197,22 @@ impl NestLoss {
         let log_p = candle_nn::ops::log_softmax(&prediction.logits, D::Minus1)?;
         let ce_b = (log_p * &one_hot)?.sum(1)?.neg()?; // [B]
 
-        let n_samples = has.sum_all()?.clamp(1.0, f64::MAX)?;
-        let nll = (nll_b * &has)?.sum_all()?.div(&n_samples)?;
-        let ce = (ce_b * &has)?.sum_all()?.div(&n_samples)?;
+        let (nll, ce) = match norm {
+            None => {
+                let n_samples = has.sum_all()?.clamp(1.0, f64::MAX)?;
+                (
+                    (nll_b * &has)?.sum_all()?.div(&n_samples)?,
+                    (ce_b * &has)?.sum_all()?.div(&n_samples)?,
+                )
+            }
+            Some(norm) => {
+                let inv = 1.0 / norm.samples.max(1.0);
+                (
+                    (nll_b * &has)?.sum_all()?.affine(inv, 0.0)?,
+                    (ce_b * &has)?.sum_all()?.affine(inv, 0.0)?,
+                )
+            }
+        };
         let total = (&nll + (&ce * self.ce_weight)?)?;
         Ok(LossParts {
             total,
@@ -203,7 +236,7 @@ impl NestLoss {
 /// # Errors
 /// [`crate::ModelError::Shape`] when shapes disagree; [`crate::ModelError::Candle`] otherwise.
 pub fn membership_prior(membership: &Tensor, agent_valid: &Tensor, density: f64) -> Result<Tensor> {
-    prior(membership, agent_valid, SizeTarget::Fraction(density))
+    prior(membership, agent_valid, SizeTarget::Fraction(density), None)
 }
 
 /// [`membership_prior`] with a target *number* of members per hyperedge instead of a fraction:
@@ -220,7 +253,88 @@ pub fn membership_prior_members(
     agent_valid: &Tensor,
     members: f64,
 ) -> Result<Tensor> {
-    prior(membership, agent_valid, SizeTarget::Members(members))
+    prior(membership, agent_valid, SizeTarget::Members(members), None)
+}
+
+/// [`membership_prior`] (`members: None`) or [`membership_prior_members`] with the means
+/// over `norm`'s cells and agents instead of this batch's own (see
+/// [`NestLoss::forward_normed`]).
+///
+/// # Shapes
+/// As [`membership_prior`].
+///
+/// # Errors
+/// As [`membership_prior`].
+pub fn membership_prior_normed(
+    membership: &Tensor,
+    agent_valid: &Tensor,
+    density: f64,
+    members: Option<f64>,
+    norm: &LossNorm,
+) -> Result<Tensor> {
+    let target = match members {
+        Some(m) => SizeTarget::Members(m),
+        None => SizeTarget::Fraction(density),
+    };
+    prior(membership, agent_valid, target, Some(norm))
+}
+
+/// The denominators of a batch's loss: the samples with at least one annotated future step
+/// (the NLL and cross-entropy means), and of the samples with at least two valid agents the
+/// `(sample, hyperedge)` cells and the valid agents (the two means of the size prior). They
+/// add over the shards of a batch (`+`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LossNorm {
+    /// Samples with an annotated future step.
+    pub samples: f64,
+    /// `(sample, hyperedge)` pairs of the samples with at least two valid agents.
+    pub cells: f64,
+    /// Valid agents of the samples with at least two valid agents.
+    pub agents: f64,
+}
+
+impl LossNorm {
+    /// The denominators of `batch` for a model with `hyperedges` hyperedges.
+    ///
+    /// # Shapes
+    /// Reads `future_mask [B, t_f]` and `agent_valid [B, N]`.
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Candle`] when the masks cannot be read.
+    pub fn of(batch: &nest_data::Batch, hyperedges: usize) -> Result<Self> {
+        let future: Vec<Vec<f32>> = batch.future_mask.to_dtype(DType::F32)?.to_vec2()?;
+        let valid: Vec<Vec<f32>> = batch.agent_valid.to_dtype(DType::F32)?.to_vec2()?;
+        let samples = future
+            .iter()
+            .filter(|row| row.iter().sum::<f32>() > 0.0)
+            .count() as f64;
+        let (mut cells, mut agents) = (0.0, 0.0);
+        for row in &valid {
+            let n = row.iter().sum::<f32>();
+            if n >= 2.0 {
+                cells += hyperedges as f64;
+                agents += f64::from(n);
+            }
+        }
+        Ok(LossNorm {
+            samples,
+            cells,
+            agents,
+        })
+    }
+}
+
+/// The denominators of two shards together.
+impl std::ops::Add for LossNorm {
+    type Output = LossNorm;
+
+    fn add(self, other: LossNorm) -> LossNorm {
+        LossNorm {
+            samples: self.samples + other.samples,
+            cells: self.cells + other.cells,
+            agents: self.agents + other.agents,
+        }
+    }
 }
 
 /// The size target of the prior: a fraction `ρ` of every sample's agents, or `m` agents.
@@ -230,7 +344,12 @@ enum SizeTarget {
     Members(f64),
 }
 
-fn prior(membership: &Tensor, agent_valid: &Tensor, target: SizeTarget) -> Result<Tensor> {
+fn prior(
+    membership: &Tensor,
+    agent_valid: &Tensor,
+    target: SizeTarget,
+    norm: Option<&LossNorm>,
+) -> Result<Tensor> {
     let (b, n, s) = membership.dims3()?;
     check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
     let valid = agent_valid.to_dtype(membership.dtype())?;
@@ -244,12 +363,24 @@ fn prior(membership: &Tensor, agent_valid: &Tensor, target: SizeTarget) -> Resul
         SizeTarget::Members(k) => count1.recip()?.affine(k, 0.0)?.clamp(0.0, 1.0)?,
     };
     let sq = m.broadcast_sub(&rho)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
-    let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
-    let size = sq.sum_all()?.div(&cells)?;
     let agents = valid.broadcast_mul(&eligible)?; // [B, N]
     let uncovered = p.sum(2)?.affine(-1.0, 1.0)?.relu()?.sqr()?.mul(&agents)?; // [B, N]
-    let coverage = uncovered
-        .sum_all()?
-        .div(&agents.sum_all()?.clamp(1.0, f64::MAX)?)?;
+    let (size, coverage) = match norm {
+        None => {
+            let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
+            (
+                sq.sum_all()?.div(&cells)?,
+                uncovered
+                    .sum_all()?
+                    .div(&agents.sum_all()?.clamp(1.0, f64::MAX)?)?,
+            )
+        }
+        Some(norm) => (
+            sq.sum_all()?.affine(1.0 / norm.cells.max(1.0), 0.0)?,
+            uncovered
+                .sum_all()?
+                .affine(1.0 / norm.agents.max(1.0), 0.0)?,
+        ),
+    };
     Ok((size + coverage)?)
 }

@@ -308,17 +308,44 @@ impl NestModel {
         sampling: Sampling<'_>,
         criterion: &NestLoss,
     ) -> Result<(ModelOutput, LossParts)> {
+        self.loss_normed(batch, sampling, criterion, None)
+    }
+
+    /// [`NestModel::loss`] with the batch means over `norm`'s counts (a shard's share of a
+    /// larger batch's loss, [`NestLoss::forward_normed`]); `None` is [`NestModel::loss`].
+    ///
+    /// # Errors
+    /// As [`NestModel::loss`].
+    pub fn loss_normed(
+        &self,
+        batch: &Batch,
+        sampling: Sampling<'_>,
+        criterion: &NestLoss,
+        norm: Option<&crate::loss::LossNorm>,
+    ) -> Result<(ModelOutput, LossParts)> {
         let output = self.forward(batch, sampling)?;
-        let mut parts = criterion.forward(&output.prediction, &batch.future, &batch.future_mask)?;
+        let mut parts = criterion.forward_normed(
+            &output.prediction,
+            &batch.future,
+            &batch.future_mask,
+            norm,
+        )?;
         if criterion.size_prior_weight > 0.0 {
             if let Some(graph) = &output.hypergraph {
-                let prior = match criterion.size_prior_members {
-                    Some(m) => crate::loss::membership_prior_members(
+                let prior = match (norm, criterion.size_prior_members) {
+                    (Some(norm), members) => crate::loss::membership_prior_normed(
+                        &graph.membership,
+                        &batch.agent_valid,
+                        criterion.size_prior_density,
+                        members,
+                        norm,
+                    )?,
+                    (None, Some(m)) => crate::loss::membership_prior_members(
                         &graph.membership,
                         &batch.agent_valid,
                         m,
                     )?,
-                    None => crate::loss::membership_prior(
+                    (None, None) => crate::loss::membership_prior(
                         &graph.membership,
                         &batch.agent_valid,
                         criterion.size_prior_density,

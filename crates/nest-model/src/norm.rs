@@ -51,6 +51,10 @@ impl Module for LayerNorm {
         // Rows flattened to `[R, d]`, the affine part through `crate::linear`'s row products
         // (a fast backward for `weight` and `bias`).
         let x = x.reshape(((), width))?;
+        if crate::kernels::usable(&x) {
+            return crate::kernels::layer_norm(&x, &self.weight, &self.bias, self.eps)?
+                .reshape(dims);
+        }
         let centred = x.broadcast_sub(&(x.sum_keepdim(D::Minus1)? / d)?)?;
         let var = (centred.sqr()?.sum_keepdim(D::Minus1)? / d)?;
         let normed = centred.broadcast_div(&(var + self.eps)?.sqrt()?)?;

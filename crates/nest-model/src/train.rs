@@ -62,7 +62,7 @@ use crate::config::NestConfig;
 use crate::error::{ModelError, Result};
 use crate::forming::Sampling;
 use crate::init::{parameter_seed, seeded_var_builder};
-use crate::loss::NestLoss;
+use crate::loss::{LossNorm, NestLoss};
 use crate::model::NestModel;
 
 /// AdamW hyper-parameters (PyTorch's defaults, but weight decay 0.01).
@@ -291,6 +291,42 @@ pub struct TrainOptions {
     pub val_batch_size: usize,
     /// Validate on at most this many samples (evenly spaced; 0 = all). Default 0.
     pub val_limit: usize,
+    /// How a step computes the batch's gradient ([`TrainStep`]). Default
+    /// [`TrainStep::Sharded`]; a run whose `options.json` predates the field used
+    /// [`TrainStep::Reference`].
+    #[serde(default = "TrainStep::reference")]
+    pub step: TrainStep,
+    /// Shards of a batch under [`TrainStep::Sharded`], each on its own thread. A fixed part of
+    /// the run (not the machine's thread count), so the numbers repeat on any machine.
+    /// Default 2.
+    pub shards: usize,
+}
+
+/// How a training step computes the gradient of a batch.
+///
+/// Both compute the same gradient: the sharded step's shard losses are normalised by the
+/// whole batch's counts ([`LossNorm`]) and their gradients summed, so they differ from the
+/// reference step only in rounding (and in the draws of `η` and the Gumbel noise, which the
+/// sharded step takes from one generator per shard, seeded from the run's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainStep {
+    /// One candle graph over the whole batch from candle's primitive ops (its thread pool
+    /// splits each op): the step the shipped checkpoints were trained with, which
+    /// `weights/train.sh` pins (`--step reference`) to reproduce them bit for bit.
+    Reference,
+    /// The batch split into [`TrainOptions::shards`] contiguous shards, one graph each with
+    /// the fused kernels of [`crate::kernels`], each on its own thread; the gradients summed
+    /// in shard order (crates/nest-model/README.md, *Training speed*).
+    #[default]
+    Sharded,
+}
+
+impl TrainStep {
+    /// [`TrainStep::Reference`], the value of runs recorded before the field existed.
+    pub fn reference() -> Self {
+        TrainStep::Reference
+    }
 }
 
 impl Default for TrainOptions {
@@ -307,6 +343,8 @@ impl Default for TrainOptions {
             seed: 0,
             val_batch_size: 128,
             val_limit: 0,
+            step: TrainStep::Sharded,
+            shards: 2,
         }
     }
 }
@@ -344,6 +382,9 @@ impl TrainOptions {
                 "clip_norm",
                 format!("must be finite and > 0, got {}", self.clip_norm),
             );
+        }
+        if self.shards == 0 {
+            return fail("shards", "must be at least 1".into());
         }
         if !(self.rotation_deg.is_finite() && self.rotation_deg >= 0.0) {
             return fail(
@@ -538,6 +579,176 @@ pub fn validate(
         at.and_then(|a| a.min_fde),
         summary.samples,
     ))
+}
+
+/// The scalar losses of one training step (means over the batch, as [`crate::LossParts`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLosses {
+    /// The backpropagated loss.
+    pub total: f64,
+    /// Laplace NLL of the winning modes.
+    pub nll: f64,
+    /// Cross-entropy towards the winning modes.
+    pub ce: f64,
+    /// The batch's mean winning-mode ADE (0 for samples without annotated future).
+    pub min_ade: f64,
+}
+
+/// Where a step's random draws come from.
+#[derive(Debug)]
+pub enum StepSampling<'a> {
+    /// Training: `η` and the Gumbel noise from the run's generator (under
+    /// [`TrainStep::Sharded`], one generator per shard seeded from it).
+    Train(&'a mut ChaCha8Rng),
+    /// Evaluation draws keyed by sample id ([`Sampling::Eval`]): the same for any split of the
+    /// batch, which is how the tests compare the two steps.
+    Eval {
+        /// The evaluation seed.
+        seed: u64,
+    },
+}
+
+/// A shard's gradients and its sums of (total, nll, ce) and of the winning ADEs.
+type ShardResult = Result<(GradStore, [f64; 4])>;
+
+fn scalar(t: &Tensor) -> Result<f64> {
+    Ok(f64::from(t.to_dtype(DType::F32)?.to_scalar::<f32>()?))
+}
+
+/// The loss and gradient of one batch of `samples` under `step`.
+///
+/// [`TrainStep::Reference`] collates the batch and backpropagates one graph.
+/// [`TrainStep::Sharded`] splits the samples into `shards` contiguous near-equal shards, runs
+/// each shard's forward (fused kernels, [`crate::kernels::fused`]) and backward pass on its
+/// own thread with the loss normalised by the whole batch's [`LossNorm`], and sums the
+/// gradients of `vars` in shard order. Returns the gradients (the reference step's store holds
+/// every tensor of the graph; the sharded one only `vars`) and the losses; a non-finite loss is
+/// reported before any backward pass.
+///
+/// # Errors
+/// [`ModelError::Train`] for an empty batch or a non-finite loss; tensor errors.
+#[allow(clippy::too_many_arguments)]
+pub fn batch_gradients(
+    model: &NestModel,
+    vars: &[Var],
+    samples: &[Sample],
+    device: &Device,
+    criterion: &NestLoss,
+    step: TrainStep,
+    shards: usize,
+    sampling: StepSampling<'_>,
+) -> Result<(GradStore, StepLosses)> {
+    if samples.is_empty() {
+        return Err(ModelError::Train("a training step needs samples".into()));
+    }
+    let collate =
+        |s: &[Sample]| Batch::collate(s, device).map_err(|e| ModelError::Train(e.to_string()));
+    let finite = |losses: StepLosses| {
+        if losses.total.is_finite() {
+            Ok(losses)
+        } else {
+            Err(ModelError::Train(format!(
+                "non-finite loss {}",
+                losses.total
+            )))
+        }
+    };
+    if step == TrainStep::Reference {
+        let batch = collate(samples)?;
+        let sampling = match sampling {
+            StepSampling::Train(rng) => Sampling::Train(rng),
+            StepSampling::Eval { seed } => Sampling::Eval { seed },
+        };
+        let (_, parts) = model.loss(&batch, sampling, criterion)?;
+        let losses = finite(StepLosses {
+            total: scalar(&parts.total)?,
+            nll: scalar(&parts.nll)?,
+            ce: scalar(&parts.ce)?,
+            min_ade: scalar(&parts.min_ade.to_dtype(DType::F32)?.mean_all()?)?,
+        })?;
+        return Ok((parts.total.backward()?, losses));
+    }
+    let per = samples.len().div_ceil(shards.max(1));
+    let batches = samples
+        .chunks(per)
+        .map(collate)
+        .collect::<Result<Vec<_>>>()?;
+    let hyperedges = model.config().hyperedges;
+    let norm = batches.iter().try_fold(LossNorm::default(), |acc, b| {
+        Ok::<_, ModelError>(acc + LossNorm::of(b, hyperedges)?)
+    })?;
+    // One generator per shard, seeded from the run's in shard order.
+    let (mut rngs, eval_seed): (Vec<Option<ChaCha8Rng>>, u64) = match sampling {
+        StepSampling::Train(rng) => (
+            batches
+                .iter()
+                .map(|_| Some(ChaCha8Rng::seed_from_u64(rng.random())))
+                .collect(),
+            0,
+        ),
+        StepSampling::Eval { seed } => (batches.iter().map(|_| None).collect(), seed),
+    };
+    let shard = |batch: &Batch, rng: Option<&mut ChaCha8Rng>| -> ShardResult {
+        crate::kernels::fused(|| {
+            let sampling = match rng {
+                Some(rng) => Sampling::Train(rng),
+                None => Sampling::Eval { seed: eval_seed },
+            };
+            let (_, parts) = model.loss_normed(batch, sampling, criterion, Some(&norm))?;
+            let sums = [
+                scalar(&parts.total)?,
+                scalar(&parts.nll)?,
+                scalar(&parts.ce)?,
+                scalar(&parts.min_ade.to_dtype(DType::F32)?.sum_all()?)?,
+            ];
+            if !sums[0].is_finite() {
+                return Err(ModelError::Train(format!("non-finite loss {}", sums[0])));
+            }
+            Ok((parts.total.backward()?, sums))
+        })
+    };
+    let mut results: Vec<Option<ShardResult>> = batches.iter().map(|_| None).collect();
+    rayon::scope(|scope| {
+        for ((b, r), out) in batches.iter().zip(rngs.iter_mut()).zip(results.iter_mut()) {
+            scope.spawn(move |_| *out = Some(shard(b, r.as_mut())));
+        }
+    });
+    let results: Vec<ShardResult> = results
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(ModelError::Train("a shard did not run".into()))))
+        .collect();
+    let mut sums = [0f64; 4];
+    let mut stores = Vec::with_capacity(results.len());
+    for r in results {
+        let (g, s) = r?;
+        for (acc, v) in sums.iter_mut().zip(s) {
+            *acc += v;
+        }
+        stores.push(g);
+    }
+    let mut merged = GradStore::default();
+    for var in vars {
+        let t = var.as_tensor();
+        let mut sum: Option<Tensor> = None;
+        for g in &stores {
+            if let Some(grad) = g.get(t) {
+                sum = Some(match sum {
+                    None => grad.clone(),
+                    Some(acc) => (acc + grad)?,
+                });
+            }
+        }
+        if let Some(sum) = sum {
+            merged.insert(t, sum);
+        }
+    }
+    let losses = StepLosses {
+        total: sums[0],
+        nll: sums[1],
+        ce: sums[2],
+        min_ade: sums[3] / samples.len() as f64,
+    };
+    Ok((merged, finite(losses)?))
 }
 
 /// A model with its variables and optimiser, training into a run directory.
@@ -822,31 +1033,30 @@ impl Trainer {
                         }
                     })
                     .collect();
-                let batch = Batch::collate(&samples, &self.device)
-                    .map_err(|e| ModelError::Train(e.to_string()))?;
-                let (_, parts) = self
-                    .model
-                    .loss(&batch, Sampling::Train(&mut rng), &criterion)
-                    .map_err(|e| {
-                        let ids: Vec<&str> = samples.iter().map(|s| s.id.as_str()).collect();
-                        ModelError::Train(format!(
-                            "epoch {epoch}, batch {}/{n_batches}, samples {}: {e}",
-                            bi + 1,
-                            ids.join(", ")
-                        ))
-                    })?;
-                let loss = f64::from(parts.total.to_dtype(DType::F32)?.to_scalar::<f32>()?);
-                if !loss.is_finite() {
-                    return Err(ModelError::Train(format!(
-                        "non-finite loss {loss} at epoch {epoch}, batch {}/{n_batches} (step {}); \
-                         the last complete epoch ({}) is kept in {}",
+                let vars = self.varmap.all_vars();
+                let (grads, losses) = batch_gradients(
+                    &self.model,
+                    &vars,
+                    &samples,
+                    &self.device,
+                    &criterion,
+                    self.options.step,
+                    self.options.shards,
+                    StepSampling::Train(&mut rng),
+                )
+                .map_err(|e| {
+                    let ids: Vec<&str> = samples.iter().map(|s| s.id.as_str()).collect();
+                    ModelError::Train(format!(
+                        "epoch {epoch}, batch {}/{n_batches} (step {}), samples {}: {e}; the last \
+                         complete epoch ({}) is kept in {}",
                         bi + 1,
                         self.state.step,
+                        ids.join(", "),
                         self.state.epochs_done,
                         self.run.0.display()
-                    )));
-                }
-                let grads = parts.total.backward()?;
+                    ))
+                })?;
+                let loss = losses.total;
                 let norm = self.optim.grad_norm(&grads)?;
                 if !norm.is_finite() {
                     return Err(ModelError::Train(format!(
@@ -862,15 +1072,9 @@ impl Trainer {
                 self.optim.step(&grads, lr, scale)?;
                 self.state.step += 1;
                 sum_loss += loss;
-                sum_nll += f64::from(parts.nll.to_dtype(DType::F32)?.to_scalar::<f32>()?);
-                sum_ce += f64::from(parts.ce.to_dtype(DType::F32)?.to_scalar::<f32>()?);
-                sum_ade += f64::from(
-                    parts
-                        .min_ade
-                        .to_dtype(DType::F32)?
-                        .mean_all()?
-                        .to_scalar::<f32>()?,
-                );
+                sum_nll += losses.nll;
+                sum_ce += losses.ce;
+                sum_ade += losses.min_ade;
                 sum_norm += norm;
                 observer.batch(epoch, bi + 1, n_batches, sum_loss / (bi + 1) as f64);
             }
