@@ -19,7 +19,7 @@
 //! `query [B, L_q, d]`, `key`/`value [B, L_k, d]`, `key_valid [B, L_k]` → `[B, L_q, d]`;
 //! attention weights `[B, heads, L_q, L_k]`.
 
-use candle_core::{D, Tensor};
+use candle_core::{D, DType, Tensor};
 use candle_nn::{Init, Module, VarBuilder};
 
 use crate::linear::Linear;
@@ -106,7 +106,39 @@ impl MultiHeadAttention {
         value: &Tensor,
         key_valid: Option<&Tensor>,
     ) -> Result<Tensor> {
+        if let Some(mask) = key_valid
+            && crate::kernels::usable(query)
+            && query.id() == key.id()
+            && key.id() == value.id()
+            && query.rank() == 3
+        {
+            return self.fused_self_attention(query, mask);
+        }
         Ok(self.forward_with_weights(query, key, value, key_valid)?.0)
+    }
+
+    /// Self-attention through [`crate::kernels::self_attention`] (inside
+    /// [`crate::kernels::fused`] only): the same function as [`MultiHeadAttention::forward`]
+    /// with `query = key = value = x`, one node for the projections and one for the attention.
+    fn fused_self_attention(&self, x: &Tensor, key_valid: &Tensor) -> Result<Tensor> {
+        let d = self.dim;
+        check_shape(x, "query", "[B, L, d]", &[None, None, Some(d)])?;
+        let (b, l, _) = x.dims3()?;
+        check_shape(key_valid, "key_valid", "[B, L_k]", &[Some(b), Some(l)])?;
+        let qkv = crate::kernels::linear(
+            &x.reshape((b * l, d))?,
+            &self.in_proj_weight,
+            Some(&self.in_proj_bias),
+        )?;
+        let merged = crate::kernels::self_attention(&qkv, key_valid, self.heads)?;
+        let out = self.out_proj.forward(&merged)?.reshape((b, l, d))?;
+        // 1 where the query has at least one valid key, else 0, as the composed path; skipped
+        // (the same values) when every sequence has one.
+        let any = key_valid.to_dtype(DType::F32)?.max_keepdim(1)?; // [B, 1]
+        if any.min_all()?.to_scalar::<f32>()? > 0.5 {
+            return Ok(out);
+        }
+        Ok(out.broadcast_mul(&any.reshape((b, 1, 1))?.to_dtype(out.dtype())?)?)
     }
 
     /// Attention output and the per-head attention weights.

@@ -76,7 +76,7 @@ impl TransformerEncoderLayer {
     pub fn forward(&self, x: &Tensor, key_valid: Option<&Tensor>) -> Result<Tensor> {
         let attn = self.self_attn.forward(x, x, x, key_valid)?;
         let x = self.norm1.forward(&(x + attn)?)?;
-        let ff = self.linear2.forward(&self.linear1.forward(&x)?.relu()?)?;
+        let ff = self.linear2.forward(&self.linear1.forward_relu(&x)?)?;
         Ok(self.norm2.forward(&(x + ff)?)?)
     }
 }

@@ -134,7 +134,7 @@ impl Mlp2 {
     }
 
     pub(crate) fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(self.second.forward(&self.first.forward(x)?.relu()?)?)
+        Ok(self.second.forward(&self.first.forward_relu(x)?)?)
     }
 }
 

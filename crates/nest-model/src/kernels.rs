@@ -16,6 +16,13 @@
 //!   `dw = Σ_rows dy ⊙ x̂`, `db = Σ_rows dy`.
 //! - [`linear`]: `y = x Wᵀ + b` in one `gemm` call; backward `dx = dy W`, `dW = dyᵀ x`,
 //!   `db = Σ_rows dy` (two `gemm` calls and a column sum).
+//! - [`linear_relu`]: `relu(x Wᵀ + b)`, the ReLU's gradient gate folded into the backward.
+//! - [`self_attention`]: the masked scaled dot-product attention of
+//!   [`crate::MultiHeadAttention`] over the fused `[q | k | v]` projection, heads merged:
+//!   `a = softmax(q kᵀ / √d_h + (m − 1)·10³⁰)`, `p = a ⊙ m`, `o = p v` per sequence and head;
+//!   backward `dv = pᵀ do`, `ds = a ⊙ (dp ⊙ m − Σ_j a (dp ⊙ m))` with `dp = do vᵀ`,
+//!   `dq = ds k / √d_h`, `dk = dsᵀ q / √d_h` (a few hundred sequences of `t_h` = 8 steps:
+//!   plain loops, no `gemm`).
 //!
 //! They compute the same functions as the composed ops but round differently (another
 //! summation order), so they run only where asked for: inside [`fused`], on a CPU tensor of
@@ -26,7 +33,8 @@
 //!
 //! # Shapes
 //! [`layer_norm`]: `x [R, d]`, `w [d]`, `b [d]` → `[R, d]`. [`linear`]: `x [R, in]`,
-//! `W [out, in]`, `b [out]` → `[R, out]`.
+//! `W [out, in]`, `b [out]` → `[R, out]`. [`self_attention`]: `qkv [B·L, 3d]` (rows
+//! sequence-major), key mask `m [B, L]` → `[B·L, d]`.
 
 use std::cell::Cell;
 
@@ -291,9 +299,11 @@ fn linear_grads(
     ))
 }
 
-/// The fused dense layer with bias.
+/// The fused dense layer with bias, optionally followed by a ReLU.
 #[derive(Debug, Clone, Copy)]
-struct LinearOp;
+struct LinearOp {
+    relu: bool,
+}
 
 impl CustomOp3 for LinearOp {
     fn name(&self) -> &'static str {
@@ -322,6 +332,11 @@ impl CustomOp3 for LinearOp {
                 *v += bias;
             }
         }
+        if self.relu {
+            for v in &mut y {
+                *v = v.max(0.0);
+            }
+        }
         Ok((CpuStorage::F32(y), Shape::from((r, out))))
     }
 
@@ -330,10 +345,24 @@ impl CustomOp3 for LinearOp {
         x: &Tensor,
         w: &Tensor,
         _b: &Tensor,
-        _res: &Tensor,
+        res: &Tensor,
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let (dx, dw, db) = linear_grads(x, w, dy, true)?;
+        let (dx, dw, db) = if self.relu {
+            // The ReLU passes the gradient where its output is positive.
+            let gated = with_data(res, "linear output", |y| {
+                with_data(dy, "linear gradient", |g| {
+                    Ok(y.iter()
+                        .zip(g)
+                        .map(|(y, g)| if *y > 0.0 { *g } else { 0.0 })
+                        .collect::<Vec<f32>>())
+                })
+            })?;
+            let gated = Tensor::from_vec(gated, res.dims(), res.device())?;
+            linear_grads(x, w, &gated, true)?
+        } else {
+            linear_grads(x, w, dy, true)?
+        };
         Ok((Some(dx), Some(dw), db))
     }
 }
@@ -386,7 +415,232 @@ pub fn linear(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> candle_core
     let x = x.contiguous()?;
     let w = weight.contiguous()?;
     match bias {
-        Some(b) => x.apply_op3(&w, &b.contiguous()?, LinearOp),
+        Some(b) => x.apply_op3(&w, &b.contiguous()?, LinearOp { relu: false }),
         None => x.apply_op2(&w, LinearNoBiasOp),
     }
+}
+
+/// `relu(x Wᵀ + b)` in one node: [`linear`] followed by a ReLU, whose backward passes the
+/// gradient where the output is positive (candle's `relu` also passes it at exactly 0, a set of
+/// measure zero).
+///
+/// # Shapes
+/// As [`linear`].
+///
+/// # Errors
+/// As [`linear`].
+pub fn linear_relu(x: &Tensor, weight: &Tensor, bias: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op3(
+        &weight.contiguous()?,
+        &bias.contiguous()?,
+        LinearOp { relu: true },
+    )
+}
+
+/// Masked multi-head self-attention over a fused `[q | k | v]` projection (see the module
+/// docs).
+#[derive(Debug, Clone, Copy)]
+struct AttentionOp {
+    seqs: usize,
+    len: usize,
+    heads: usize,
+    head_dim: usize,
+}
+
+/// The additive mask penalty of [`crate::MultiHeadAttention`].
+const MASK_PENALTY: f32 = 1e30;
+
+impl AttentionOp {
+    fn width(&self) -> usize {
+        self.heads * self.head_dim
+    }
+
+    /// The softmax weights `a [L, L]` of sequence `s`, head `h` (before the `⊙ m`).
+    fn weights(&self, qkv: &[f32], mask: &[f32], s: usize, h: usize, a: &mut [f32]) {
+        let (l, dh, d) = (self.len, self.head_dim, self.width());
+        let scale = 1.0 / (dh as f32).sqrt();
+        let row = |i: usize, part: usize| {
+            let at = (s * l + i) * 3 * d + part * d + h * dh;
+            &qkv[at..at + dh]
+        };
+        let m = &mask[s * l..(s + 1) * l];
+        for i in 0..l {
+            let q = row(i, 0);
+            let out = &mut a[i * l..(i + 1) * l];
+            for (j, o) in out.iter_mut().enumerate() {
+                let k = row(j, 1);
+                let dot: f32 = q.iter().zip(k).map(|(x, y)| x * scale * y).sum();
+                *o = dot + (m[j] - 1.0) * MASK_PENALTY;
+            }
+            let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let mut sum = 0f32;
+            for o in out.iter_mut() {
+                *o = (*o - max).exp();
+                sum += *o;
+            }
+            for o in out.iter_mut() {
+                *o /= sum;
+            }
+        }
+    }
+
+    fn check(&self, lq: &Layout, lm: &Layout) -> candle_core::Result<()> {
+        let (r, w) = dims2(lq, "attention qkv")?;
+        let (b, l) = dims2(lm, "attention mask")?;
+        if r != self.seqs * self.len || w != 3 * self.width() || (b, l) != (self.seqs, self.len) {
+            bail!(
+                "attention: qkv [{r}, {w}] and mask [{b}, {l}] do not fit {} sequences of {} \
+                 steps, {} heads of {}",
+                self.seqs,
+                self.len,
+                self.heads,
+                self.head_dim
+            );
+        }
+        Ok(())
+    }
+}
+
+impl CustomOp2 for AttentionOp {
+    fn name(&self) -> &'static str {
+        "nest-self-attention"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        self.check(l1, l2)?;
+        let qkv = slice(s1, l1, "attention qkv")?;
+        let mask = slice(s2, l2, "attention mask")?;
+        let (l, dh, d) = (self.len, self.head_dim, self.width());
+        let mut out = vec![0f32; self.seqs * l * d];
+        let mut a = vec![0f32; l * l];
+        for s in 0..self.seqs {
+            let m = &mask[s * l..(s + 1) * l];
+            for h in 0..self.heads {
+                self.weights(qkv, mask, s, h, &mut a);
+                for i in 0..l {
+                    let o = (s * l + i) * d + h * dh;
+                    for j in 0..l {
+                        let p = a[i * l + j] * m[j];
+                        if p != 0.0 {
+                            let v = (s * l + j) * 3 * d + 2 * d + h * dh;
+                            for c in 0..dh {
+                                out[o + c] += p * qkv[v + c];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok((CpuStorage::F32(out), Shape::from((self.seqs * l, d))))
+    }
+
+    fn bwd(
+        &self,
+        qkv: &Tensor,
+        mask: &Tensor,
+        _res: &Tensor,
+        dout: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let (l, dh, d) = (self.len, self.head_dim, self.width());
+        let scale = 1.0 / (dh as f32).sqrt();
+        let grad = with_data(qkv, "attention qkv", |qkv| {
+            with_data(mask, "attention mask", |mask| {
+                with_data(dout, "attention gradient", |dout| {
+                    let mut g = vec![0f32; self.seqs * l * 3 * d];
+                    let mut a = vec![0f32; l * l];
+                    let mut ds = vec![0f32; l * l];
+                    for s in 0..self.seqs {
+                        let m = &mask[s * l..(s + 1) * l];
+                        for h in 0..self.heads {
+                            let at =
+                                |i: usize, part: usize| (s * l + i) * 3 * d + part * d + h * dh;
+                            self.weights(qkv, mask, s, h, &mut a);
+                            for i in 0..l {
+                                let o = (s * l + i) * d + h * dh;
+                                let go = &dout[o..o + dh];
+                                // da_ij = (do_i · v_j) m_j; ds = a (da − Σ_j a da).
+                                let mut dot = 0f32;
+                                for j in 0..l {
+                                    let v = at(j, 2);
+                                    let dp: f32 =
+                                        go.iter().zip(&qkv[v..v + dh]).map(|(x, y)| x * y).sum();
+                                    let da = dp * m[j];
+                                    ds[i * l + j] = da;
+                                    dot += a[i * l + j] * da;
+                                    // dv_j += p_ij do_i
+                                    let p = a[i * l + j] * m[j];
+                                    if p != 0.0 {
+                                        for c in 0..dh {
+                                            g[v + c] += p * go[c];
+                                        }
+                                    }
+                                }
+                                for j in 0..l {
+                                    ds[i * l + j] = a[i * l + j] * (ds[i * l + j] - dot);
+                                }
+                            }
+                            for i in 0..l {
+                                let q = at(i, 0);
+                                for j in 0..l {
+                                    let w = ds[i * l + j] * scale;
+                                    if w != 0.0 {
+                                        let k = at(j, 1);
+                                        for c in 0..dh {
+                                            g[q + c] += w * qkv[k + c];
+                                            g[k + c] += w * qkv[q + c];
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    Ok(g)
+                })
+            })
+        })?;
+        Ok((
+            Some(Tensor::from_vec(
+                grad,
+                (self.seqs * l, 3 * d),
+                qkv.device(),
+            )?),
+            None,
+        ))
+    }
+}
+
+/// [`crate::MultiHeadAttention`]'s masked self-attention over `qkv = x [W_q | W_k | W_v]ᵀ + b`
+/// in one node, heads merged (before the output projection): sequence `s`, step `i`, head `h`
+/// gets `Σ_j p_ij v_j` (see the module docs). The mask gets no gradient.
+///
+/// # Shapes
+/// `qkv [B·L, 3d]` (row `s·L + i`), `key_valid [B, L]` (f32, 1 = valid) → `[B·L, d]`.
+///
+/// # Errors
+/// A candle error for a non-CPU or non-f32 tensor or mismatched shapes.
+pub fn self_attention(
+    qkv: &Tensor,
+    key_valid: &Tensor,
+    heads: usize,
+) -> candle_core::Result<Tensor> {
+    let (seqs, len) = key_valid.dims2()?;
+    let width = qkv.dim(1)? / 3;
+    if heads == 0 || width % heads != 0 {
+        bail!("attention: {heads} heads do not divide the width {width}");
+    }
+    qkv.contiguous()?.apply_op2(
+        &key_valid.to_dtype(DType::F32)?.contiguous()?,
+        AttentionOp {
+            seqs,
+            len,
+            heads,
+            head_dim: width / heads,
+        },
+    )
 }

@@ -40,6 +40,32 @@ impl Linear {
     }
 }
 
+impl Linear {
+    /// `relu(x Wᵀ + b)`: one fused node inside [`crate::kernels::fused`] (layers with a bias),
+    /// else [`Module::forward`] and candle's `relu`.
+    ///
+    /// # Shapes
+    /// `[.., in] → [.., out]`.
+    ///
+    /// # Errors
+    /// A candle error when the shapes disagree.
+    pub fn forward_relu(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        if let Some(b) = self.inner.bias()
+            && crate::kernels::usable(x)
+        {
+            let dims = x.dims();
+            let (lead, last) = dims.split_at(dims.len().saturating_sub(1));
+            let rows: usize = lead.iter().product();
+            let x2 = x.reshape((rows, last.first().copied().unwrap_or(1)))?;
+            let y = crate::kernels::linear_relu(&x2, self.inner.weight(), b)?;
+            let mut out = lead.to_vec();
+            out.push(y.dim(1)?);
+            return y.reshape(out);
+        }
+        self.forward(x)?.relu()
+    }
+}
+
 impl Module for Linear {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let dims = x.dims();

@@ -59,8 +59,8 @@ impl Generator {
 
     /// `[B, 2d]` → `[B, 4 t_f + 1]`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let h = self.fc1.forward(x)?.relu()?;
-        let h = self.fc2.forward(&h)?.relu()?;
+        let h = self.fc1.forward_relu(x)?;
+        let h = self.fc2.forward_relu(&h)?;
         Ok(self.head.forward(&h)?)
     }
 }

@@ -231,3 +231,82 @@ fn the_sharded_step_computes_the_reference_steps_loss_and_gradient() {
         assert!(compared > 50, "only {compared} gradients compared");
     }
 }
+
+#[test]
+fn self_attention_matches_the_composed_attention_and_its_gradient() {
+    let (b, l, d, heads) = (5, 8, 16, 4);
+    let map = VarMap::new();
+    let vb = seeded_var_builder(&map, 31, DType::F32, &Device::Cpu);
+    let mha = nest_model::MultiHeadAttention::new(d, heads, vb.pp("attn")).unwrap();
+    // Non-zero biases, so their gradients are checked on a generic point.
+    for v in map.all_vars() {
+        let n = v.elem_count();
+        let dims = v.dims().to_vec();
+        v.set(&Tensor::from_vec(random(&[n], n as u64, 0.4), dims, &Device::Cpu).unwrap())
+            .unwrap();
+    }
+    let x = var(random(&[b, l, d], 32, 1.5), &[b, l, d]);
+    // Sequence 0 fully valid, 1 and 2 partly, 3 with no valid step, 4 with a single one.
+    let mut m = vec![1f32; b * l];
+    for (s, masked) in [
+        (1usize, vec![0usize, 3, 7]),
+        (2, vec![5, 6]),
+        (3, (0..l).collect()),
+        (4, (1..l).collect()),
+    ] {
+        for j in masked {
+            m[s * l + j] = 0.0;
+        }
+    }
+    let mask = Tensor::from_vec(m, (b, l), &Device::Cpu).unwrap();
+    let x_t = x.as_tensor();
+    let composed = mha.forward(x_t, x_t, x_t, Some(&mask)).unwrap();
+    let fused = kernels::fused(|| mha.forward(x_t, x_t, x_t, Some(&mask))).unwrap();
+    assert_eq!(fused.dims(), &[b, l, d]);
+    assert!(rel_err(&values(&fused), &values(&composed)) < 1e-5);
+    let g_ref = project(&composed, 33).backward().unwrap();
+    let g_fused = project(&fused, 33).backward().unwrap();
+    let mut checked = vec![x.clone()];
+    checked.extend(map.all_vars());
+    for v in &checked {
+        let a = values(g_fused.get(v.as_tensor()).unwrap());
+        let e = values(g_ref.get(v.as_tensor()).unwrap());
+        let err = rel_err(&a, &e);
+        assert!(
+            err < 1e-4,
+            "a gradient of shape {:?} differs by {err}",
+            v.dims()
+        );
+    }
+}
+
+#[test]
+fn linear_relu_matches_the_composed_layer_and_its_gradient() {
+    let (r, inp, out) = (31, 11, 9);
+    let x = var(random(&[r, inp], 41, 2.0), &[r, inp]);
+    let w = var(random(&[out, inp], 42, 0.5), &[out, inp]);
+    let b = var(random(&[out], 43, 0.5), &[out]);
+    let reference = x
+        .as_tensor()
+        .matmul(&w.as_tensor().t().unwrap())
+        .unwrap()
+        .broadcast_add(b.as_tensor())
+        .unwrap()
+        .relu()
+        .unwrap();
+    let fused = kernels::linear_relu(x.as_tensor(), w.as_tensor(), b.as_tensor()).unwrap();
+    let zeros = values(&fused).iter().filter(|v| **v == 0.0).count();
+    assert!(
+        zeros > r * out / 5 && zeros < r * out * 4 / 5,
+        "both sides of the ReLU are covered"
+    );
+    assert!(rel_err(&values(&fused), &values(&reference)) < 1e-5);
+    let g_ref = project(&reference, 44).backward().unwrap();
+    let g_fused = project(&fused, 44).backward().unwrap();
+    for (name, v) in [("x", &x), ("weight", &w), ("bias", &b)] {
+        let a = values(g_fused.get(v.as_tensor()).unwrap());
+        let e = values(g_ref.get(v.as_tensor()).unwrap());
+        let err = rel_err(&a, &e);
+        assert!(err < 1e-5, "d/d{name}: relative error {err}");
+    }
+}
