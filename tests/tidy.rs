@@ -183,7 +183,8 @@ fn xtask_alias_runs_optimised() {
 }
 
 /// `unsafe` is denied workspace-wide; the one exception is the `gemm` call of nest-model's
-/// fast path (`fast::gemm_strided`), allowed on that function alone.
+/// fast path (`fast::gemm_view`, also called by the fused training kernels), allowed on that
+/// function alone.
 #[test]
 fn unsafe_code_lives_in_one_function() {
     let lints = toml("Cargo.toml");
@@ -218,6 +219,6 @@ fn unsafe_code_lives_in_one_function() {
             assert_eq!(hits, 0, "{} uses unsafe code", file.display());
         }
     }
-    // The attribute and the block of `gemm_strided`.
+    // The attribute and the block of `gemm_view`.
     assert_eq!(seen, 2, "fast.rs: expected one allow and one unsafe block");
 }
