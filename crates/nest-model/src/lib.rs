@@ -22,8 +22,10 @@
 //! | [`model`] | the whole network, ablations A–F | [`nest_data::Batch`] → [`Prediction`] (+ [`nest_eval::Predictor`]) |
 //! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
 //! | [`linear`] | every `Linear` | `[.., in] → [.., out]` |
+//! | [`kernels`] | fused CPU kernels of the sharded training step | layer norm, dense, self-attention, each one node with its backward |
+//! | [`fast`] | the inference fast path | [`nest_data::Batch`] → [`FastOutput`] |
 //! | [`init`] | seeded initial weights | `(seed, name)` → tensor |
-//! | [`train`] | AdamW, schedule, resumable training loop | samples → run directory |
+//! | [`train`] | AdamW, schedule, the reference and sharded training steps, resumable training loop | samples → run directory |
 //!
 //! Every layer is built as `Layer::new(&cfg, vb)` from a [`candle_nn::VarBuilder`]; the
 //! `vb.pp(..)` paths equal the `state_dict` keys of a PyTorch module of the same structure
