@@ -120,3 +120,53 @@ fn fast_path_is_independent_of_batching_and_threads() {
     assert_eq!(whole.loc, one_thread.loc);
     assert_eq!(whole.probs, one_thread.probs);
 }
+
+/// The fast path of freshly initialised models (seeded) with the configuration options that no
+/// shipped checkpoint may hold: both clustering modes and every `Π_α` context, on 64 real
+/// zara1 test samples.
+#[test]
+fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
+    use candle_core::DType;
+    use candle_nn::VarMap;
+    use nest::model::{AlphaContext, ClusteringMode, NestConfig, seeded_var_builder};
+    let shipped = nest::model::Checkpoint::read(
+        &root().join("weights/eth_ucy-zara1.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap()
+    .config;
+    let spec = shipped.sample_spec(&SampleSpec::eth_ucy()).unwrap();
+    let data = EthUcy::load(&bundled_root(), Fold::Zara1, Split::Test, &spec).unwrap();
+    let n = data.len();
+    let samples: Vec<_> = (0..64).map(|i| data.get(i * n / 64).unwrap()).collect();
+    let batch = Batch::collate(&samples, &Device::Cpu).unwrap();
+    for (k, (clustering, alpha_context)) in [
+        (ClusteringMode::Prototypes, AlphaContext::Row),
+        (ClusteringMode::Prototypes, AlphaContext::Scene),
+        (ClusteringMode::Prototypes, AlphaContext::Ranked),
+        (ClusteringMode::Anchored, AlphaContext::Scene),
+        (ClusteringMode::Anchored, AlphaContext::Ranked),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = NestConfig {
+            clustering,
+            alpha_context,
+            ..shipped.clone()
+        };
+        let varmap = VarMap::new();
+        let model = NestModel::new(
+            &cfg,
+            seeded_var_builder(&varmap, 17 + k as u64, DType::F32, &Device::Cpu),
+        )
+        .unwrap();
+        let fast = FastNest::from_varmap(&cfg, &varmap).unwrap();
+        compare(
+            &format!("{clustering:?} / {alpha_context:?}"),
+            &model,
+            &fast,
+            &batch,
+        );
+    }
+}

@@ -43,7 +43,7 @@ _ENUMS: dict[str, tuple[str, ...]] = {
     "clustering_score": ("sigmoid_dot", "cosine", "centred_cosine"),
     "readout": ("mean", "target"),
     "vertex_update": ("mlp", "residual"),
-    "alpha_context": ("row", "scene"),
+    "alpha_context": ("row", "scene", "ranked"),
     "decoder": ("offsets", "kinematic"),
 }
 

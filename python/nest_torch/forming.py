@@ -5,8 +5,8 @@ formation ``E = Ω(V, α, β)`` with the straight-through estimator (twin of ``f
 - ``C`` (``[B, N, s]``, 0 on padded rows): ``prototypes`` (scene-adaptive prototypes from
   ``proto_attn``, scores ``sigmoid_dot``, ``cosine`` or ``centred_cosine``) or ``anchored``
   (GroupNet-like top-``k`` groups around the first ``s`` valid agents).
-- ``α = σ(Π_α(C_i))`` (``alpha_context = row``) or ``σ(Π_α([C_i, C̄, sd(C), ln n]))``
-  (``scene``); ``β = β_max σ(Π_β(F_a))`` or ``β_min + (β_max − β_min) σ(·)``; fixed
+- ``α = σ(Π_α(C_i))`` (``alpha_context = row``), ``σ(Π_α([C_i, C̄, sd(C), ln n]))``
+  (``scene``) or the same with the ``R`` largest values of each column of ``C`` (``ranked``); ``β = β_max σ(Π_β(F_a))`` or ``β_min + (β_max − β_min) σ(·)``; fixed
   values under ablations A–C (no shortcuts under B, C).
 - Hard ``Ω``: ``E_ij = [C_ij ≥ α_i] ∨ ([C_ij < α_i] ∧ η_ij ≤ β_i)`` on valid agents; the
   entries in vertex-major order ``(b, i, j)``, vertex ``b·N + i``, hyperedge ``b·s + j``.
@@ -31,6 +31,7 @@ from .eta import eta_matrix
 from .layers import Mlp2, MultiHeadAttention, softplus, unit_rows
 
 __all__ = [
+    "ALPHA_RANKS",
     "ALPHA_SD_EPS",
     "ANCHOR_SIGMA",
     "ANCHOR_TOP_K",
@@ -54,6 +55,13 @@ ANCHOR_SIGMA: float = 10.0
 LOGIT_EPS: float = 1e-6
 #: Floor added to the variance of ``alpha_context = scene``'s ``sd(C)``.
 ALPHA_SD_EPS: float = 1e-6
+#: ``R``: the largest values of each column of ``C`` that ``alpha_context = ranked`` reads.
+ALPHA_RANKS: int = 4
+
+
+def alpha_width(context: str, s: int) -> int:
+    """Width of ``Π_α``'s input: ``s``, ``3 s + 1`` or ``(3 + R) s + 1``."""
+    return {"row": s, "scene": 3 * s + 1, "ranked": (3 + ALPHA_RANKS) * s + 1}[context]
 
 
 def unit_draws(shape: Sequence[int], generator: Optional[torch.Generator]) -> Tensor:
@@ -69,10 +77,19 @@ def _logit(p: Tensor) -> Tensor:
 
 
 def alpha_input(context: str, c: Tensor, valid: Tensor) -> Tensor:
-    """What ``Π_α`` reads: ``C [B, N, s]`` (row) or ``[C_i, C̄, sd(C), ln n]`` ``[B, N, 3s+1]``."""
+    """What ``Π_α`` reads: ``C [B, N, s]`` (row), ``[C_i, C̄, sd(C), ln n]`` ``[B, N, 3s+1]``
+    (scene), or that with ``C_(1..R)`` ``[B, N, (3+R)s+1]`` (ranked: the ``R`` largest values
+    of each column over the valid agents, rank-major, 0 beyond the sample's agents)."""
     if context == "row":
         return c
     b, n, s = c.shape
+    if context == "ranked":
+        cols = (c * valid.to(c.dtype).unsqueeze(2)).transpose(1, 2)  # [B, s, N]
+        if n < ALPHA_RANKS:
+            cols = torch.cat([cols, cols.new_zeros(b, s, ALPHA_RANKS - n)], dim=2)
+        top = torch.sort(cols, dim=2, descending=True).values[:, :, :ALPHA_RANKS]  # [B, s, R]
+        top = top.transpose(1, 2).reshape(b, 1, ALPHA_RANKS * s).expand(b, n, ALPHA_RANKS * s)
+        return torch.cat([alpha_input("scene", c, valid), top], dim=2)
     v = valid.to(c.dtype).unsqueeze(2)  # [B, N, 1]
     count = v.sum(1, keepdim=True).clamp(min=1.0)  # [B, 1, 1]
     mean = (c * v).sum(1, keepdim=True) / count  # [B, 1, s]
@@ -164,7 +181,7 @@ class HypergraphForming(nn.Module):
         self.small_world = cfg.uses_small_world()
         self.alpha_context = cfg.alpha_context
         if self.neuromodulator:
-            width = s if cfg.alpha_context == "row" else 3 * s + 1
+            width = alpha_width(cfg.alpha_context, s)
             self.pi_alpha = Mlp2(width, d, 1)
             self.pi_beta = Mlp2(d, d, 1)
         self.fixed_alpha = cfg.fixed_alpha

@@ -554,6 +554,7 @@ VARIANTS = [
     {"clustering": "anchored"},
     {"clustering_score": "cosine"},
     {"clustering_score": "centred_cosine", "alpha_context": "scene"},
+    {"clustering_score": "centred_cosine", "alpha_context": "ranked"},
     {"beta_max": 0.05},
     {"beta_max": 0.05, "beta_min": 0.01},
     {"readout": "target", "vertex_update": "residual"},
@@ -713,3 +714,21 @@ def test_training_gradients_reach_the_neuromodulators() -> None:
     again = model(batch, sampling="train", generator=g)
     assert not torch.equal(again.eta, out.eta)
     assert torch.all((out.eta > 0) & (out.eta <= 1))
+
+
+def test_ranked_alpha_input_hand_values() -> None:
+    # The case of Rust's `ranked_alpha_input_adds_the_largest_values_of_each_column`:
+    # C = [[0.2, 0.9], [0.4, 0.6], [0.9, 0.3], [padded]], R = 4, rank-major.
+    from nest_torch.forming import ALPHA_RANKS, alpha_input, alpha_width
+
+    assert ALPHA_RANKS == 4
+    c = torch.tensor([[[0.2, 0.9], [0.4, 0.6], [0.9, 0.3], [0.0, 0.0]]])
+    valid = torch.tensor([[1.0, 1.0, 1.0, 0.0]])
+    x = alpha_input("ranked", c, valid)
+    assert x.shape == (1, 4, alpha_width("ranked", 2)) == (1, 4, 15)
+    assert torch.equal(x[..., :7], alpha_input("scene", c, valid))
+    want = torch.tensor([0.9, 0.9, 0.4, 0.6, 0.2, 0.3, 0.0, 0.0])
+    assert torch.equal(x[0, :, 7:], want.expand(4, 8))
+    # Narrower than R, with a masked padded row holding a large value.
+    x2 = alpha_input("ranked", torch.tensor([[[0.3], [0.95]]]), torch.tensor([[1.0, 0.0]]))
+    assert torch.equal(x2[0, 0, 4:], torch.tensor([0.3, 0.0, 0.0, 0.0]))

@@ -185,6 +185,16 @@ pub enum AlphaContext {
     /// cannot tell a crowd from a pair, nor a sample whose agents all score high from one
     /// where a few do.
     Scene,
+    /// `α_i = σ(Π_α([C_i, C̄, sd(C), ln n, C_(1), …, C_(R)]))`: [`AlphaContext::Scene`]'s
+    /// input and, per hyperedge, the `R` = [`crate::forming::ALPHA_RANKS`] largest values of its
+    /// column of `C` over the sample's valid agents (0 where the sample has fewer than `r`
+    /// agents; `pi_alpha.0.weight [d, (3 + R) s + 1]`). Still a function of `C` alone. The
+    /// threshold that gives a hyperedge `m` members is the `m`-th largest value of its column;
+    /// with the mean and standard deviation only, `Π_α` cannot see that tail, and on samples that
+    /// all hold the same number of agents (univ's test split, every sample capped at 16) it
+    /// learned one constant (sample-mean s.d. 0.003) although the columns' third-largest values
+    /// vary across samples with s.d. 0.023.
+    Ranked,
 }
 
 /// What the generators' location outputs mean (see [`crate::model::decode_locations`]).

@@ -30,10 +30,10 @@
 //! comparison, so a score within float rounding of its threshold could in principle flip;
 //! the test would show it.
 //!
-//! Supported: every configuration except [`crate::ClusteringMode::Anchored`] (its top-k
-//! groups run on the candle path; [`FastNest::from_checkpoint`] says so with
-//! [`ModelError::Config`]) and the counterfactual hypergraphs of [`crate::HypergraphMode`]
-//! (the fast path always uses the learned hypergraph).
+//! Supported: every configuration (both clustering modes, every ablation), but not the
+//! counterfactual hypergraphs of [`crate::HypergraphMode`] (the fast path always uses the
+//! learned hypergraph). The anchored clustering's top-k groups compare affinities, so, as with
+//! the threshold, a near-tie within float rounding could in principle pick another member.
 //!
 //! # Shapes
 //! A [`Batch`] with `agents [B, N, t_h, 8]`, optional `lanes [B, L, P, 4]` → [`FastOutput`]:
@@ -52,7 +52,7 @@ use crate::config::{
     AlphaContext, ClusteringMode, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
 };
 use crate::error::{ModelError, Result};
-use crate::forming::ALPHA_SD_EPS;
+use crate::forming::{ALPHA_RANKS, ALPHA_SD_EPS};
 use crate::model::PAIRWISE_LAYERS;
 use crate::norm::LayerNorm;
 
@@ -446,6 +446,19 @@ struct Encoder {
 
 #[derive(Debug, Clone)]
 struct Forming {
+    clustering: FastClustering,
+    pi: Option<(Mlp, Mlp)>,
+}
+
+/// How `C` is computed ([`ClusteringMode`]).
+#[derive(Debug, Clone)]
+enum FastClustering {
+    Prototypes(Prototypes),
+    Anchored { w_c: Dense },
+}
+
+#[derive(Debug, Clone)]
+struct Prototypes {
     prototypes: Vec<f32>,
     proto_attn: Attention,
     /// The attention's query projection of the (constant) prototypes, `[s, d]`.
@@ -455,7 +468,6 @@ struct Forming {
     score: ClusteringScore,
     /// `1 / T_c` (candle divides by a scalar as a product with its inverse).
     inv_temperature: f32,
-    pi: Option<(Mlp, Mlp)>,
 }
 
 #[derive(Debug, Clone)]
@@ -609,8 +621,8 @@ impl FastNest {
     /// The fast path of the model stored in `ckpt`.
     ///
     /// # Errors
-    /// [`ModelError::Config`] for a configuration the fast path does not cover (anchored
-    /// clustering); [`ModelError::CheckpointMismatch`] for a missing or misshapen tensor.
+    /// [`ModelError::Config`] for an invalid configuration; [`ModelError::CheckpointMismatch`]
+    /// for a missing or misshapen tensor.
     pub fn from_checkpoint(ckpt: &crate::Checkpoint) -> Result<FastNest> {
         FastNest::from_fn(&ckpt.config, &|name| ckpt.get(name).cloned())
     }
@@ -639,14 +651,6 @@ impl FastNest {
     /// As [`FastNest::from_checkpoint`].
     pub fn from_fn(config: &NestConfig, get: &dyn Fn(&str) -> Option<Tensor>) -> Result<FastNest> {
         config.validate()?;
-        if config.clustering == ClusteringMode::Anchored && config.ablation.uses_hypergraph() {
-            return Err(ModelError::Config {
-                field: "clustering",
-                reason: "the fast path covers the prototype clustering only; evaluate anchored \
-                         models with NestModel"
-                    .into(),
-            });
-        }
         let w = Weights { get };
         let (d, heads, s) = (config.hidden, config.heads, config.hyperedges);
         let feats = crate::encoder::AGENT_FEATURES;
@@ -669,13 +673,26 @@ impl FastNest {
                 .collect::<Result<Vec<_>>>()?,
         };
         let interaction = if config.ablation.uses_hypergraph() {
-            let prototypes = w.vec("forming.prototypes", &[s, d])?;
-            let proto_attn = w.attention("forming.proto_attn", d, heads)?;
-            let proto_q = proto_attn.q.forward(&prototypes, s);
-            let alpha_in = match config.alpha_context {
-                AlphaContext::Row => s,
-                AlphaContext::Scene => 3 * s + 1,
+            let clustering = match config.clustering {
+                ClusteringMode::Prototypes => {
+                    let prototypes = w.vec("forming.prototypes", &[s, d])?;
+                    let proto_attn = w.attention("forming.proto_attn", d, heads)?;
+                    let proto_q = proto_attn.q.forward(&prototypes, s);
+                    FastClustering::Prototypes(Prototypes {
+                        prototypes,
+                        proto_attn,
+                        proto_q,
+                        w_q: w.dense("forming.w_q", d, d, true)?,
+                        w_k: w.dense("forming.w_k", d, d, true)?,
+                        score: config.clustering_score,
+                        inv_temperature: (1.0 / config.clustering_temperature) as f32,
+                    })
+                }
+                ClusteringMode::Anchored => FastClustering::Anchored {
+                    w_c: w.dense("forming.w_c", d, d, true)?,
+                },
             };
+            let alpha_in = crate::forming::alpha_inputs(config.alpha_context, s);
             let pi = if config.ablation.uses_neuromodulator() {
                 Some((
                     w.mlp("forming.pi_alpha", alpha_in, d, 1, true)?,
@@ -702,16 +719,7 @@ impl FastNest {
                 })
                 .collect::<Result<Vec<_>>>()?;
             Interaction::Hypergraph {
-                forming: Box::new(Forming {
-                    prototypes,
-                    proto_attn,
-                    proto_q,
-                    w_q: w.dense("forming.w_q", d, d, true)?,
-                    w_k: w.dense("forming.w_k", d, d, true)?,
-                    score: config.clustering_score,
-                    inv_temperature: (1.0 / config.clustering_temperature) as f32,
-                    pi,
-                }),
+                forming: Box::new(Forming { clustering, pi }),
                 pooling,
             }
         } else {
@@ -1080,94 +1088,26 @@ impl FastNest {
         let (d, s, n) = (cfg.hidden, cfg.hyperedges, view.n);
         let bc = samples.len();
         let rows = members.len();
-        // Scene-adaptive prototypes P = P0 + Attn(P0, F_a, F_a) per sample.
-        let kv = f.proto_attn.kv.forward(v0, rows);
-        let mut merged = vec![0f32; bc * s * d];
-        let mut scores = Vec::new();
-        for slot in 0..bc {
-            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-            if len == 0 {
-                continue;
-            }
-            f.proto_attn.attend(
-                &f.proto_q,
-                d,
-                s,
-                &kv[o * 2 * d..],
-                &kv[o * 2 * d + d..],
-                2 * d,
-                len,
-                &mut merged[slot * s * d..(slot + 1) * s * d],
-                &mut scores,
-            );
-        }
-        let attn = f.proto_attn.out.forward(&merged, bc * s);
-        let mut p = vec![0f32; bc * s * d];
-        for slot in 0..bc {
-            let any = starts[slot + 1] > starts[slot];
-            for k in 0..s * d {
-                let a = if any { attn[slot * s * d + k] } else { 0.0 };
-                p[slot * s * d + k] = f.prototypes[k] + a;
-            }
-        }
-        let keys = f.w_k.forward(&p, bc * s); // [Bc·s, d]
-        let mut q = f.w_q.forward(v0, rows); // [R, d]
-        // C [R, s].
-        let mut c = vec![0f32; rows * s];
-        let unit = |x: &mut [f32]| {
-            let norm = (x.iter().map(|v| v * v).sum::<f32>() + 1e-12).sqrt();
-            for v in x.iter_mut() {
-                *v /= norm;
+        let c = match &f.clustering {
+            FastClustering::Prototypes(p) => Self::prototype_c(p, v0, bc, starts, d, s),
+            FastClustering::Anchored { w_c } => {
+                Self::anchored_c(w_c, view, samples, starts, members, v0, d, s)
             }
         };
-        let inv_sqrt_d = (1.0 / (d as f64).sqrt()) as f32;
-        let mut keys_n = keys.clone();
-        if f.score != ClusteringScore::SigmoidDot {
-            for row in keys_n.chunks_exact_mut(d) {
-                unit(row);
-            }
-        }
-        for slot in 0..bc {
-            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-            if f.score == ClusteringScore::CentredCosine && len > 0 {
-                let mut mean = vec![0f32; d];
-                for r in o..o + len {
-                    for (m, v) in mean.iter_mut().zip(&q[r * d..(r + 1) * d]) {
-                        *m += v;
-                    }
-                }
-                for m in mean.iter_mut() {
-                    *m /= len as f32;
-                }
-                for r in o..o + len {
-                    for (v, m) in q[r * d..(r + 1) * d].iter_mut().zip(&mean) {
-                        *v -= m;
-                    }
-                }
-            }
-            for r in o..o + len {
-                let qr = &mut q[r * d..(r + 1) * d];
-                if f.score != ClusteringScore::SigmoidDot {
-                    unit(qr);
-                }
-                for j in 0..s {
-                    let kj = &keys_n[(slot * s + j) * d..(slot * s + j + 1) * d];
-                    let dot: f32 = qr.iter().zip(kj).map(|(a, b)| a * b).sum();
-                    c[r * s + j] = match f.score {
-                        ClusteringScore::SigmoidDot => sigmoid(dot * inv_sqrt_d),
-                        _ => sigmoid(dot * f.inv_temperature),
-                    };
-                }
-            }
-        }
         // α, β [R].
         let small_world = cfg.ablation.uses_small_world();
         let (alpha, beta): (Vec<f32>, Vec<f32>) = match &f.pi {
             Some((pa, pb)) => {
                 let input = match cfg.alpha_context {
                     AlphaContext::Row => c.clone(),
-                    AlphaContext::Scene => {
-                        let mut input = Vec::with_capacity(rows * (3 * s + 1));
+                    AlphaContext::Scene | AlphaContext::Ranked => {
+                        let ranks = if cfg.alpha_context == AlphaContext::Ranked {
+                            ALPHA_RANKS
+                        } else {
+                            0
+                        };
+                        let width = crate::forming::alpha_inputs(cfg.alpha_context, s);
+                        let mut input = Vec::with_capacity(rows * width);
                         for slot in 0..bc {
                             let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
                             let count = (len as f32).max(1.0);
@@ -1191,11 +1131,23 @@ impl FastNest {
                                 *v = (*v / count + ALPHA_SD_EPS as f32).sqrt();
                             }
                             let ln_n = count.ln();
+                            // C_(r),j, rank-major, 0 beyond the sample's agents.
+                            let mut top = vec![0f32; ranks * s];
+                            let mut col = Vec::with_capacity(len);
+                            for j in 0..s {
+                                col.clear();
+                                col.extend((o..o + len).map(|r| c[r * s + j]));
+                                col.sort_unstable_by(|x, y| y.total_cmp(x));
+                                for (rank, &v) in col.iter().take(ranks).enumerate() {
+                                    top[rank * s + j] = v;
+                                }
+                            }
                             for r in o..o + len {
                                 input.extend_from_slice(&c[r * s..(r + 1) * s]);
                                 input.extend_from_slice(&mean);
                                 input.extend_from_slice(&sd);
                                 input.push(ln_n);
+                                input.extend_from_slice(&top);
                             }
                         }
                         input
@@ -1266,6 +1218,168 @@ impl FastNest {
             entries.push(list);
         }
         Ok((graphs, entries))
+    }
+
+    /// `C [R, s]` of the prototype clustering (`C_ij = σ(score(W_q F_a,i, W_k P_j))`, with the
+    /// scene-adaptive prototypes `P = P0 + Attn(P0, F_a, F_a)` of each sample).
+    fn prototype_c(
+        p: &Prototypes,
+        v0: &[f32],
+        bc: usize,
+        starts: &[usize],
+        d: usize,
+        s: usize,
+    ) -> Vec<f32> {
+        let rows = starts[bc];
+        // Scene-adaptive prototypes P = P0 + Attn(P0, F_a, F_a) per sample.
+        let kv = p.proto_attn.kv.forward(v0, rows);
+        let mut merged = vec![0f32; bc * s * d];
+        let mut scores = Vec::new();
+        for slot in 0..bc {
+            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
+            if len == 0 {
+                continue;
+            }
+            p.proto_attn.attend(
+                &p.proto_q,
+                d,
+                s,
+                &kv[o * 2 * d..],
+                &kv[o * 2 * d + d..],
+                2 * d,
+                len,
+                &mut merged[slot * s * d..(slot + 1) * s * d],
+                &mut scores,
+            );
+        }
+        let attn = p.proto_attn.out.forward(&merged, bc * s);
+        let mut pr = vec![0f32; bc * s * d];
+        for slot in 0..bc {
+            let any = starts[slot + 1] > starts[slot];
+            for k in 0..s * d {
+                let a = if any { attn[slot * s * d + k] } else { 0.0 };
+                pr[slot * s * d + k] = p.prototypes[k] + a;
+            }
+        }
+        let keys = p.w_k.forward(&pr, bc * s); // [Bc·s, d]
+        let mut q = p.w_q.forward(v0, rows); // [R, d]
+        // C [R, s].
+        let mut c = vec![0f32; rows * s];
+        let unit = |x: &mut [f32]| {
+            let norm = (x.iter().map(|v| v * v).sum::<f32>() + 1e-12).sqrt();
+            for v in x.iter_mut() {
+                *v /= norm;
+            }
+        };
+        let inv_sqrt_d = (1.0 / (d as f64).sqrt()) as f32;
+        let mut keys_n = keys.clone();
+        if p.score != ClusteringScore::SigmoidDot {
+            for row in keys_n.chunks_exact_mut(d) {
+                unit(row);
+            }
+        }
+        for slot in 0..bc {
+            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
+            if p.score == ClusteringScore::CentredCosine && len > 0 {
+                let mut mean = vec![0f32; d];
+                for r in o..o + len {
+                    for (m, v) in mean.iter_mut().zip(&q[r * d..(r + 1) * d]) {
+                        *m += v;
+                    }
+                }
+                for m in mean.iter_mut() {
+                    *m /= len as f32;
+                }
+                for r in o..o + len {
+                    for (v, m) in q[r * d..(r + 1) * d].iter_mut().zip(&mean) {
+                        *v -= m;
+                    }
+                }
+            }
+            for r in o..o + len {
+                let qr = &mut q[r * d..(r + 1) * d];
+                if p.score != ClusteringScore::SigmoidDot {
+                    unit(qr);
+                }
+                for j in 0..s {
+                    let kj = &keys_n[(slot * s + j) * d..(slot * s + j + 1) * d];
+                    let dot: f32 = qr.iter().zip(kj).map(|(a, b)| a * b).sum();
+                    c[r * s + j] = match p.score {
+                        ClusteringScore::SigmoidDot => sigmoid(dot * inv_sqrt_d),
+                        _ => sigmoid(dot * p.inv_temperature),
+                    };
+                }
+            }
+        }
+        c
+    }
+
+    /// `C [R, s]` of the anchored clustering, as [`crate::forming`] computes it: the affinity
+    /// `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` of the
+    /// sample's agents, hyperedge `j` anchored at its `j`-th agent with the anchor's
+    /// [`crate::forming::ANCHOR_TOP_K`] agents of highest affinity (ties by index) as the
+    /// group, and `C_ij` the mean affinity of `i` to the group (0 without an anchor).
+    #[allow(clippy::too_many_arguments)]
+    fn anchored_c(
+        w_c: &Dense,
+        view: &View,
+        samples: &[usize],
+        starts: &[usize],
+        members: &[usize],
+        v0: &[f32],
+        d: usize,
+        s: usize,
+    ) -> Vec<f32> {
+        let rows = members.len();
+        let (n, th) = (view.n, view.th);
+        let mut z = w_c.forward(v0, rows); // [R, d]
+        for row in z.chunks_exact_mut(d) {
+            let norm = (row.iter().map(|v| v * v).sum::<f32>() + 1e-12).sqrt();
+            for v in row.iter_mut() {
+                *v /= norm;
+            }
+        }
+        let inv_two_sigma2 =
+            (1.0 / (-2.0 * crate::forming::ANCHOR_SIGMA * crate::forming::ANCHOR_SIGMA)) as f32;
+        let mut c = vec![0f32; rows * s];
+        let mut anchor_row = Vec::new();
+        let mut order = Vec::new();
+        for (slot, &b) in samples.iter().enumerate() {
+            let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
+            let pos = |r: usize| {
+                let base = ((b * n + members[r]) * th + th - 1) * crate::encoder::AGENT_FEATURES;
+                (view.agents[base], view.agents[base + 1])
+            };
+            // A_am of two of the sample's agents (local indices), as the candle path's matrix.
+            let affinity = |a: usize, m: usize| {
+                let cos: f32 = z[(o + a) * d..(o + a + 1) * d]
+                    .iter()
+                    .zip(&z[(o + m) * d..(o + m + 1) * d])
+                    .map(|(u, v)| u * v)
+                    .sum();
+                let ((xa, ya), (xm, ym)) = (pos(o + a), pos(o + m));
+                let (dx, dy) = (xa - xm, ya - ym);
+                ((cos + 1.0) * 0.5) * ((dx * dx + dy * dy) * inv_two_sigma2).exp()
+            };
+            // Only the anchors' rows and the members' columns of A are needed: O(n · s · k),
+            // linear in the number of agents (the candle path forms the whole n × n matrix).
+            for j in 0..s.min(len) {
+                anchor_row.clear();
+                anchor_row.extend((0..len).map(|m| affinity(j, m)));
+                order.clear();
+                order.extend(0..len);
+                order.sort_by(|&x: &usize, &y: &usize| {
+                    anchor_row[y].total_cmp(&anchor_row[x]).then(x.cmp(&y))
+                });
+                order.truncate(crate::forming::ANCHOR_TOP_K);
+                let share = 1.0 / order.len() as f32;
+                for i in 0..len {
+                    let sum: f32 = order.iter().map(|&m| affinity(i, m) * share).sum();
+                    c[(o + i) * s + j] = sum.clamp(0.0, 1.0);
+                }
+            }
+        }
+        c
     }
 
     /// Hypergraph pooling of the chunk; returns `F_i [Bc, d]`.

@@ -28,7 +28,8 @@
 //! **Neuromodulators**: `pi_alpha = Sequential(Linear(s, d), ReLU, Linear(d, 1))` on each row
 //! of `C` ([`AlphaContext::Row`]), or `Linear(3 s + 1, d)` on the row with the sample's
 //! per-hyperedge mean and standard deviation of `C` and the log of its number of rows
-//! ([`AlphaContext::Scene`], [`alpha_input`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
+//! ([`AlphaContext::Scene`], [`alpha_input`]), or `Linear((3 + R) s + 1, d)` with, besides,
+//! the `R` largest values of each column of `C` ([`AlphaContext::Ranked`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
 //! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
 //! the shortcuts in the Newman-Watts regime), or `β = β_min + (β_max − β_min) · σ(Π_β(F_a))`
 //! with a floor [`NestConfig::beta_min`] > 0 ([`floored_beta`]), so training cannot switch the
@@ -225,13 +226,19 @@ pub struct HypergraphForming {
     small_world: bool,
 }
 
-/// Width of `Π_α`'s input: `s` for [`AlphaContext::Row`], `3 s + 1` for [`AlphaContext::Scene`].
-fn alpha_inputs(context: AlphaContext, s: usize) -> usize {
+/// Width of `Π_α`'s input: `s` for [`AlphaContext::Row`], `3 s + 1` for [`AlphaContext::Scene`],
+/// `(3 + R) s + 1` for [`AlphaContext::Ranked`] (`R` = [`ALPHA_RANKS`]).
+pub fn alpha_inputs(context: AlphaContext, s: usize) -> usize {
     match context {
         AlphaContext::Row => s,
         AlphaContext::Scene => 3 * s + 1,
+        AlphaContext::Ranked => (3 + ALPHA_RANKS) * s + 1,
     }
 }
+
+/// `R`: how many of the largest values of each column of `C` [`AlphaContext::Ranked`] gives
+/// `Π_α` (the thresholds of hyperedges of 1 to `R` members; the size prior's target is 3).
+pub const ALPHA_RANKS: usize = 4;
 
 /// Floor added to the variance before the square root of [`AlphaContext::Scene`]'s `sd(C)`,
 /// so the gradient stays finite in a sample where every agent scores the same.
@@ -244,13 +251,37 @@ pub const ALPHA_SD_EPS: f64 = 1e-6;
 /// [`AlphaContext::Row`], `[B, N, 3 s + 1]` = `[C_i, C̄, sd(C), ln n]` for
 /// [`AlphaContext::Scene`], with `n = max(Σ_i v_i, 1)` the number of rows of the sample's `C`,
 /// `C̄_j = Σ_i v_i C_ij / n` and `sd_j = sqrt(Σ_i v_i (C_ij − C̄_j)² / n + ALPHA_SD_EPS)`
-/// (population standard deviation over the sample's valid agents).
+/// (population standard deviation over the sample's valid agents); `[B, N, (3 + R) s + 1]` =
+/// `[C_i, C̄, sd(C), ln n, C_(1), …, C_(R)]` for [`AlphaContext::Ranked`], where `C_(r),j` is the
+/// `r`-th largest value of column `j` over the valid agents (rank-major: the `s` values of
+/// rank 1, then those of rank 2, ...; 0 when the sample has fewer than `r` agents), the same
+/// for every row of the sample. The gradient of `C_(r),j` goes to the entry that holds it.
 ///
 /// # Errors
 /// [`ModelError::Candle`] on a tensor error.
 pub fn alpha_input(context: AlphaContext, c: &Tensor, valid: &Tensor) -> Result<Tensor> {
     match context {
         AlphaContext::Row => Ok(c.clone()),
+        AlphaContext::Ranked => {
+            let scene = alpha_input(AlphaContext::Scene, c, valid)?;
+            let (b, n, s) = c.dims3()?;
+            // Padded rows hold 0 and valid ones a value in [0, 1], so the padded rows sort
+            // after every valid one (ties hold equal values). Pad to R rows when N < R.
+            let vm = valid.to_dtype(c.dtype())?.unsqueeze(2)?;
+            let mut cols = c.broadcast_mul(&vm)?.transpose(1, 2)?.contiguous()?; // [B, s, N]
+            if n < ALPHA_RANKS {
+                let pad = Tensor::zeros((b, s, ALPHA_RANKS - n), c.dtype(), c.device())?;
+                cols = Tensor::cat(&[&cols, &pad], 2)?;
+            }
+            let order = cols.arg_sort_last_dim(false)?.narrow(2, 0, ALPHA_RANKS)?; // [B, s, R]
+            let top = cols
+                .contiguous()?
+                .gather(&order.contiguous()?, 2)?
+                .transpose(1, 2)? // [B, R, s]
+                .reshape((b, 1, ALPHA_RANKS * s))?
+                .broadcast_as((b, n, ALPHA_RANKS * s))?;
+            Ok(Tensor::cat(&[&scene, &top], 2)?)
+        }
         AlphaContext::Scene => {
             let (_, n, _) = c.dims3()?;
             let v = valid.to_dtype(c.dtype())?.unsqueeze(2)?; // [B, N, 1]

@@ -64,8 +64,8 @@ pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
 pub use fast::{FastHypergraph, FastNest, FastOutput};
 pub use forming::{
-    ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling, alpha_input,
-    bounded_beta, floored_beta,
+    ALPHA_RANKS, ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling,
+    alpha_input, alpha_inputs, bounded_beta, floored_beta,
 };
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};

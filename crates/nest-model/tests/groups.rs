@@ -14,9 +14,9 @@ use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
-    ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
+    ALPHA_RANKS, ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
     HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
-    alpha_input, bounded_beta, decode_locations, floored_beta, membership_prior,
+    alpha_input, alpha_inputs, bounded_beta, decode_locations, floored_beta, membership_prior,
     membership_prior_members,
 };
 
@@ -423,6 +423,61 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
         "gradient of pi_alpha.0: {}",
         sums[0]
     );
+}
+
+#[test]
+fn ranked_alpha_input_adds_the_largest_values_of_each_column() {
+    // The sample of the scene test: C = [[0.2, 0.9], [0.4, 0.6], [0.9, 0.3], [0 (padded), 0]],
+    // with R = 4 ranks. Column 0 sorted: 0.9, 0.4, 0.2 and, beyond the 3 agents, 0; column 1:
+    // 0.9, 0.6, 0.3, 0. Rank-major: [C_(1),0, C_(1),1, C_(2),0, C_(2),1, ...].
+    assert_eq!(ALPHA_RANKS, 4);
+    let dev = Device::Cpu;
+    let c = Tensor::new(&[[[0.2f32, 0.9], [0.4, 0.6], [0.9, 0.3], [0.0, 0.0]]], &dev).unwrap();
+    let valid = Tensor::new(&[[1.0f32, 1.0, 1.0, 0.0]], &dev).unwrap();
+    let scene = flat(&alpha_input(AlphaContext::Scene, &c, &valid).unwrap());
+    let x = alpha_input(AlphaContext::Ranked, &c, &valid).unwrap();
+    let width = alpha_inputs(AlphaContext::Ranked, 2);
+    assert_eq!(width, 7 + 8);
+    assert_eq!(x.dims(), &[1, 4, width]);
+    let got = flat(&x);
+    let ranks = [0.9f32, 0.9, 0.4, 0.6, 0.2, 0.3, 0.0, 0.0];
+    for i in 0..4 {
+        assert_eq!(&got[width * i..width * i + 7], &scene[7 * i..7 * i + 7]);
+        assert_eq!(&got[width * i + 7..width * (i + 1)], &ranks);
+    }
+    // A padded agent with a large value never ranks (it is masked), and a batch narrower than
+    // R (two rows) is padded with zeros.
+    let c2 = Tensor::new(&[[[0.3f32], [0.95]]], &dev).unwrap();
+    let v2 = Tensor::new(&[[1.0f32, 0.0]], &dev).unwrap();
+    let x2 = flat(&alpha_input(AlphaContext::Ranked, &c2, &v2).unwrap());
+    assert_eq!(x2.len(), 2 * alpha_inputs(AlphaContext::Ranked, 1));
+    assert_eq!(&x2[4..8], &[0.3, 0.0, 0.0, 0.0]);
+    // The gradient of C_(r),j reaches the entry that holds it: d(sum of the rank-1 values)/dC
+    // is 1 at the column maxima (0.9 of agent 2 in column 0, 0.9 of agent 0 in column 1).
+    let var = candle_core::Var::from_tensor(&c).unwrap();
+    let y = alpha_input(AlphaContext::Ranked, var.as_tensor(), &valid).unwrap();
+    let top1 = y
+        .narrow(2, 7, 2)
+        .unwrap()
+        .narrow(1, 0, 1)
+        .unwrap()
+        .sum_all()
+        .unwrap();
+    let grads = top1.backward().unwrap();
+    let g = flat(grads.get(var.as_tensor()).unwrap());
+    assert_eq!(g, vec![0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    // Π_α is built with (3 + R) s + 1 inputs and gets a gradient.
+    let cfg = NestConfig {
+        alpha_context: AlphaContext::Ranked,
+        clustering_score: ClusteringScore::CentredCosine,
+        ..group_cfg()
+    };
+    let (varmap, sums) = prior_gradients(&cfg, &["pi_alpha.0.weight"]);
+    assert_eq!(
+        varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
+        &[cfg.hidden, (3 + ALPHA_RANKS) * cfg.hyperedges + 1]
+    );
+    assert!(sums[0] > 0.0 && sums[0].is_finite());
 }
 
 #[test]
