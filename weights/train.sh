@@ -5,13 +5,13 @@
 # zara1, whose winner, prototypes, both settings files use; `groups` trains the seeds 1 and 2
 # of the highway seed study of issue 12 into runs/highd-{F,B,C}-seed{1,2}, and copies nothing
 # into weights/).
-# Every run is seeded; on the same machine and thread count the numbers repeat exactly. The
-# shipped weights were trained with RAYON_NUM_THREADS=1, two runs at a time (one core each) on
-# a 2-core machine, with the reference training step (one candle graph per batch), which every
-# run here pins with `--step reference`. `cargo xtask train` defaults to the sharded step
-# (2 shards with fused CPU kernels, about 2.4x faster per step on 2 cores), which computes the
-# same gradient up to rounding but does not reproduce these files bit for bit
-# (crates/nest-model/README.md, "Training speed").
+# Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
+# trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
+# one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
+# The highway models were trained before it, with RAYON_NUM_THREADS=1, two runs at a time, and
+# the reference training step (one candle graph per batch), which their runs here pin with
+# `--step reference`: the sharded step computes the same gradient up to rounding but does not
+# reproduce those files bit for bit (crates/nest-model/README.md, "Training speed").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_TOP_PAD_=268435456
@@ -33,16 +33,16 @@ if has clustering; then
 fi
 
 # 2. The five ETH/UCY folds (leave-one-scene-out), best-of-20, with the settings of issue 12
-#    (weights/eth_ucy-groups.json: centred-cosine C with T_c 0.07, beta in [0.01, 0.05],
-#    residual vertex update, target readout, kinematic decoder, relaxed WTA with epsilon 0.1,
-#    a size prior of 3 members per hyperedge, Pi_alpha with the scene's C statistics), 4 epochs
-#    over every training sample; univ, whose training split is a third the size of the others',
-#    8 epochs (chosen on its validation split, weights/README.md).
+#    (weights/eth_ucy-groups.json: anchored C (GroupNet-like groups around the first s agents),
+#    Pi_alpha with the scene's C statistics and each column's 4 largest values, beta in
+#    [0.01, 0.05], residual vertex update, target readout, kinematic decoder, relaxed WTA with
+#    epsilon 0.1, a size prior of 3 members per hyperedge), 8 epochs over every training
+#    sample (chosen on the validation splits, crates/nest-model/README.md). The sharded step:
+#    2.5 min (univ) to 10 min per fold on the 2 cores.
 if has folds; then
   for f in eth hotel univ zara1 zara2; do
-    e=4; [[ $f == univ ]] && e=8
     rm -rf runs/eth_ucy-$f
-    $X train --step reference --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs $e \
+    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 8 \
       --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
