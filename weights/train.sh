@@ -14,7 +14,9 @@
 # reproduce those files bit for bit (crates/nest-model/README.md, "Training speed").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_TOP_PAD_=268435456
+# The settings of .cargo/config.toml [env], which a binary started directly does not read:
+# candle's element-wise pool off (the same numbers, about twice as fast) and glibc's heap kept.
+export CANDLE_NUM_THREADS=1 MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=4000000000 MALLOC_TOP_PAD_=268435456
 # XTASK: an already built xtask binary (default: build and use ./target/release/xtask).
 X=${XTASK:-./target/release/xtask}
 [[ -n ${XTASK:-} ]] || cargo build --release -p xtask
@@ -38,7 +40,7 @@ fi
 #    [0.01, 0.05], residual vertex update, target readout, kinematic decoder, relaxed WTA with
 #    epsilon 0.1, a size prior of 3 members per hyperedge), 8 epochs over every training
 #    sample (chosen on the validation splits, crates/nest-model/README.md). The sharded step:
-#    2.5 min (univ) to 10 min per fold on the 2 cores.
+#    1.2 min (univ) to about 5 min per fold on the 2 cores.
 if has folds; then
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f
