@@ -130,7 +130,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
     use candle_nn::VarMap;
     use nest::model::{AlphaContext, ClusteringMode, NestConfig, seeded_var_builder};
     let shipped = nest::model::Checkpoint::read(
-        &root().join("weights/eth_ucy-zara1.safetensors"),
+        root().join("weights/eth_ucy-zara1.safetensors"),
         &Device::Cpu,
     )
     .unwrap()

@@ -453,7 +453,7 @@ struct Forming {
 /// How `C` is computed ([`ClusteringMode`]).
 #[derive(Debug, Clone)]
 enum FastClustering {
-    Prototypes(Prototypes),
+    Prototypes(Box<Prototypes>),
     Anchored { w_c: Dense },
 }
 
@@ -678,7 +678,7 @@ impl FastNest {
                     let prototypes = w.vec("forming.prototypes", &[s, d])?;
                     let proto_attn = w.attention("forming.proto_attn", d, heads)?;
                     let proto_q = proto_attn.q.forward(&prototypes, s);
-                    FastClustering::Prototypes(Prototypes {
+                    FastClustering::Prototypes(Box::new(Prototypes {
                         prototypes,
                         proto_attn,
                         proto_q,
@@ -686,7 +686,7 @@ impl FastNest {
                         w_k: w.dense("forming.w_k", d, d, true)?,
                         score: config.clustering_score,
                         inv_temperature: (1.0 / config.clustering_temperature) as f32,
-                    })
+                    }))
                 }
                 ClusteringMode::Anchored => FastClustering::Anchored {
                     w_c: w.dense("forming.w_c", d, d, true)?,
