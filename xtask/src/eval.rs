@@ -188,17 +188,13 @@ impl CheckpointData {
     }
 }
 
-/// The inference fast path of `ckpt`, unless `--candle` or the configuration is one it does
-/// not cover (then `None`, and the candle path evaluates).
+/// The inference fast path of `ckpt` (it covers every configuration), unless `--candle` (then
+/// `None`, and the candle path evaluates).
 fn fast_path(args: &Args, ckpt: &Checkpoint) -> anyhow::Result<Option<FastNest>> {
     if args.candle {
         return Ok(None);
     }
-    match FastNest::from_checkpoint(ckpt) {
-        Ok(f) => Ok(Some(f)),
-        Err(nest_model::ModelError::Config { .. }) => Ok(None),
-        Err(e) => Err(e.into()),
-    }
+    Ok(Some(FastNest::from_checkpoint(ckpt)?))
 }
 
 /// A loaded checkpoint as a model on the CPU.
