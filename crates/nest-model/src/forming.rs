@@ -275,7 +275,6 @@ pub fn alpha_input(context: AlphaContext, c: &Tensor, valid: &Tensor) -> Result<
             }
             let order = cols.arg_sort_last_dim(false)?.narrow(2, 0, ALPHA_RANKS)?; // [B, s, R]
             let top = cols
-                .contiguous()?
                 .gather(&order.contiguous()?, 2)?
                 .transpose(1, 2)? // [B, R, s]
                 .reshape((b, 1, ALPHA_RANKS * s))?

@@ -407,20 +407,26 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
     {
         close(*g as f64, w, 1e-6);
     }
-    // The module builds `pi_alpha.0` with 3 s inputs, and α reaches the valid rows.
+    // The module builds `pi_alpha.0` with 3 s + 1 inputs, and α reaches the valid rows.
+    assert_pi_alpha_built(AlphaContext::Scene, |s| 3 * s + 1);
+}
+
+/// A forming module with `context` builds `pi_alpha.0.weight [d, width(s)]`, and the size
+/// prior's gradient reaches it.
+fn assert_pi_alpha_built(context: AlphaContext, width: impl Fn(usize) -> usize) {
     let cfg = NestConfig {
-        alpha_context: AlphaContext::Scene,
+        alpha_context: context,
         clustering_score: ClusteringScore::CentredCosine,
         ..group_cfg()
     };
     let (varmap, sums) = prior_gradients(&cfg, &["pi_alpha.0.weight"]);
     assert_eq!(
         varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
-        &[cfg.hidden, 3 * cfg.hyperedges + 1]
+        &[cfg.hidden, width(cfg.hyperedges)]
     );
     assert!(
         sums[0] > 0.0 && sums[0].is_finite(),
-        "gradient of pi_alpha.0: {}",
+        "{context:?}: gradient of pi_alpha.0: {}",
         sums[0]
     );
 }
@@ -467,17 +473,7 @@ fn ranked_alpha_input_adds_the_largest_values_of_each_column() {
     let g = flat(grads.get(var.as_tensor()).unwrap());
     assert_eq!(g, vec![0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
     // Π_α is built with (3 + R) s + 1 inputs and gets a gradient.
-    let cfg = NestConfig {
-        alpha_context: AlphaContext::Ranked,
-        clustering_score: ClusteringScore::CentredCosine,
-        ..group_cfg()
-    };
-    let (varmap, sums) = prior_gradients(&cfg, &["pi_alpha.0.weight"]);
-    assert_eq!(
-        varmap.data().lock().unwrap()["pi_alpha.0.weight"].dims(),
-        &[cfg.hidden, (3 + ALPHA_RANKS) * cfg.hyperedges + 1]
-    );
-    assert!(sums[0] > 0.0 && sums[0].is_finite());
+    assert_pi_alpha_built(AlphaContext::Ranked, |s| (3 + ALPHA_RANKS) * s + 1);
 }
 
 #[test]
