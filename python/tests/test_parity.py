@@ -523,6 +523,16 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert NestConfig.from_dict(shipped).to_dict() == shipped
 
 
+def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
+    # The twin's presets are the Rust presets: the settings the shipped models were trained with.
+    for preset, name in [(NestConfig.eth_ucy(), "eth_ucy-groups.json"),
+                         (NestConfig.highway(), "highway-groups.json")]:
+        assert preset == NestConfig.from_json((WEIGHTS / name).read_text()), name
+    for preset in [NestConfig.eth_ucy(), NestConfig.nuscenes(), NestConfig.highway(),
+                   NestConfig.argoverse2()]:
+        assert preset.validate() == preset
+
+
 @pytest.mark.parametrize(
     "text, field",
     [

@@ -347,55 +347,105 @@ impl Default for NestConfig {
 }
 
 impl NestConfig {
+    /// The settings of issue 12 shared by every preset, on top of [`NestConfig::default`] (whose
+    /// values are those of the checkpoints shipped before them, so that an old configuration
+    /// file reads as it was written): `C` a centred cosine with temperature 0.07, the
+    /// straight-through threshold at `T` = 0.1, `β` in `[0.01, 0.05]` (the Newman-Watts
+    /// regime), the readout from the target's vertex and hyperedges, the residual vertex update,
+    /// the kinematic decoder, and the size prior (weight 1, groups of 3 members). Why each, with
+    /// its measured effect: `crates/nest-model/README.md`, "Groups that form".
+    fn groups(self) -> Self {
+        NestConfig {
+            clustering_score: ClusteringScore::CentredCosine,
+            clustering_temperature: 0.07,
+            ste_temperature: 0.1,
+            beta_max: 0.05,
+            beta_min: 0.01,
+            readout: Readout::Target,
+            vertex_update: VertexUpdate::Residual,
+            decoder: Decoder::Kinematic,
+            size_prior_weight: 1.0,
+            size_prior_density: 0.3,
+            size_prior_members: Some(3.0),
+            ..self
+        }
+    }
+
     /// ETH/UCY pedestrians: best-of-20 (`K = 20`), 8 observed and 12 predicted steps at 2.5 Hz.
     /// The recordings have no HD maps, so the lane branch is skipped by the data (`lanes` is
     /// `None`) while the configuration stays the full model. Each sample keeps the target and
     /// its 15 nearest pedestrians (`max_agents = 16`; the protocol's windows and targets are
     /// unchanged, only far neighbours are left out, and counted in `dropped_agents`).
+    ///
+    /// The settings of the shipped ETH/UCY folds (`weights/eth_ucy-groups.json`, equal to this
+    /// preset): the shared ones of issue 12, `C` anchored at the agents
+    /// ([`ClusteringMode::Anchored`]), `Π_α` with the ranked context
+    /// ([`AlphaContext::Ranked`]) and the relaxed winner-takes-all with `ε` 0.1.
     pub fn eth_ucy() -> Self {
         NestConfig {
             modes: 20,
             max_agents: Some(16),
             t_h: 8,
             t_f: 12,
-            ..NestConfig::default()
+            clustering: ClusteringMode::Anchored,
+            alpha_context: AlphaContext::Ranked,
+            wta_epsilon: 0.1,
+            ..NestConfig::default().groups()
         }
     }
 
     /// nuScenes prediction: ten modes (the paper's figure), 4 past keyframes + current
     /// (`t_h = 5`) and 6 s at 2 Hz (`t_f = 12`).
+    ///
+    /// The ETH/UCY preset's settings (no shipped nuScenes model was trained with them; `ε` 0.1
+    /// gives each losing mode the weight `ε / (K − 1)` ≈ 0.01, as on highway).
     pub fn nuscenes() -> Self {
         NestConfig {
             modes: 10,
             t_h: 5,
             t_f: 12,
-            ..NestConfig::default()
+            clustering: ClusteringMode::Anchored,
+            alpha_context: AlphaContext::Ranked,
+            wta_epsilon: 0.1,
+            ..NestConfig::default().groups()
         }
     }
 
     /// highD / MoCAD highway protocol: 3 s history and 5 s future at 5 Hz (`t_h = 16`,
     /// `t_f = 25`), six modes; no HD maps (lanes come from the recordings' lane markings). The
     /// target and its 15 nearest vehicles (`max_agents = 16`).
+    ///
+    /// The settings of the shipped highway models (`weights/highway-groups.json`, equal to this
+    /// preset): the shared ones of issue 12 with the prototype `C`, `Π_α` with the scene
+    /// context ([`AlphaContext::Scene`]) and `ε` 0.05.
     pub fn highway() -> Self {
         NestConfig {
             modes: 6,
             max_agents: Some(16),
             t_h: 16,
             t_f: 25,
-            ..NestConfig::default()
+            alpha_context: AlphaContext::Scene,
+            wta_epsilon: 0.05,
+            ..NestConfig::default().groups()
         }
     }
 
     /// Argoverse 2 motion forecasting: six modes (the benchmark's K), 5 s history and 6 s
     /// future at 10 Hz (`t_h = 50`, `t_f = 60`), lanes from the scenario's map. The target
     /// and its 31 nearest agents (`max_agents = 32`).
+    ///
+    /// The ETH/UCY preset's settings with the highway preset's `ε` 0.05 for `K = 6` (no shipped
+    /// Argoverse 2 model was trained with them).
     pub fn argoverse2() -> Self {
         NestConfig {
             modes: 6,
             max_agents: Some(32),
             t_h: 50,
             t_f: 60,
-            ..NestConfig::default()
+            clustering: ClusteringMode::Anchored,
+            alpha_context: AlphaContext::Ranked,
+            wta_epsilon: 0.05,
+            ..NestConfig::default().groups()
         }
     }
 

@@ -1,0 +1,67 @@
+//! The dataset presets of `NestConfig` are the settings the shipped checkpoints were trained
+//! with: `weights/eth_ucy-groups.json` (the five ETH/UCY folds) and `weights/highway-groups.json`
+//! (the highway models), read as a user's `--config` file is, and the configuration recorded in
+//! each shipped checkpoint. A user who trains with `cargo xtask train --dataset eth_ucy` and no
+//! `--config` then gets the model of the shipped tables, not the one from before issue 12.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use candle_core::Device;
+use common::root;
+use nest::model::{Ablation, Checkpoint, NestConfig};
+
+fn settings(file: &str) -> NestConfig {
+    let path = root().join("weights").join(file);
+    NestConfig::from_json(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+#[test]
+fn presets_equal_the_settings_files_of_the_shipped_checkpoints() {
+    assert_eq!(NestConfig::eth_ucy(), settings("eth_ucy-groups.json"));
+    assert_eq!(NestConfig::highway(), settings("highway-groups.json"));
+}
+
+#[test]
+fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
+    let device = Device::Cpu;
+    for fold in ["eth", "hotel", "univ", "zara1", "zara2"] {
+        let path = root().join(format!("weights/eth_ucy-{fold}.safetensors"));
+        let ckpt = Checkpoint::read(&path, &device).unwrap();
+        assert_eq!(ckpt.config, NestConfig::eth_ucy(), "{fold}");
+    }
+    for (file, ablation) in [
+        ("highway", Ablation::Full),
+        ("highway-ablation-A", Ablation::NoNeuromodulator),
+        ("highway-ablation-B", Ablation::NoSmallWorld),
+        ("highway-ablation-C", Ablation::PairwiseGraph),
+    ] {
+        let path = root().join(format!("weights/{file}.safetensors"));
+        let ckpt = Checkpoint::read(&path, &device).unwrap();
+        let expected = NestConfig {
+            ablation,
+            ..NestConfig::highway()
+        };
+        assert_eq!(ckpt.config, expected, "{file}");
+    }
+}
+
+/// Every preset validates; a file without the fields of issue 12 still reads as it was written
+/// (the defaults are those of the checkpoints before issue 12, not the presets').
+#[test]
+fn presets_validate_and_old_files_read_as_written() {
+    let d = NestConfig::default();
+    assert_eq!(NestConfig::from_json("{}").unwrap(), d);
+    let e = NestConfig::eth_ucy();
+    assert!(e.size_prior_weight > 0.0 && d.size_prior_weight == 0.0);
+    assert!(e.beta_max < 1.0 && e.beta_min > 0.0);
+    for preset in [
+        NestConfig::eth_ucy(),
+        NestConfig::nuscenes(),
+        NestConfig::highway(),
+        NestConfig::argoverse2(),
+    ] {
+        preset.validate().unwrap();
+    }
+}
