@@ -107,6 +107,7 @@ class NestConfig:
     size_prior_density: float = 0.3
     size_prior_members: Optional[float] = None
     ablation: str = "full"
+    alpha_slope_floor: float = 0.0
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -226,6 +227,8 @@ class NestConfig:
             ("wta_epsilon", eps, 0.0 <= eps < 1.0, "in [0, 1)"),
             ("size_prior_weight", w, math.isfinite(w) and w >= 0.0, "finite and >= 0"),
             ("size_prior_density", rho, 0.0 <= rho <= 1.0, "in [0, 1]"),
+            ("alpha_slope_floor", self.alpha_slope_floor, 0.0 <= self.alpha_slope_floor <= 0.25,
+             "in [0, 0.25]"),
         )
         for name, value, ok, text in ranges:
             if not ok:
@@ -280,7 +283,7 @@ class NestConfig:
         data = self.to_dict()
         for name in ("tau", "min_scale", "fixed_alpha", "fixed_beta", "clustering_temperature",
                      "ste_temperature", "beta_max", "beta_min", "wta_epsilon",
-                     "size_prior_weight", "size_prior_density"):
+                     "size_prior_weight", "size_prior_density", "alpha_slope_floor"):
             data[name] = float(data[name])
         if data["size_prior_members"] is not None:
             data["size_prior_members"] = float(data["size_prior_members"])

@@ -40,6 +40,7 @@ __all__ = [
     "LOGIT_EPS",
     "SHORTCUT_TEMPERATURE",
     "alpha_input",
+    "alpha_with_slope_floor",
     "bounded_beta",
     "floored_beta",
     "unit_draws",
@@ -111,6 +112,16 @@ def floored_beta(z: Tensor, beta_min: float, beta_max: float) -> tuple[Tensor, T
     beta = torch.sigmoid(z) * (beta_max - beta_min) + beta_min
     logit_beta = torch.log(beta) - torch.log((1.0 - beta).clamp(1e-7, 1.0))
     return beta, logit_beta
+
+
+def alpha_with_slope_floor(z: Tensor, kappa: float) -> Tensor:
+    """``α = σ(z)`` whose backward slope is ``max(α (1 − α), κ)``; the value is ``σ(z)``
+    (``forming::alpha_with_slope_floor``; ``κ = 0`` is the plain sigmoid)."""
+    alpha = torch.sigmoid(z)
+    if kappa <= 0.0:
+        return alpha
+    extra = (kappa - alpha * (1.0 - alpha)).clamp(min=0.0).detach()
+    return alpha + (z - z.detach()) * extra
 
 
 @dataclass
@@ -189,6 +200,7 @@ class HypergraphForming(nn.Module):
         self.beta_max = cfg.beta_max
         self.beta_min = cfg.beta_min
         self.ste_temperature = cfg.ste_temperature
+        self.alpha_slope_floor = cfg.alpha_slope_floor
 
     # ------------------------------------------------------------------ C
     def clustering(self, fa: Tensor, valid: Tensor, positions: Tensor) -> Tensor:
@@ -279,7 +291,7 @@ class HypergraphForming(nn.Module):
             else:
                 beta, logit_beta = bounded_beta(zb, self.beta_max)
                 beta = beta * valid
-            alpha = torch.sigmoid(za)
+            alpha = alpha_with_slope_floor(za, self.alpha_slope_floor)
         else:
             fb = self.fixed_beta if self.small_world else 0.0
             alpha = torch.full((b, n), self.fixed_alpha, dtype=torch.float32, device=device)

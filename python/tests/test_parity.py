@@ -519,8 +519,12 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert NestConfig.from_json(cfg.to_json(pretty=True)) == cfg
     assert NestConfig.from_json("{}") == NestConfig()
     shipped = json.loads(nest_torch.io.read_checkpoint(WEIGHTS / "highway.safetensors")[2]["config"])
-    assert list(shipped) == list(NestConfig().to_dict())  # the Rust field order
-    assert NestConfig.from_dict(shipped).to_dict() == shipped
+    # The Rust field order; a field added after the checkpoint was written comes last
+    # (`alpha_slope_floor`) and takes its default on reading.
+    assert list(NestConfig().to_dict())[: len(shipped)] == list(shipped)
+    assert list(NestConfig().to_dict())[len(shipped):] == ["alpha_slope_floor"]
+    again = NestConfig.from_dict(shipped).to_dict()
+    assert {k: again[k] for k in shipped} == shipped and again["alpha_slope_floor"] == 0.0
 
 
 def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
@@ -546,6 +550,7 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
         ('{"max_agents": 0}', "max_agents"),
         ('{"fixed_beta": 2}', "fixed_beta"),
         ('{"size_prior_members": -1}', "size_prior_members"),
+        ('{"alpha_slope_floor": 0.3}', "alpha_slope_floor"),
         ('{"bogus": 1}', "json"),
         ('{"readout": "max"}', "json"),
         ('{"hidden": 6.5}', "json"),
@@ -725,6 +730,19 @@ def test_training_gradients_reach_the_neuromodulators() -> None:
     again = model(batch, sampling="train", generator=g)
     assert not torch.equal(again.eta, out.eta)
     assert torch.all((out.eta > 0) & (out.eta <= 1))
+
+
+def test_alpha_slope_floor_hand_values() -> None:
+    # Rust's `alpha_slope_floor_keeps_the_value_and_lifts_only_a_flat_slope`: the value is
+    # sigma(z), the gradient max(sigma'(z), kappa).
+    from nest_torch.forming import alpha_with_slope_floor
+
+    for kappa, slopes in [(0.0, [1.2338e-4, 0.25, 0.045177]), (0.05, [0.05, 0.25, 0.05])]:
+        z = torch.tensor([-9.0, 0.0, 3.0], requires_grad=True)
+        alpha = alpha_with_slope_floor(z, kappa)
+        alpha.sum().backward()
+        assert torch.allclose(alpha.detach(), torch.tensor([1.2339e-4, 0.5, 0.952574]), atol=1e-6)
+        assert torch.allclose(z.grad, torch.tensor(slopes), atol=1e-6)
 
 
 def test_ranked_alpha_input_hand_values() -> None:

@@ -305,6 +305,12 @@ pub struct NestConfig {
     pub size_prior_members: Option<f64>,
     /// Which ablation method of the paper this model is.
     pub ablation: Ablation,
+    /// `κ`: the least slope of `α = σ(z)` in the backward pass, `∂α/∂z = max(α (1 − α), κ)`
+    /// ([`crate::forming::alpha_with_slope_floor`]); the forward value is `σ(z)` whatever `κ`.
+    /// Without it a threshold driven towards 0 stays there (at `α` ≈ 1e-4 the slope is 1e-4,
+    /// so no loss term can lift it: highway, `crates/nest-model/README.md`). Default 0 (the
+    /// plain sigmoid). Training only; must lie in `[0, 0.25]`.
+    pub alpha_slope_floor: f64,
 }
 
 impl Default for NestConfig {
@@ -342,6 +348,7 @@ impl Default for NestConfig {
             size_prior_density: 0.3,
             size_prior_members: None,
             ablation: Ablation::Full,
+            alpha_slope_floor: 0.0,
         }
     }
 }
@@ -575,7 +582,8 @@ impl NestConfig {
             self.size_prior_weight,
             self.size_prior_density,
         );
-        let ranges: [(&'static str, f64, bool, &str); 6] = [
+        let kappa = self.alpha_slope_floor;
+        let ranges: [(&'static str, f64, bool, &str); 7] = [
             (
                 "clustering_temperature",
                 tc,
@@ -601,6 +609,12 @@ impl NestConfig {
                 rho,
                 (0.0..=1.0).contains(&rho),
                 "in [0, 1]",
+            ),
+            (
+                "alpha_slope_floor",
+                kappa,
+                (0.0..=0.25).contains(&kappa),
+                "in [0, 0.25]",
             ),
         ];
         for (field, value, ok, range) in ranges {

@@ -29,7 +29,9 @@
 //! of `C` ([`AlphaContext::Row`]), or `Linear(3 s + 1, d)` on the row with the sample's
 //! per-hyperedge mean and standard deviation of `C` and the log of its number of rows
 //! ([`AlphaContext::Scene`], [`alpha_input`]), or `Linear((3 + R) s + 1, d)` with, besides,
-//! the `R` largest values of each column of `C` ([`AlphaContext::Ranked`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid;
+//! the `R` largest values of each column of `C` ([`AlphaContext::Ranked`]), `pi_beta = Sequential(Linear(d, d), ReLU, Linear(d, 1))` on `F_a`, then sigmoid
+//! (for `α` with the backward slope at least [`NestConfig::alpha_slope_floor`] `κ`,
+//! [`alpha_with_slope_floor`], so that a threshold driven to 0 can come back);
 //! `β = β_max · σ(Π_β(F_a))` with [`NestConfig::beta_max`] (1 by default; a few per cent keeps
 //! the shortcuts in the Newman-Watts regime), or `β = β_min + (β_max − β_min) · σ(Π_β(F_a))`
 //! with a floor [`NestConfig::beta_min`] > 0 ([`floored_beta`]), so training cannot switch the
@@ -221,6 +223,7 @@ pub struct HypergraphForming {
     beta_max: f64,
     beta_min: f64,
     ste_temperature: f64,
+    alpha_slope_floor: f64,
     alpha_context: AlphaContext,
     neuromodulator: bool,
     small_world: bool,
@@ -361,6 +364,7 @@ impl HypergraphForming {
             beta_max: cfg.beta_max,
             beta_min: cfg.beta_min,
             ste_temperature: cfg.ste_temperature,
+            alpha_slope_floor: cfg.alpha_slope_floor,
             alpha_context: cfg.alpha_context,
             neuromodulator,
             small_world: cfg.ablation.uses_small_world(),
@@ -467,7 +471,11 @@ impl HypergraphForming {
                     let (beta, logit_beta) = bounded_beta(&zb, self.beta_max)?;
                     (beta.mul(&valid)?, logit_beta)
                 };
-                (candle_nn::ops::sigmoid(&za)?, beta, logit_beta)
+                (
+                    alpha_with_slope_floor(&za, self.alpha_slope_floor)?,
+                    beta,
+                    logit_beta,
+                )
             }
             _ => {
                 let fb = if self.small_world {
@@ -661,6 +669,25 @@ impl HypergraphForming {
             }
         }
     }
+}
+
+/// `α = σ(z)` whose backward slope is at least `κ`: `∂α/∂z = max(α (1 − α), κ)`
+/// ([`NestConfig::alpha_slope_floor`]). The value is `σ(z)` exactly (the extra term
+/// `(z − detach(z)) · detach(max(0, κ − α (1 − α)))` is zero); `κ = 0` is the plain sigmoid.
+///
+/// # Shapes
+/// `z` any shape → `α` of the same shape.
+///
+/// # Errors
+/// [`ModelError::Candle`] on a tensor failure.
+pub fn alpha_with_slope_floor(z: &Tensor, kappa: f64) -> Result<Tensor> {
+    let alpha = candle_nn::ops::sigmoid(z)?;
+    if kappa <= 0.0 {
+        return Ok(alpha);
+    }
+    let slope = alpha.affine(-1.0, 1.0)?.mul(&alpha)?;
+    let extra = slope.affine(-1.0, kappa)?.relu()?.detach();
+    Ok((&alpha + (z - z.detach())?.mul(&extra)?)?)
 }
 
 /// `β = β_max · σ(z)` and its logit `ln β − ln(1 − β)`, computed as `ln β_max − softplus(−z)

@@ -65,7 +65,7 @@ pub use error::{ModelError, Result};
 pub use fast::{FastHypergraph, FastNest, FastOutput};
 pub use forming::{
     ALPHA_RANKS, ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling,
-    alpha_input, alpha_inputs, bounded_beta, floored_beta,
+    alpha_input, alpha_inputs, alpha_with_slope_floor, bounded_beta, floored_beta,
 };
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};

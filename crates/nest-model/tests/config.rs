@@ -189,6 +189,20 @@ fn validate_names_the_offending_field() {
             },
             "fixed_beta",
         ),
+        (
+            NestConfig {
+                alpha_slope_floor: 0.3,
+                ..base.clone()
+            },
+            "alpha_slope_floor",
+        ),
+        (
+            NestConfig {
+                alpha_slope_floor: -0.01,
+                ..base.clone()
+            },
+            "alpha_slope_floor",
+        ),
     ];
     for (cfg, expected) in cases {
         match cfg.validate() {

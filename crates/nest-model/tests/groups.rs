@@ -16,8 +16,8 @@ use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
     ALPHA_RANKS, ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
     HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
-    alpha_input, alpha_inputs, bounded_beta, decode_locations, floored_beta, membership_prior,
-    membership_prior_members,
+    alpha_input, alpha_inputs, alpha_with_slope_floor, bounded_beta, decode_locations,
+    floored_beta, membership_prior, membership_prior_members,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -89,6 +89,27 @@ fn bounded_beta_and_its_logit() {
     }
     // z = 0: β = 0.025, logit = ln(0.025 / 0.975).
     close(logit[0] as f64, (0.025f64 / 0.975).ln(), 1e-5);
+}
+
+/// `α = σ(z)` with the slope floor `κ`: the value is the sigmoid exactly, the gradient
+/// `max(σ(z)(1 − σ(z)), κ)`, hand-computed: at z = −9 the sigmoid's slope is 1.2338e-4
+/// (σ(−9) = 1.2339e-4), at z = 0 0.25, at z = 3 0.045177 (σ(3) = 0.952574).
+#[test]
+fn alpha_slope_floor_keeps_the_value_and_lifts_only_a_flat_slope() {
+    let dev = Device::Cpu;
+    let zs = [-9f32, 0.0, 3.0];
+    let sigma = [1.2339e-4f64, 0.5, 0.952574];
+    let plain = [1.2338e-4f64, 0.25, 0.045177];
+    for (kappa, slopes) in [(0.0, plain), (0.05, [0.05, 0.25, 0.05])] {
+        let z = candle_core::Var::new(&zs, &dev).unwrap();
+        let alpha = alpha_with_slope_floor(z.as_tensor(), kappa).unwrap();
+        let grads = alpha.sum_all().unwrap().backward().unwrap();
+        let g = flat(grads.get(z.as_tensor()).unwrap());
+        for (i, a) in flat(&alpha).into_iter().enumerate() {
+            close(a as f64, sigma[i], 1e-6);
+            close(g[i] as f64, slopes[i], 1e-6);
+        }
+    }
 }
 
 #[test]
