@@ -5,14 +5,18 @@
 //! `tests/golden/README.md`).
 //!
 //! Compared: `loc`, `scale`, `probs`, `F_a`, `F_i`, `F_c` to a relative 1e-5
-//! (`|fast − candle| ≤ 1e-5 · max(1, |candle|)`), and the hard incidence entry by entry.
+//! (`|fast − candle| ≤ 1e-5 · max(1, |candle|)`), and the hard incidence entry by entry. Where
+//! a tensor differs by more, both f32 paths are measured against the same model in f64: the
+//! fast path must then be as close to it as the candle path, within 1.5 times the candle
+//! path's own f32 error (the pairwise ablation C of the highway models amplifies f32
+//! rounding to about 1.7e-5 relative in `F_a` on either path).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
-use candle_core::Device;
-use common::{gather, host, load, root};
+use candle_core::{DType, Device};
+use common::{f64_model, gather, host, load, load_f64, root};
 use nest::data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest::data::{Batch, Dataset, SampleSpec, Split};
 use nest::model::{FastNest, NestModel, Sampling};
@@ -26,9 +30,18 @@ fn worst(a: &[f32], b: &[f32]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn compare(label: &str, model: &NestModel, fast: &FastNest, batch: &Batch) {
+/// Compares `fast` with the candle `model`; `wide` builds the same model in f64, used only
+/// where the two f32 paths differ by more than 1e-5.
+fn compare(
+    label: &str,
+    model: &NestModel,
+    wide: impl Fn() -> NestModel,
+    fast: &FastNest,
+    batch: &Batch,
+) {
     let want = model.forward(batch, Sampling::Eval { seed: 0 }).unwrap();
     let got = fast.forward(batch).unwrap();
+    let mut reference = None;
     let checks = [
         ("loc", host(&want.prediction.loc), &got.loc),
         ("scale", host(&want.prediction.scale), &got.scale),
@@ -37,10 +50,37 @@ fn compare(label: &str, model: &NestModel, fast: &FastNest, batch: &Batch) {
         ("F_i", host(&want.interaction), &got.interaction),
         ("F_c", host(&want.context), &got.context),
     ];
-    for (what, candle, fast) in &checks {
+    for (k, (what, candle, fast)) in checks.iter().enumerate() {
         let w = worst(fast, candle);
         eprintln!("{label}: {what} worst relative difference {w:.2e}");
-        assert!(w <= 1e-5, "{label}: {what} differs by {w:e} (relative)");
+        if w <= 1e-5 {
+            continue;
+        }
+        let exact: &Vec<Vec<f32>> = reference.get_or_insert_with(|| {
+            let out = wide()
+                .forward(
+                    &batch.to_dtype(DType::F64).unwrap(),
+                    Sampling::Eval { seed: 0 },
+                )
+                .unwrap();
+            [
+                &out.prediction.loc,
+                &out.prediction.scale,
+                &out.prediction.probs,
+                &out.agent_features,
+                &out.interaction,
+                &out.context,
+            ]
+            .map(host)
+            .to_vec()
+        });
+        let (fast_err, candle_err) = (worst(fast, &exact[k]), worst(candle, &exact[k]));
+        eprintln!("{label}: {what} against f64: fast {fast_err:.2e}, candle {candle_err:.2e}");
+        assert!(
+            fast_err <= 1.5 * candle_err,
+            "{label}: {what} differs from candle by {w:e} (relative) and from f64 by \
+             {fast_err:e}, candle's f32 error being {candle_err:e}"
+        );
     }
     if let Some(graph) = &want.hypergraph {
         let (n, s) = (graph.agents, graph.hyperedges);
@@ -78,7 +118,13 @@ fn fast_path_equals_candle_on_every_eth_ucy_fold() {
         let samples: Vec<_> = (0..64).map(|i| data.get(i * n / 64).unwrap()).collect();
         for (k, chunk) in samples.chunks(32).enumerate() {
             let batch = Batch::collate(chunk, &Device::Cpu).unwrap();
-            compare(&format!("{} batch {k}", fold.name()), &model, &fast, &batch);
+            compare(
+                &format!("{} batch {k}", fold.name()),
+                &model,
+                || load_f64(&path),
+                &fast,
+                &batch,
+            );
         }
     }
 }
@@ -97,8 +143,9 @@ fn fast_path_equals_candle_on_every_highway_model() {
         "highway-ablation-B",
         "highway-ablation-C",
     ] {
-        let (model, fast) = load(&root().join(format!("weights/{name}.safetensors")));
-        compare(name, &model, &fast, &batch);
+        let path = root().join(format!("weights/{name}.safetensors"));
+        let (model, fast) = load(&path);
+        compare(name, &model, || load_f64(&path), &fast, &batch);
     }
 }
 
@@ -165,6 +212,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         compare(
             &format!("{clustering:?} / {alpha_context:?}"),
             &model,
+            || f64_model(&cfg, &varmap),
             &fast,
             &batch,
         );

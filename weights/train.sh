@@ -8,10 +8,11 @@
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
-# The highway models were trained before it, with RAYON_NUM_THREADS=1, two runs at a time, and
-# the reference training step (one candle graph per batch), which their runs here pin with
-# `--step reference`: the sharded step computes the same gradient up to rounding but does not
-# reproduce those files bit for bit (crates/nest-model/README.md, "Training speed").
+# The highway models are trained the same way (they were trained two runs at a time with
+# RAYON_NUM_THREADS=1, which, by the same rule, gives the same files). Only the small clustering
+# comparison of step 1 pins the reference step (one candle graph per batch), with which it was
+# run: the sharded step computes the same gradient up to rounding but does not reproduce that
+# run bit for bit (crates/nest-model/README.md, "Training speed").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The settings of .cargo/config.toml [env], which a binary started directly does not read:
@@ -52,15 +53,17 @@ fi
 
 # 3. Highway: generated highD-format recordings (5 x 300 s; split by recording: 3 train, 1 val,
 #    1 test), full NEST and the ablations A-C with the settings of issue 12
-#    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps and epsilon
-#    0.05) and the same budget, seed 0. The step `highway-de` trains the ablations D and E the
-#    same way; they are not shipped (not retrained for issue 12, weights/README.md).
+#    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps, epsilon 0.05
+#    and the slope floor kappa 0.05 on alpha) and the same budget, 12 epochs over 16000
+#    training windows, seed 0 (about 14 min per run with two runs at a time on the 2 cores).
+#    The step `highway-de` trains the ablations D and E the same way; they are not shipped
+#    (not retrained for issue 12, weights/README.md).
 highway_runs() {
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for ab in "$@"; do
     rm -rf runs/highd-$ab-seed0
-    $X train --step reference --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
-      --ablation $ab --epochs 6 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab-seed0
+    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+      --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab-seed0
   done
 }
 if has highway; then
@@ -79,8 +82,8 @@ if has groups; then
   for s in 1 2; do
     for ab in F B C; do
       rm -rf runs/highd-$ab-seed$s
-      $X train --step reference --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
-        --ablation $ab --epochs 6 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-$ab-seed$s
+      $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+        --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-$ab-seed$s
     done
   done
 fi

@@ -141,10 +141,12 @@ class NestConfig:
 
     @classmethod
     def highway(cls) -> "NestConfig":
-        """highD / MoCAD: ``K = 6``, 16 → 25 steps, 16 agents, prototype ``C``, scene ``Π_α``,
-        ``ε`` 0.05 (``NestConfig::highway``, ``weights/highway-groups.json``)."""
-        return cls(modes=6, max_agents=16, t_h=16, t_f=25, alpha_context="scene",
-                   wta_epsilon=0.05, **cls._GROUPS)
+        """highD / MoCAD: ``K = 6``, 16 → 25 steps, 16 agents, the ETH/UCY settings with ``ε``
+        0.05 and the slope floor ``κ`` 0.05 on ``α`` (``NestConfig::highway``,
+        ``weights/highway-groups.json``)."""
+        return cls(modes=6, max_agents=16, t_h=16, t_f=25, clustering="anchored",
+                   alpha_context="ranked", wta_epsilon=0.05, alpha_slope_floor=0.05,
+                   **cls._GROUPS)
 
     @classmethod
     def argoverse2(cls) -> "NestConfig":

@@ -32,7 +32,7 @@ WEIGHTS = REPO / "weights"
 GOLDEN = REPO / "tests" / "golden"
 SHIPPED = sorted(WEIGHTS.glob("*.safetensors"))
 #: Parameter counts of the shipped models (weights/README.md).
-PARAMETERS = {"eth_ucy": 487_782, "highway.safetensors": 305_784}
+PARAMETERS = {"eth_ucy": 487_782, "highway.safetensors": 286_520}
 DISCRETE = ("incidence", "shortcut", "eta")
 INPUTS = ("agents", "agent_mask", "agent_valid", "agent_class", "lanes", "lane_valid",
           "future", "future_mask")
@@ -124,7 +124,7 @@ ETA_AT: list[tuple[int, int, int, int]] = [
 
 # ------------------------------------------------------------------ Rust reference values
 # Printed by a throwaway Rust program outside the repository (nest_model at commit 0b7d290 for
-# the ETH/UCY folds, 4f2d019 for the highway models: `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed: 0 })`, and
+# the ETH/UCY folds, 6021f32 for the highway models: `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed: 0 })`, and
 # `NestModel::loss` + `backward` under the same sampling) on the full 8-sample batch files.
 #: (checkpoint stem, batch stem, checksums of the Rust outputs)
 RUST_OUTPUTS: list[tuple[str, str, dict]] = [
@@ -201,54 +201,54 @@ RUST_OUTPUTS: list[tuple[str, str, dict]] = [
     (
         'highway',
         'highway-test',
-        {'loc_sum': 77537.57857036407,
-         'loc_abs_sum': 77554.5255218695,
-         'scale_sum': 439.40954862721264,
-         'logits_sum': -74.72019022703171,
-         'best': [4, 1, 1, 1, 1, 4, 0, 1],
-         'fa_abs_sum': 4044.6011966245715,
-         'entries': 217,
-         'shortcuts': 11,
-         'alpha_sum': 58.85047650337219,
-         'clustering_sum': 328.6588458567858},
+        {'loc_sum': 77757.53359300026,
+         'loc_abs_sum': 77766.98504690806,
+         'scale_sum': 383.66364659555256,
+         'logits_sum': -60.943235263228416,
+         'best': [0, 0, 0, 0, 0, 0, 0, 0],
+         'fa_abs_sum': 4142.236703953939,
+         'entries': 301,
+         'shortcuts': 5,
+         'alpha_sum': 15.160936860824705,
+         'clustering_sum': 141.32246389580587},
     ),
     (
         'highway-ablation-A',
         'highway-test',
-        {'loc_sum': 77631.3156183462,
-         'loc_abs_sum': 77643.75497604726,
-         'scale_sum': 435.1715058721602,
-         'logits_sum': -59.25522366166115,
-         'best': [2, 2, 2, 2, 0, 2, 0, 2],
-         'fa_abs_sum': 4130.322512182407,
-         'entries': 265,
-         'shortcuts': 39,
+        {'loc_sum': 77838.99527845287,
+         'loc_abs_sum': 77846.82324982385,
+         'scale_sum': 433.0905670626089,
+         'logits_sum': -65.92015337944031,
+         'best': [2, 2, 2, 2, 2, 2, 2, 2],
+         'fa_abs_sum': 4054.065968648996,
+         'entries': 172,
+         'shortcuts': 53,
          'alpha_sum': 56.0,
-         'clustering_sum': 293.20600665779784},
+         'clustering_sum': 124.95473888439368},
     ),
     (
         'highway-ablation-B',
         'highway-test',
-        {'loc_sum': 77623.94678916049,
-         'loc_abs_sum': 77635.22099721624,
-         'scale_sum': 450.94076252542436,
-         'logits_sum': -65.96827566623688,
-         'best': [2, 2, 0, 2, 3, 2, 3, 2],
-         'fa_abs_sum': 4093.3394297882915,
-         'entries': 204,
+        {'loc_sum': 77692.77193270638,
+         'loc_abs_sum': 77700.70582570278,
+         'scale_sum': 357.0509145492688,
+         'logits_sum': -55.30898204445839,
+         'best': [0, 3, 3, 0, 3, 3, 3, 3],
+         'fa_abs_sum': 4043.902445766609,
+         'entries': 126,
          'shortcuts': 0,
          'alpha_sum': 56.0,
-         'clustering_sum': 297.722682680469},
+         'clustering_sum': 126.41233203458238},
     ),
     (
         'highway-ablation-C',
         'highway-test',
-        {'loc_sum': 76957.27946704344,
-         'loc_abs_sum': 77677.83260506242,
-         'scale_sum': 892.180596745573,
-         'logits_sum': -39.43268474191427,
-         'best': [0, 0, 0, 0, 0, 2, 0, 2],
-         'fa_abs_sum': 4107.357600730727},
+        {'loc_sum': 77395.08670028875,
+         'loc_abs_sum': 77662.97889994428,
+         'scale_sum': 429.2711588134989,
+         'logits_sum': -43.96572255343199,
+         'best': [2, 2, 2, 2, 2, 2, 2, 2],
+         'fa_abs_sum': 4342.300902772549},
     ),
 ]
 #: (checkpoint stem, Rust loss total, size prior, L2 norms of some gradients)
@@ -267,36 +267,36 @@ RUST_GRADIENTS: list[tuple[str, float, float, dict[str, float]]] = [
     ),
     (
         'highway',
-        -2.7198567390441895,
-        0.018582284450531006,
-        {'agent_encoder.input_proj.weight': 32.42885882333673,
-         'predictor.generators.0.head.weight': 31.30762999051574,
-         'forming.pi_alpha.0.weight': 0.020392303467667378,
-         'forming.pi_beta.0.weight': 4.513697521807794e-05,
-         'forming.prototypes': 0.005881190240976186,
-         'pooling.layers.0.lambda.0.weight': 0.004818301770108109,
-         'pooling.layers.1.vertex.0.weight': 0.6516240771389578,
-         'lane_encoder.layers.0.linear.weight': 2.430136693852384},
+        -4.070016384124756,
+        0.13383083045482635,
+        {'agent_encoder.input_proj.weight': 17.572049809756436,
+         'predictor.generators.0.head.weight': 136.96202648201916,
+         'forming.pi_alpha.0.weight': 0.514548096733512,
+         'forming.pi_beta.0.weight': 0.0001009254626054309,
+         'forming.w_c.weight': 0.005269202116568408,
+         'pooling.layers.0.lambda.0.weight': 0.01595363398937355,
+         'pooling.layers.1.vertex.0.weight': 0.49503238818709794,
+         'lane_encoder.layers.0.linear.weight': 5.714812814547709},
     ),
     (
         'highway-ablation-A',
-        -3.0773813724517822,
-        0.03156029433012009,
-        {'agent_encoder.input_proj.weight': 23.531768257654505,
-         'predictor.generators.0.head.weight': 31.903527423369834,
-         'forming.prototypes': 0.001913423487362198,
-         'pooling.layers.0.lambda.0.weight': 0.0033102668315046005,
-         'pooling.layers.1.vertex.0.weight': 0.7004109440421415,
-         'lane_encoder.layers.0.linear.weight': 3.3836148432079867},
+        -3.617650270462036,
+        0.49338167905807495,
+        {'agent_encoder.input_proj.weight': 33.52735511338778,
+         'predictor.generators.0.head.weight': 38.50259291187632,
+         'forming.w_c.weight': 0.08108715510242319,
+         'pooling.layers.0.lambda.0.weight': 0.006148996026020153,
+         'pooling.layers.1.vertex.0.weight': 0.6028788322166341,
+         'lane_encoder.layers.0.linear.weight': 10.858375011954273},
     ),
     (
         'highway-ablation-C',
-        -2.8558573722839355,
+        -3.9509596824645996,
         0.0,
-        {'agent_encoder.input_proj.weight': 0.20078443184895084,
-         'predictor.generators.0.head.weight': 55.29342524538058,
-         'pairwise.layers.0.attn.in_proj_weight': 0.4150256587963931,
-         'lane_encoder.layers.0.linear.weight': 0.7145803230497266},
+        {'agent_encoder.input_proj.weight': 224.41740119761255,
+         'predictor.generators.0.head.weight': 19.524522765901352,
+         'pairwise.layers.0.attn.in_proj_weight': 2.0605372322775968,
+         'lane_encoder.layers.0.linear.weight': 0.900436094944303},
     ),
 ]
 
@@ -389,7 +389,7 @@ def test_shipped_checkpoint_loads_strictly(path: Path) -> None:
 def test_mismatched_checkpoint_is_rejected(tmp_path: Path) -> None:
     model = nest_torch.load(WEIGHTS / "highway.safetensors")
     state = {k: v.contiguous() for k, v in model.state_dict().items()}
-    del state["forming.prototypes"]
+    del state["forming.w_c.weight"]
     state["extra.weight"] = torch.zeros(2)
     bad = tmp_path / "bad.safetensors"
     safetensors_torch.save_file(
@@ -518,9 +518,14 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert NestConfig.from_json(cfg.to_json()) == cfg
     assert NestConfig.from_json(cfg.to_json(pretty=True)) == cfg
     assert NestConfig.from_json("{}") == NestConfig()
-    shipped = json.loads(nest_torch.io.read_checkpoint(WEIGHTS / "highway.safetensors")[2]["config"])
-    # The Rust field order; a field added after the checkpoint was written comes last
-    # (`alpha_slope_floor`) and takes its default on reading.
+    # The Rust field order: the highway checkpoints record every field.
+    highway = json.loads(nest_torch.io.read_checkpoint(WEIGHTS / "highway.safetensors")[2]["config"])
+    assert list(NestConfig().to_dict()) == list(highway)
+    assert NestConfig.from_dict(highway).to_dict() == highway
+    # A field added after a checkpoint was written (`alpha_slope_floor`, after the ETH/UCY
+    # folds) comes last and takes its default on reading.
+    shipped = json.loads(
+        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]["config"])
     assert list(NestConfig().to_dict())[: len(shipped)] == list(shipped)
     assert list(NestConfig().to_dict())[len(shipped):] == ["alpha_slope_floor"]
     again = NestConfig.from_dict(shipped).to_dict()
@@ -722,8 +727,8 @@ def test_training_gradients_reach_the_neuromodulators() -> None:
     g = torch.Generator().manual_seed(0)
     out, parts = nest_torch.model_loss(model, batch, sampling="train", generator=g)
     parts.total.backward()
-    for key in ("forming.pi_alpha.0.weight", "forming.pi_beta.0.weight", "forming.prototypes",
-                "forming.w_q.weight", "pooling.layers.0.lambda.0.weight"):
+    for key in ("forming.pi_alpha.0.weight", "forming.pi_beta.0.weight", "forming.w_c.weight",
+                "forming.w_c.bias", "pooling.layers.0.lambda.0.weight"):
         grad = dict(model.named_parameters())[key].grad
         assert grad is not None and grad.abs().sum() > 0, key
     # Train draws come from the generator: a second generator state gives other draws.

@@ -16,14 +16,47 @@ pub fn root() -> PathBuf {
 /// The checkpoint at `path` as the candle model and its inference fast path.
 pub fn load(path: &Path) -> (NestModel, FastNest) {
     let ckpt = Checkpoint::read(path, &Device::Cpu).unwrap();
+    (
+        model_in(&ckpt, DType::F32),
+        FastNest::from_checkpoint(&ckpt).unwrap(),
+    )
+}
+
+/// The candle model of `ckpt` with its variables in `dtype`.
+fn model_in(ckpt: &Checkpoint, dtype: DType) -> NestModel {
     let varmap = VarMap::new();
     let model = NestModel::new(
         &ckpt.config,
-        VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        VarBuilder::from_varmap(&varmap, dtype, &Device::Cpu),
     )
     .unwrap();
     ckpt.load_into(&varmap).unwrap();
-    (model, FastNest::from_checkpoint(&ckpt).unwrap())
+    model
+}
+
+/// The same network as `varmap` holds, in f64 (every variable converted): the reference that
+/// both f32 paths are measured against in `tests/fast.rs`.
+pub fn f64_model(config: &nest::model::NestConfig, varmap: &VarMap) -> NestModel {
+    let tensors: std::collections::BTreeMap<String, Tensor> = varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
+        .collect();
+    let wide = VarMap::new();
+    let model = NestModel::new(
+        config,
+        VarBuilder::from_varmap(&wide, DType::F64, &Device::Cpu),
+    )
+    .unwrap();
+    nest::model::checkpoint::load_tensors_into(&tensors, &wide).unwrap();
+    model
+}
+
+/// The checkpoint at `path` as the candle model in f64 (see [`f64_model`]).
+pub fn load_f64(path: &Path) -> NestModel {
+    model_in(&Checkpoint::read(path, &Device::Cpu).unwrap(), DType::F64)
 }
 
 /// A tensor's values as a flat f32 vector.

@@ -67,6 +67,26 @@ impl Batch {
         self.sample_ids.is_empty()
     }
 
+    /// The batch with every floating-point tensor (`agents`, the masks, `lanes`, `future`)
+    /// converted to `dtype`; `agent_class` and the ids are kept. For a model built in another
+    /// precision (an f64 reference of an f32 model, for example).
+    ///
+    /// # Errors
+    /// [`DataError::Tensor`] when a conversion fails.
+    pub fn to_dtype(&self, dtype: candle_core::DType) -> Result<Batch> {
+        let f = |t: &Tensor| t.to_dtype(dtype);
+        Ok(Batch {
+            agents: f(&self.agents)?,
+            agent_mask: f(&self.agent_mask)?,
+            agent_valid: f(&self.agent_valid)?,
+            lanes: self.lanes.as_ref().map(f).transpose()?,
+            lane_valid: self.lane_valid.as_ref().map(f).transpose()?,
+            future: f(&self.future)?,
+            future_mask: f(&self.future_mask)?,
+            ..self.clone()
+        })
+    }
+
     /// Pads and stacks `samples` onto `device`.
     ///
     /// # Errors

@@ -121,6 +121,28 @@ fn collate_pads_agents_and_keeps_values() {
         }
     }
     assert!(Batch::collate(&[], &Device::Cpu).is_err());
+
+    // In f64 every float tensor holds the same values (f32 -> f64 is exact), the classes and
+    // ids are kept.
+    let wide = batch.to_dtype(candle_core::DType::F64).unwrap();
+    assert_eq!(wide.agents.dtype(), candle_core::DType::F64);
+    let wide_flat = wide.agents.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+    assert!(
+        wide_flat
+            .iter()
+            .zip(&flat)
+            .all(|(&w, &v)| w == f64::from(v))
+    );
+    for t in [
+        &wide.agent_mask,
+        &wide.agent_valid,
+        &wide.future,
+        &wide.future_mask,
+    ] {
+        assert_eq!(t.dtype(), candle_core::DType::F64);
+    }
+    assert_eq!(wide.agent_class.dtype(), batch.agent_class.dtype());
+    assert_eq!(wide.sample_ids, batch.sample_ids);
 }
 
 #[test]

@@ -423,16 +423,20 @@ impl NestConfig {
     /// target and its 15 nearest vehicles (`max_agents = 16`).
     ///
     /// The settings of the shipped highway models (`weights/highway-groups.json`, equal to this
-    /// preset): the shared ones of issue 12 with the prototype `C`, `Π_α` with the scene
-    /// context ([`AlphaContext::Scene`]) and `ε` 0.05.
+    /// preset): those of the ETH/UCY preset (anchored `C`, ranked `Π_α` context) with `ε` 0.05
+    /// for `K = 6` and the slope floor `κ` 0.05 on `α`
+    /// ([`NestConfig::alpha_slope_floor`]), without which `α` saturated at 0 on two of three
+    /// training seeds (crates/nest-model/README.md, "Fifth session").
     pub fn highway() -> Self {
         NestConfig {
             modes: 6,
             max_agents: Some(16),
             t_h: 16,
             t_f: 25,
-            alpha_context: AlphaContext::Scene,
+            clustering: ClusteringMode::Anchored,
+            alpha_context: AlphaContext::Ranked,
             wta_epsilon: 0.05,
+            alpha_slope_floor: 0.05,
             ..NestConfig::default().groups()
         }
     }

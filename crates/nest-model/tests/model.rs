@@ -169,16 +169,7 @@ fn with_padded_agent(batch: &Batch, rng: &mut Rng) -> Batch {
 
 /// `batch` with every float tensor in f64.
 fn to_f64(batch: &Batch) -> Batch {
-    let f = |t: &Tensor| t.to_dtype(DType::F64).unwrap();
-    let mut out = batch.clone();
-    out.agents = f(&batch.agents);
-    out.agent_mask = f(&batch.agent_mask);
-    out.agent_valid = f(&batch.agent_valid);
-    out.lanes = batch.lanes.as_ref().map(f);
-    out.lane_valid = batch.lane_valid.as_ref().map(f);
-    out.future = f(&batch.future);
-    out.future_mask = f(&batch.future_mask);
-    out
+    batch.to_dtype(DType::F64).unwrap()
 }
 
 fn eval(model: &NestModel, batch: &Batch) -> Prediction {
