@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups (default:
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
-# zara1, whose winner, prototypes, both settings files use; `groups` trains the seeds 1 and 2
+# zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
+# settings files; `groups` trains the seeds 1 and 2
 # of the highway seed study of issue 12 into runs/highd-{F,B,C}-seed{1,2}, and copies nothing
-# into weights/).
+# into weights/; `alone` trains F without neighbours (`--target-only`) at seeds 0-2 into
+# runs/highd-F-target-seed{0,1,2}, the no-neighbour row of weights/README.md).
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
@@ -85,5 +87,16 @@ if has groups; then
       $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
         --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-$ab-seed$s
     done
+  done
+fi
+
+# 5. The no-neighbour baseline of the seed study: F trained (and evaluated, `eval --target-only`)
+#    on the targets alone, the budget of step 3, seeds 0-2 (about 2-3 min each).
+if has alone; then
+  [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
+  for s in 0 1 2; do
+    rm -rf runs/highd-F-target-seed$s
+    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+      --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --target-only --out runs/highd-F-target-seed$s
   done
 fi

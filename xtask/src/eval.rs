@@ -130,13 +130,9 @@ pub struct Args {
     target_only: bool,
 }
 
-/// Leaves every sample with only its target agent (the removed agents are counted in
-/// `dropped_agents`).
-fn keep_target_only(samples: &mut [Sample]) {
-    for s in samples {
-        s.dropped_agents += s.agents.len().saturating_sub(1);
-        s.agents.truncate(1);
-    }
+/// Leaves every sample with only its target agent ([`Sample::keep_target_only`]).
+pub(crate) fn keep_target_only(samples: &mut [Sample]) {
+    samples.iter_mut().for_each(Sample::keep_target_only);
 }
 
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).

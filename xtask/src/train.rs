@@ -128,6 +128,10 @@ pub struct RunOptions {
     pub stride: usize,
     /// `--train-limit` (0: all).
     pub train_limit: usize,
+    /// `--target-only`: every sample reduced to its target (absent in runs recorded before
+    /// the option: false).
+    #[serde(default)]
+    pub target_only: bool,
 }
 
 /// Arguments of `cargo xtask train`.
@@ -170,8 +174,8 @@ pub struct Args {
     #[arg(long)]
     train_limit: Option<usize>,
     /// How a step computes the gradient: sharded (default: the batch split into --shards
-    /// shards on their own threads, fused CPU kernels) or reference (one candle graph, the
-    /// step of the shipped checkpoints; weights/train.sh pins it).
+    /// shards on their own threads, fused CPU kernels) or reference (one candle graph from
+    /// candle's primitives, the step of the checkpoints of before issue 12's fourth session).
     #[arg(long, value_parser = ["sharded", "reference"])]
     step: Option<String>,
     /// Shards of each batch under --step sharded (default 2; fixed per run, so the numbers do
@@ -181,6 +185,12 @@ pub struct Args {
     /// Continue the run in --out from its last completed epoch.
     #[arg(long)]
     resume: bool,
+    /// Baseline without neighbours: every training and validation sample keeps only its
+    /// target, so the model never sees another agent (what its interaction module can add at
+    /// most is the gap to the same model trained without this; evaluate it with
+    /// `eval --target-only`).
+    #[arg(long)]
+    target_only: bool,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -365,6 +375,12 @@ fn resume_differences(trainer: &Trainer, stored: &RunOptions, args: &Args) -> Ve
     differ(&mut d, "--stride", &stored.stride, Some(&data.stride));
     differ(
         &mut d,
+        "--target-only",
+        &stored.target_only,
+        args.target_only.then_some(&true),
+    );
+    differ(
+        &mut d,
         "--train-limit",
         &stored.train_limit,
         args.train_limit.as_ref(),
@@ -447,7 +463,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // One writer per run folder, for the whole run; this also checks that the folder is
     // writable before any data is built.
     let _lock = RunLock::acquire(&out, &command_line())?;
-    let (mut trainer, data, train_limit) = if args.resume {
+    let (mut trainer, data, train_limit, target_only) = if args.resume {
         let t = Trainer::resume(&out, None, &device)
             .with_context(|| format!("resuming {}", out.display()))?;
         let stored: RunOptions = t
@@ -489,7 +505,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             fold: stored.fold.clone(),
             stride: stored.stride,
         };
-        (t, data, stored.train_limit)
+        (t, data, stored.train_limit, stored.target_only)
     } else {
         if out.join("resume.safetensors").exists() {
             bail!(
@@ -534,9 +550,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             fold: args.data.fold.clone(),
             stride: args.data.stride,
             train_limit,
+            target_only: args.target_only,
         };
         t.set_run_options(serde_json::to_value(&run)?);
-        (t, args.data.clone(), train_limit)
+        (t, args.data.clone(), train_limit, args.target_only)
     };
     let config = trainer.model.config().clone();
     let all_train = data.samples(Split::Train, &config)?;
@@ -553,7 +570,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             data.run_name()
         );
     }
-    let train = subset(all_train, train_limit);
+    let mut train = subset(all_train, train_limit);
+    let mut val = val;
+    if target_only {
+        crate::eval::keep_target_only(&mut train);
+        crate::eval::keep_target_only(&mut val);
+        eprintln!("--target-only: every training and validation sample keeps only its target");
+    }
     eprintln!(
         "{}: {} training and {} validation samples ({:.1} s to build)",
         data.run_name(),
@@ -652,6 +675,7 @@ pub(crate) mod tests {
             step: None,
             shards: None,
             resume: false,
+            target_only: false,
             device: "cpu".into(),
         }
     }
@@ -679,6 +703,7 @@ pub(crate) mod tests {
             step: None,
             shards: None,
             resume: true,
+            target_only: false,
             device: "cpu".into(),
         }
     }
@@ -699,6 +724,7 @@ pub(crate) mod tests {
         a.lr = Some(0.01);
         a.train_limit = Some(16);
         a.ablation = Some('C');
+        a.target_only = true;
         let msg = format!("{:#}", run(&a).unwrap_err());
         for needle in [
             "--fold: run has Some(\"zara1\"), given Some(\"hotel\")",
@@ -706,11 +732,12 @@ pub(crate) mod tests {
             "--lr: run has 0.002, given 0.01",
             "--train-limit: run has 32, given 16",
             "config.ablation: run has \"full\", given \"pairwise_graph\"",
+            "--target-only: run has false, given true",
         ] {
             assert!(msg.contains(needle), "{needle} in {msg}");
         }
         assert!(!msg.contains("--epochs:"), "{msg}");
-        assert!(msg.contains("(5 options differ;"), "{msg}");
+        assert!(msg.contains("(6 options differ;"), "{msg}");
         // Refused before anything was written.
         assert_eq!(
             std::fs::read(out.join("resume.safetensors")).unwrap(),
@@ -735,6 +762,7 @@ pub(crate) mod tests {
         assert_eq!(options["epochs"], 2);
         assert_eq!(options["run"]["fold"], "zara1");
         assert_eq!(options["run"]["train_limit"], 32);
+        assert_eq!(options["run"]["target_only"], false);
 
         // --epochs may grow, never shrink.
         let mut a = resume_args(&out);
@@ -744,6 +772,26 @@ pub(crate) mod tests {
             msg.contains("--epochs: run has 2, given 1 (--epochs may only grow)"),
             "{msg}"
         );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn target_only_runs_are_recorded_and_resumed_as_such() {
+        let dir = temp("target-only");
+        let out = dir.join("zara1");
+        let mut a = args(&out, &small_config(&dir));
+        a.target_only = true;
+        run(&a).unwrap();
+        let options: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("options.json")).unwrap())
+                .unwrap();
+        assert_eq!(options["run"]["target_only"], true);
+        // A resume without the flag takes it from the run; it trains on.
+        let mut a = resume_args(&out);
+        a.epochs = Some(2);
+        run(&a).unwrap();
+        let ckpt = Checkpoint::read(out.join("last.safetensors"), &Device::Cpu).unwrap();
+        assert_eq!(ckpt.metadata()["run.epochs_done"], "2");
         std::fs::remove_dir_all(&dir).ok();
     }
 

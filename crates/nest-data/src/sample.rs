@@ -114,6 +114,14 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// Removes every agent but the target, counting the removed ones in `dropped_agents`: the
+    /// "no neighbours" counterfactual (`cargo xtask eval --target-only`) and baseline
+    /// (`cargo xtask train --target-only`).
+    pub fn keep_target_only(&mut self) {
+        self.dropped_agents += self.agents.len().saturating_sub(1);
+        self.agents.truncate(1);
+    }
+
     /// The target's history.
     pub fn target(&self) -> &AgentHistory {
         &self.agents[0]

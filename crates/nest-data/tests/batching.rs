@@ -146,6 +146,32 @@ fn collate_pads_agents_and_keeps_values() {
 }
 
 #[test]
+fn keep_target_only_leaves_the_target_and_counts_the_rest() {
+    let ds = zara1();
+    let full = (0..ds.len())
+        .map(|i| ds.get(i).unwrap())
+        .find(|s| s.agents.len() >= 3)
+        .expect("a zara1 sample with neighbours");
+    let mut alone = full.clone();
+    alone.keep_target_only();
+    assert_eq!(alone.agents.len(), 1);
+    assert_eq!(alone.agents[0].id, full.agents[0].id);
+    assert_eq!(alone.agents[0].features, full.agents[0].features);
+    assert_eq!(
+        alone.dropped_agents,
+        full.dropped_agents + full.agents.len() - 1
+    );
+    assert_eq!(alone.future, full.future);
+    // Idempotent.
+    let again = {
+        let mut a = alone.clone();
+        a.keep_target_only();
+        a
+    };
+    assert_eq!(again.dropped_agents, alone.dropped_agents);
+}
+
+#[test]
 fn loader_shuffles_by_seed_and_covers_every_sample_once() {
     let ds = zara1();
     let loader = Loader::new(&ds, 64).unwrap().shuffle(7);

@@ -312,8 +312,9 @@ pub struct TrainOptions {
 #[serde(rename_all = "snake_case")]
 pub enum TrainStep {
     /// One candle graph over the whole batch from candle's primitive ops (its thread pool
-    /// splits each op): the step the shipped checkpoints were trained with, which
-    /// `weights/train.sh` pins (`--step reference`) to reproduce them bit for bit.
+    /// splits each op): the step of the checkpoints shipped before issue 12's fourth session
+    /// (every file shipped now was trained with [`TrainStep::Sharded`]); the reference the
+    /// sharded step is tested against.
     Reference,
     /// The batch split into [`TrainOptions::shards`] contiguous shards, one graph each with
     /// the fused kernels of [`crate::kernels`], each on its own thread; the gradients summed
