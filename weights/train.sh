@@ -5,8 +5,9 @@
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
 # of the highway seed study of issue 12 into runs/highd-{F,B,C}-seed{1,2}, and copies nothing
-# into weights/; `alone` trains F without neighbours (`--target-only`) at seeds 0-2 into
-# runs/highd-F-target-seed{0,1,2}, the no-neighbour row of weights/README.md).
+# into weights/; `alone` trains the no-neighbour baselines of weights/README.md
+# (`--target-only`): the five ETH/UCY folds into runs/eth_ucy-F-target and highway F at seeds
+# 0-2 into runs/highd-F-target-seed{0,1,2}; nothing is copied into weights/).
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
@@ -90,9 +91,14 @@ if has groups; then
   done
 fi
 
-# 5. The no-neighbour baseline of the seed study: F trained (and evaluated, `eval --target-only`)
-#    on the targets alone, the budget of step 3, seeds 0-2 (about 2-3 min each).
+# 5. The no-neighbour baselines: the same models trained (and evaluated, `eval --target-only`)
+#    on the targets alone, with the budgets of steps 2 and 3 (about 2-4 min per run).
 if has alone; then
+  for f in eth hotel univ zara1 zara2; do
+    rm -rf runs/eth_ucy-$f-target
+    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 8 \
+      --train-limit 0 --val-limit 1000 --seed 0 --target-only --out runs/eth_ucy-$f-target
+  done
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for s in 0 1 2; do
     rm -rf runs/highd-F-target-seed$s
