@@ -58,9 +58,9 @@ fi
 #    1 test), full NEST and the ablations A-C with the settings of issue 12
 #    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps, epsilon 0.05
 #    and the slope floor kappa 0.05 on alpha) and the same budget, 12 epochs over 16000
-#    training windows, seed 0 (about 14 min per run with two runs at a time on the 2 cores).
-#    The step `highway-de` trains the ablations D and E the same way; they are not shipped
-#    (not retrained for issue 12, weights/README.md).
+#    training windows, seed 0 (16-22 min per run with two runs at a time on the 2 cores, as
+#    they were trained). The step `highway-de` trains the ablations D and E the same way; they
+#    are not shipped (their seed-0 rows are in weights/README.md).
 highway_runs() {
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for ab in "$@"; do
