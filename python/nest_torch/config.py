@@ -113,6 +113,8 @@ class NestConfig:
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
     # defaults above stay those of the checkpoints shipped before them.
     _GROUPS = dict(
+        clustering="anchored",
+        alpha_context="ranked",
         clustering_score="centred_cosine",
         clustering_temperature=0.07,
         ste_temperature=0.1,
@@ -130,30 +132,26 @@ class NestConfig:
     def eth_ucy(cls) -> "NestConfig":
         """ETH/UCY: ``K = 20``, 8 → 12 steps, 16 agents, anchored ``C``, ranked ``Π_α``,
         ``ε`` 0.1 (``NestConfig::eth_ucy``, ``weights/eth_ucy-groups.json``)."""
-        return cls(modes=20, max_agents=16, t_h=8, t_f=12, clustering="anchored",
-                   alpha_context="ranked", wta_epsilon=0.1, **cls._GROUPS)
+        return cls(modes=20, max_agents=16, t_h=8, t_f=12, wta_epsilon=0.1, **cls._GROUPS)
 
     @classmethod
     def nuscenes(cls) -> "NestConfig":
         """nuScenes: ``K = 10``, 5 → 12 steps, the ETH/UCY settings (``NestConfig::nuscenes``)."""
-        return cls(modes=10, t_h=5, t_f=12, clustering="anchored", alpha_context="ranked",
-                   wta_epsilon=0.1, **cls._GROUPS)
+        return cls(modes=10, t_h=5, t_f=12, wta_epsilon=0.1, **cls._GROUPS)
 
     @classmethod
     def highway(cls) -> "NestConfig":
         """highD / MoCAD: ``K = 6``, 16 → 25 steps, 16 agents, the ETH/UCY settings with ``ε``
         0.05 and the slope floor ``κ`` 0.05 on ``α`` (``NestConfig::highway``,
         ``weights/highway-groups.json``)."""
-        return cls(modes=6, max_agents=16, t_h=16, t_f=25, clustering="anchored",
-                   alpha_context="ranked", wta_epsilon=0.05, alpha_slope_floor=0.05,
-                   **cls._GROUPS)
+        return cls(modes=6, max_agents=16, t_h=16, t_f=25, wta_epsilon=0.05,
+                   alpha_slope_floor=0.05, **cls._GROUPS)
 
     @classmethod
     def argoverse2(cls) -> "NestConfig":
         """Argoverse 2: ``K = 6``, 50 → 60 steps, 32 agents, the ETH/UCY settings with ``ε``
         0.05 (``NestConfig::argoverse2``)."""
-        return cls(modes=6, max_agents=32, t_h=50, t_f=60, clustering="anchored",
-                   alpha_context="ranked", wta_epsilon=0.05, **cls._GROUPS)
+        return cls(modes=6, max_agents=32, t_h=50, t_f=60, wta_epsilon=0.05, **cls._GROUPS)
 
     # --------------------------------------------------------------- switches
     def uses_neuromodulator(self) -> bool:

@@ -356,13 +356,17 @@ impl Default for NestConfig {
 impl NestConfig {
     /// The settings of issue 12 shared by every preset, on top of [`NestConfig::default`] (whose
     /// values are those of the checkpoints shipped before them, so that an old configuration
-    /// file reads as it was written): `C` a centred cosine with temperature 0.07, the
+    /// file reads as it was written): `C` anchored at the agents ([`ClusteringMode::Anchored`];
+    /// the centred cosine with temperature 0.07 applies when a file switches back to the
+    /// prototypes), `Π_α` with the ranked context ([`AlphaContext::Ranked`]), the
     /// straight-through threshold at `T` = 0.1, `β` in `[0.01, 0.05]` (the Newman-Watts
     /// regime), the readout from the target's vertex and hyperedges, the residual vertex update,
     /// the kinematic decoder, and the size prior (weight 1, groups of 3 members). Why each, with
     /// its measured effect: `crates/nest-model/README.md`, "Groups that form".
     fn groups(self) -> Self {
         NestConfig {
+            clustering: ClusteringMode::Anchored,
+            alpha_context: AlphaContext::Ranked,
             clustering_score: ClusteringScore::CentredCosine,
             clustering_temperature: 0.07,
             ste_temperature: 0.1,
@@ -394,8 +398,6 @@ impl NestConfig {
             max_agents: Some(16),
             t_h: 8,
             t_f: 12,
-            clustering: ClusteringMode::Anchored,
-            alpha_context: AlphaContext::Ranked,
             wta_epsilon: 0.1,
             ..NestConfig::default().groups()
         }
@@ -411,8 +413,6 @@ impl NestConfig {
             modes: 10,
             t_h: 5,
             t_f: 12,
-            clustering: ClusteringMode::Anchored,
-            alpha_context: AlphaContext::Ranked,
             wta_epsilon: 0.1,
             ..NestConfig::default().groups()
         }
@@ -433,8 +433,6 @@ impl NestConfig {
             max_agents: Some(16),
             t_h: 16,
             t_f: 25,
-            clustering: ClusteringMode::Anchored,
-            alpha_context: AlphaContext::Ranked,
             wta_epsilon: 0.05,
             alpha_slope_floor: 0.05,
             ..NestConfig::default().groups()
@@ -453,8 +451,6 @@ impl NestConfig {
             max_agents: Some(32),
             t_h: 50,
             t_f: 60,
-            clustering: ClusteringMode::Anchored,
-            alpha_context: AlphaContext::Ranked,
             wta_epsilon: 0.05,
             ..NestConfig::default().groups()
         }
