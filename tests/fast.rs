@@ -169,8 +169,8 @@ fn fast_path_is_independent_of_batching_and_threads() {
 }
 
 /// The fast path of freshly initialised models (seeded) with the configuration options that no
-/// shipped checkpoint may hold: both clustering modes and every `Π_α` context, on 64 real
-/// zara1 test samples.
+/// shipped checkpoint may hold: both clustering modes, every `Π_α` context and
+/// `input_scale`, on 64 real zara1 test samples.
 #[test]
 fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
     use candle_core::DType;
@@ -193,13 +193,17 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         (ClusteringMode::Prototypes, AlphaContext::Ranked),
         (ClusteringMode::Anchored, AlphaContext::Scene),
         (ClusteringMode::Anchored, AlphaContext::Ranked),
+        (ClusteringMode::Anchored, AlphaContext::Ranked),
     ]
     .into_iter()
     .enumerate()
     {
+        // The last case adds per-feature input divisors (`NestConfig::input_scale`).
+        let input_scale = (k == 5).then_some([2.0, 2.0, 0.5, 0.5, 1.0, 1.0, 1.0, 1.0]);
         let cfg = NestConfig {
             clustering,
             alpha_context,
+            input_scale,
             ..shipped.clone()
         };
         let varmap = VarMap::new();

@@ -108,6 +108,9 @@ class NestConfig:
     size_prior_members: Optional[float] = None
     ablation: str = "full"
     alpha_slope_floor: float = 0.0
+    #: Per-feature divisors of the encoder's input (``NestConfig::input_scale``); ``None``:
+    #: no scaling, and the field is left out of the JSON as in Rust.
+    input_scale: Optional[tuple[float, ...]] = None
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -243,6 +246,12 @@ class NestConfig:
                 raise ConfigError("size_prior_members", f"must be finite and > 0, got {m}")
         if not (0.0 <= self.fixed_beta <= 1.0):
             raise ConfigError("fixed_beta", f"must lie in [0, 1], got {self.fixed_beta}")
+        if self.input_scale is not None:
+            if len(self.input_scale) != 8:
+                raise ConfigError("input_scale", f"must hold 8 divisors, got {len(self.input_scale)}")
+            for v in self.input_scale:
+                if not (math.isfinite(v) and v > 0.0):
+                    raise ConfigError("input_scale", f"every divisor must be finite and > 0, got {v}")
         return self
 
     # ------------------------------------------------------------------- JSON
@@ -275,8 +284,13 @@ class NestConfig:
         return cls.from_dict(data)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field in declaration order (the Rust serialisation order)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """Every field in declaration order (the Rust serialisation order); an unset
+        ``input_scale`` is left out, as Rust's ``skip_serializing_if``."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if not (f.name == "input_scale" and self.input_scale is None)
+        }
 
     def to_json(self, pretty: bool = False) -> str:
         """JSON text: compact as ``serde_json::to_string`` (the checkpoint metadata) or pretty."""
@@ -287,6 +301,8 @@ class NestConfig:
             data[name] = float(data[name])
         if data["size_prior_members"] is not None:
             data["size_prior_members"] = float(data["size_prior_members"])
+        if "input_scale" in data:
+            data["input_scale"] = [float(v) for v in data["input_scale"]]
         if pretty:
             return json.dumps(data, indent=2)
         return json.dumps(data, separators=(",", ":"))
@@ -318,6 +334,14 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         return value
     if name == "size_prior_members" and value is None:
         return None
+    if name == "input_scale":
+        if value is None:
+            return None
+        if not isinstance(value, list) or len(value) != 8 or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+        ):
+            raise ConfigError("json", f"{name}: expected 8 numbers, got {value!r}")
+        return tuple(float(v) for v in value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError("json", f"{name}: expected a number, got {value!r}")
     return float(value)

@@ -766,3 +766,34 @@ def test_ranked_alpha_input_hand_values() -> None:
     # Narrower than R, with a masked padded row holding a large value.
     x2 = alpha_input("ranked", torch.tensor([[[0.3], [0.95]]]), torch.tensor([[1.0, 0.0]]))
     assert torch.equal(x2[0, 0, 4:], torch.tensor([0.3, 0.0, 0.0, 0.0]))
+
+
+def test_input_scale_divides_the_encoder_input_and_round_trips():
+    """``input_scale`` (Rust ``NestConfig::input_scale``): left out of the JSON when unset,
+    kept when set, rejected when not positive; the encoder with divisors ``s`` equals the
+    encoder without them on ``x / s``, in the packed and the dense path."""
+    from nest_torch.encoder import AgentEncoder
+
+    cfg = NestConfig.highway()
+    assert "input_scale" not in cfg.to_json()
+    scaled_cfg = cfg.replace(input_scale=(10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 2.0, 0.5))
+    assert NestConfig.from_json(scaled_cfg.to_json()) == scaled_cfg
+    with pytest.raises(ConfigError) as err:
+        cfg.replace(input_scale=(1.0,) * 7 + (0.0,))
+    assert err.value.field == "input_scale"
+    torch.manual_seed(0)
+    plain = AgentEncoder(cfg)
+    scaled = AgentEncoder(scaled_cfg)
+    scaled.load_state_dict(plain.state_dict())
+    b, n = 2, 3
+    agents = torch.randn(b, n, cfg.t_h, 8) * 20.0
+    mask = torch.ones(b, n, cfg.t_h)
+    mask[0, 1, :4] = 0.0
+    valid = torch.ones(b, n)
+    cls = torch.zeros(b, n, dtype=torch.long)
+    divisor = torch.tensor(scaled_cfg.input_scale, dtype=torch.float32)
+    for packed in (True, False):
+        plain.packed = scaled.packed = packed
+        a = scaled(agents, mask, valid, cls)
+        torch.testing.assert_close(a, plain(agents / divisor, mask, valid, cls), atol=1e-6, rtol=0)
+        assert (a - plain(agents, mask, valid, cls)).abs().max() > 1e-3

@@ -15,6 +15,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use nest_data::sample::AGENT_FEATURES;
 
 /// One ablation method of the paper's table "Ablation setting of nuScenes".
 ///
@@ -311,6 +312,15 @@ pub struct NestConfig {
     /// so no loss term can lift it: highway, `crates/nest-model/README.md`). Default 0 (the
     /// plain sigmoid). Training only; must lie in `[0, 0.25]`.
     pub alpha_slope_floor: f64,
+    /// Fixed per-feature divisors of the encoder's input `[x, y, vx, vy, ax, ay, sin h, cos h]`
+    /// (the agent encoder sees `f / s` before `input_proj`; the constant-velocity prior and
+    /// everything else see the raw features). Highway features are tens of metres and metres
+    /// per second, so without it `input_proj`'s output dwarfs the embeddings and the
+    /// encoder's post-norm `LayerNorm` sees mostly the direction of `f` (issue 12's seventh
+    /// session, `crates/nest-model/README.md`). Default `None` (no scaling, the same numbers as
+    /// before the field existed; not written to the JSON). Every value finite and > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub input_scale: Option<[f64; AGENT_FEATURES]>,
 }
 
 impl Default for NestConfig {
@@ -349,6 +359,7 @@ impl Default for NestConfig {
             size_prior_members: None,
             ablation: Ablation::Full,
             alpha_slope_floor: 0.0,
+            input_scale: None,
         }
     }
 }
@@ -621,6 +632,14 @@ impl NestConfig {
             if !ok {
                 return fail(field, format!("must be {range}, got {value}"));
             }
+        }
+        if let Some(scale) = &self.input_scale
+            && let Some(bad) = scale.iter().find(|v| !(v.is_finite() && **v > 0.0))
+        {
+            return fail(
+                "input_scale",
+                format!("every divisor must be finite and > 0, got {bad}"),
+            );
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
             return fail(

@@ -3,7 +3,8 @@
 //! Paper: *Hypergraph Forming* ("the agent features `F_a` are obtained through a
 //! transformer-based encoder"). Architecture (a design decision; the paper gives none):
 //!
-//! 1. per step, `input_proj` (`Linear(8, d)`) of `[x, y, vx, vy, ax, ay, sin h, cos h]`, plus a
+//! 1. per step, `input_proj` (`Linear(8, d)`) of `[x, y, vx, vy, ax, ay, sin h, cos h]` (divided
+//!    per feature by [`NestConfig::input_scale`] when set), plus a
 //!    learned positional embedding `pos_embedding [t_h, d]` and an agent-class embedding
 //!    `class_embedding [4, d]` (the classes of `nest_data::AgentClass`);
 //! 2. `encoder_layers` layers shaped like `torch.nn.TransformerEncoderLayer(d, heads,
@@ -90,6 +91,8 @@ pub struct AgentEncoder {
     layers: Vec<TransformerEncoderLayer>,
     hidden: usize,
     t_h: usize,
+    /// [`NestConfig::input_scale`]: the features' divisors.
+    input_scale: Option<[f64; AGENT_FEATURES]>,
 }
 
 impl AgentEncoder {
@@ -115,6 +118,7 @@ impl AgentEncoder {
             layers,
             hidden: d,
             t_h: cfg.t_h,
+            input_scale: cfg.input_scale,
         })
     }
 
@@ -197,7 +201,12 @@ impl AgentEncoder {
         let x = agents
             .reshape((s, th, AGENT_FEATURES))?
             .index_select(&rows, 0)?; // [M, T, F]
-        let x = keep.where_cond(&x, &x.zeros_like()?)?;
+        let mut x = keep.where_cond(&x, &x.zeros_like()?)?;
+        if let Some(scale) = &self.input_scale {
+            let scale: Vec<f32> = scale.iter().map(|&v| v as f32).collect();
+            let scale = Tensor::from_vec(scale, (1, 1, AGENT_FEATURES), device)?.to_dtype(dtype)?;
+            x = x.broadcast_div(&scale)?; // [M, T, F] / [1, 1, F]
+        }
 
         // Position and class embeddings looked up per token (`[M·T]` ids): their backward is
         // an index-add into the small tables instead of a strided reduction over `[M, T, d]`.

@@ -439,6 +439,8 @@ struct EncoderLayer {
 #[derive(Debug, Clone)]
 struct Encoder {
     input_proj: Dense,
+    /// [`NestConfig::input_scale`] as f32 divisors (the candle encoder's `x / s`).
+    input_scale: Option<[f32; crate::encoder::AGENT_FEATURES]>,
     pos: Vec<f32>,
     class: Vec<f32>,
     layers: Vec<EncoderLayer>,
@@ -657,6 +659,7 @@ impl FastNest {
         let classes = nest_data::AgentClass::ALL.len();
         let encoder = Encoder {
             input_proj: w.dense("agent_encoder.input_proj", feats, d, true)?,
+            input_scale: config.input_scale.map(|s| s.map(|v| v as f32)),
             pos: w.vec("agent_encoder.pos_embedding.weight", &[config.t_h, d])?,
             class: w.vec("agent_encoder.class_embedding.weight", &[classes, d])?,
             layers: (0..config.encoder_layers)
@@ -895,7 +898,11 @@ impl FastNest {
                 starts.push(steps.len());
                 for t in 0..th {
                     if view.mask[r * th + t] > 0.5 {
-                        x.extend_from_slice(&view.agents[(r * th + t) * f..(r * th + t + 1) * f]);
+                        let step = &view.agents[(r * th + t) * f..(r * th + t + 1) * f];
+                        match &enc.input_scale {
+                            Some(scale) => x.extend(step.iter().zip(scale).map(|(v, s)| v / s)),
+                            None => x.extend_from_slice(step),
+                        }
                         steps.push(t);
                         classes.push(view.class[r] as usize);
                     }

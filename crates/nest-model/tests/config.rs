@@ -18,6 +18,10 @@ fn json_round_trip_is_identity() {
             tau: 0.25,
             ..NestConfig::highway()
         },
+        NestConfig {
+            input_scale: Some([10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0]),
+            ..NestConfig::highway()
+        },
     ] {
         let json = cfg.to_json().unwrap();
         assert_eq!(NestConfig::from_json(&json).unwrap(), cfg, "{json}");
@@ -31,6 +35,14 @@ fn missing_fields_take_their_defaults() {
     assert_eq!(cfg.ablation, Ablation::SingleMode);
     assert_eq!(cfg.hidden, NestConfig::default().hidden);
     assert_eq!(NestConfig::from_json("{}").unwrap(), NestConfig::default());
+    // An unset `input_scale` is not written, so older readers (and the files of checkpoints
+    // made before the field) see the same JSON.
+    assert!(
+        !NestConfig::highway()
+            .to_json()
+            .unwrap()
+            .contains("input_scale")
+    );
 }
 
 #[test]
@@ -202,6 +214,20 @@ fn validate_names_the_offending_field() {
                 ..base.clone()
             },
             "alpha_slope_floor",
+        ),
+        (
+            NestConfig {
+                input_scale: Some([10.0, 10.0, 10.0, 10.0, 1.0, 0.0, 1.0, 1.0]),
+                ..base.clone()
+            },
+            "input_scale",
+        ),
+        (
+            NestConfig {
+                input_scale: Some([10.0, f64::NAN, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0]),
+                ..base.clone()
+            },
+            "input_scale",
         ),
     ];
     for (cfg, expected) in cases {
