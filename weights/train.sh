@@ -7,7 +7,8 @@
 # of the highway seed study of issue 12 into runs/highd-{F,B,C}-seed{1,2}, and copies nothing
 # into weights/; `alone` trains the no-neighbour baselines of weights/README.md
 # (`--target-only`): the five ETH/UCY folds into runs/eth_ucy-F-target and highway F at seeds
-# 0-2 into runs/highd-F-target-seed{0,1,2}; nothing is copied into weights/).
+# 0-2 into runs/highd-F-target-seed{0,1,2}, and E at seed 0 into runs/highd-E-target-seed0;
+# nothing is copied into weights/).
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
@@ -105,4 +106,8 @@ if has alone; then
     $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
       --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --target-only --out runs/highd-F-target-seed$s
   done
+  # The single-mode ablation E on the targets alone (seed 0), against step 3's highway-de E.
+  rm -rf runs/highd-E-target-seed0
+  $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+    --ablation E --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --target-only --out runs/highd-E-target-seed0
 fi

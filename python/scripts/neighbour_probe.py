@@ -20,6 +20,13 @@ target), `agent_mask [B, N, T_h]`, `agent_valid [B, N]`, `future [B, T_f, 2]`,
 `future_mask [B, T_f]`. The regression predicts the `[T_f, 2]` residual of the future from
 constant velocity (the target's last `vx, vy` in its own frame).
 
+With `--checkpoint CKPT` (needs torch and `python/nest_torch`), the same regressions on the
+checkpoint's own features, to locate where a model loses what the neighbours tell: the
+target's `F_a` row, the target's `F_a` with the interaction feature `F_i` the predictor
+receives, and the target's `F_a` with the `F_a` rows of the six lane neighbours (zeros for an
+empty slot). When the third regression gains over the first and the second does not, the
+encoder keeps the neighbours' information and the interaction path drops it.
+
 Design: the lane slots follow the highway studies' social grid (CS-LSTM's 13 × 3 grid reduced
 to the six nearest neighbours in lanes −1, 0, +1): lane of a neighbour = `round(y / w)` at
 its last observed step, `w` = 3.75 m (the generated recordings' lane width); ahead means
@@ -31,8 +38,10 @@ linear and has ~100-300 features against tens of thousands of samples).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 from safetensors.numpy import load_file
@@ -55,27 +64,78 @@ def own_features(b: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([rel.reshape(len(a), -1), b["agent_mask"][:, 0, :]], axis=1)
 
 
-def neighbour_features(b: dict[str, np.ndarray]) -> np.ndarray:
+def slot_indices(b: dict[str, np.ndarray]) -> np.ndarray:
+    """`[B, 6]` index of the agent in each lane slot of `SLOTS`, -1 where the slot is empty: the
+    nearest (in `|x|`) real neighbour annotated at the current step in that lane and on that
+    side."""
     agents, mask, valid = b["agents"], b["agent_mask"], b["agent_valid"]
-    bsz, n, th, _ = agents.shape
-    last = mask[:, :, -1] > 0.5  # [B, N] annotated at the current step
+    last = mask[:, :, -1] > 0.5
     x, y = agents[:, :, -1, 0], agents[:, :, -1, 1]
     lane = np.rint(y / LANE_WIDTH)
-    target_v = agents[:, 0, -1, 2:4]  # [B, 2]
-    feats = []
+    out = []
     for dl, side in SLOTS:
         ok = last & (valid > 0.5) & (lane == dl) & (side * x > 0)
         ok[:, 0] = False
         dist = np.where(ok, np.abs(x), np.inf)
         j = dist.argmin(axis=1)
-        present = np.isfinite(dist[np.arange(bsz), j])
-        h = agents[np.arange(bsz), j, :, :6] * mask[np.arange(bsz), j, :, None]  # [B, T_h, 6]
+        out.append(np.where(np.isfinite(dist[np.arange(len(j)), j]), j, -1))
+    return np.stack(out, axis=1)
+
+
+def neighbour_features(b: dict[str, np.ndarray]) -> np.ndarray:
+    """`[B, 6 (7 T_h + 1)]`: per lane slot ([`slot_indices`]) the neighbour's `[T_h, 6]`
+    history (velocities relative to the target's current one), its `[T_h]` mask and a presence
+    flag; all 0 for an empty slot."""
+    agents, mask = b["agents"], b["agent_mask"]
+    bsz = len(agents)
+    target_v = agents[:, 0, -1, 2:4]  # [B, 2]
+    rows = np.arange(bsz)
+    feats = []
+    for j in slot_indices(b).T:  # [B] per slot
+        present = j >= 0
+        jj = np.maximum(j, 0)
+        h = agents[rows, jj, :, :6] * mask[rows, jj, :, None]  # [B, T_h, 6]
         rel = h.copy()
-        rel[:, :, 2:4] -= target_v[:, None, :]  # velocity relative to the target's current one
-        f = np.concatenate([rel.reshape(bsz, -1), mask[np.arange(bsz), j, :]], axis=1)
+        rel[:, :, 2:4] -= target_v[:, None, :]
+        f = np.concatenate([rel.reshape(bsz, -1), mask[rows, jj, :]], axis=1)
         f[~present] = 0.0
         feats.append(np.concatenate([f, present[:, None].astype(np.float64)], axis=1))
     return np.concatenate(feats, axis=1)
+
+
+def model_features(checkpoint: str, path: str, chunk: int = 1024) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`F_a` of the target `[B, d]`, `F_i [B, d]` and the six slots' `F_a` `[B, 6 d]` of the
+    checkpoint on the batch file at `path` (evaluation sampling, seed 0)."""
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import nest_torch
+    from nest_torch.io import load_batch
+
+    model = nest_torch.load(checkpoint).eval()
+    full = load_batch(path)
+    n = len(full)
+    target, inter, slots = [], [], []
+    with torch.inference_mode():
+        for lo in range(0, n, chunk):
+            hi = min(lo + chunk, n)
+            part = dataclasses.replace(
+                full,
+                **{k: v[lo:hi] for k, v in full.tensors().items()},
+                sample_ids=full.sample_ids[lo:hi],
+                agent_ids=None if full.agent_ids is None else full.agent_ids[lo:hi],
+                frames=None if full.frames is None else full.frames[lo:hi],
+            )
+            out = model.predict(part)
+            fa = out.fa.double().numpy()  # [b, N, d]
+            nb = {k: v[lo:hi].double().numpy() for k, v in full.tensors().items()}
+            idx = slot_indices(nb)  # [b, 6]
+            rows = np.arange(hi - lo)[:, None]
+            picked = fa[rows, np.maximum(idx, 0)] * (idx >= 0)[:, :, None]  # [b, 6, d]
+            target.append(fa[:, 0])
+            inter.append(out.interaction.double().numpy())
+            slots.append(picked.reshape(hi - lo, -1))
+    return np.concatenate(target), np.concatenate(inter), np.concatenate(slots)
 
 
 def residual_target(b: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +177,7 @@ def main(argv: list[str]) -> int:
     p.add_argument("train")
     p.add_argument("test")
     p.add_argument("--json")
+    p.add_argument("--checkpoint", help="also probe this checkpoint's F_a and F_i")
     args = p.parse_args(argv)
     tr, te = load(args.train), load(args.test)
     y_tr, _ = residual_target(tr)
@@ -131,6 +192,15 @@ def main(argv: list[str]) -> int:
         f = ridge(fx(tr), y_tr.reshape(len(y_tr), -1), w)
         pred = f(fx(te)).reshape(cv_te.shape) + cv_te
         rows[name] = rmse_at(pred, te)
+    if args.checkpoint:
+        ftr, fte = model_features(args.checkpoint, args.train), model_features(args.checkpoint, args.test)
+        for name, pick in (
+            ("ridge, model's target F_a", lambda f: f[0]),
+            ("ridge, model's target F_a + F_i", lambda f: np.concatenate([f[0], f[1]], 1)),
+            ("ridge, model's target F_a + six lane neighbours' F_a", lambda f: np.concatenate([f[0], f[2]], 1)),
+        ):
+            f = ridge(pick(ftr), y_tr.reshape(len(y_tr), -1), w)
+            rows[name] = rmse_at(f(pick(fte)).reshape(cv_te.shape) + cv_te, te)
     print(f"train {len(y_tr)} samples ({int(w.sum())} with a full future), test {len(cv_te)}")
     print("| method | 1 s | 2 s | 3 s | 4 s | 5 s |\n|---|---:|---:|---:|---:|---:|")
     for k, v in rows.items():
