@@ -116,6 +116,9 @@ def model_features(checkpoint: str, path: str, chunk: int = 1024) -> tuple[np.nd
     full = load_batch(path)
     n = len(full)
     target, inter, slots = [], [], []
+    # Hyperedge co-membership with the target: per slot [occupied, shared a hyperedge], and
+    # over all real non-target agents.
+    shared = np.zeros((len(SLOTS) + 1, 2))
     with torch.inference_mode():
         for lo in range(0, n, chunk):
             hi = min(lo + chunk, n)
@@ -132,9 +135,23 @@ def model_features(checkpoint: str, path: str, chunk: int = 1024) -> tuple[np.nd
             idx = slot_indices(nb)  # [b, 6]
             rows = np.arange(hi - lo)[:, None]
             picked = fa[rows, np.maximum(idx, 0)] * (idx >= 0)[:, :, None]  # [b, 6, d]
+            if out.incidence is not None:
+                inc = out.incidence.double().numpy() > 0.5  # [b, N, s]
+                with_target = (inc & inc[:, :1, :]).any(axis=2)  # [b, N]
+                for k in range(len(SLOTS)):
+                    occ = idx[:, k] >= 0
+                    shared[k] += (occ.sum(), with_target[rows[:, 0], np.maximum(idx[:, k], 0)][occ].sum())
+                others = nb["agent_valid"] > 0.5
+                others[:, 0] = False
+                shared[-1] += (others.sum(), (with_target & others).sum())
             target.append(fa[:, 0])
             inter.append(out.interaction.double().numpy())
             slots.append(picked.reshape(hi - lo, -1))
+    if shared[-1, 0] > 0:
+        names = [f"lane {dl:+d} {'ahead' if side > 0 else 'behind'}" for dl, side in SLOTS]
+        print(f"{path}: share of occupied lane slots in a hyperedge with the target")
+        for name, (occ, hit) in zip(names + ["any real neighbour"], shared):
+            print(f"  {name:20s} {hit / max(occ, 1):6.1%} of {int(occ)}")
     return np.concatenate(target), np.concatenate(inter), np.concatenate(slots)
 
 
