@@ -214,7 +214,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         .unwrap();
         let fast = FastNest::from_varmap(&cfg, &varmap).unwrap();
         compare(
-            &format!("{clustering:?} / {alpha_context:?}"),
+            &format!("{clustering:?} / {alpha_context:?} / input_scale {input_scale:?}"),
             &model,
             || f64_model(&cfg, &varmap),
             &fast,

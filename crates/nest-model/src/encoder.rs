@@ -91,8 +91,8 @@ pub struct AgentEncoder {
     layers: Vec<TransformerEncoderLayer>,
     hidden: usize,
     t_h: usize,
-    /// [`NestConfig::input_scale`]: the features' divisors.
-    input_scale: Option<[f64; AGENT_FEATURES]>,
+    /// [`NestConfig::input_scale`] as a `[1, 1, F]` tensor of the variables' dtype and device.
+    input_scale: Option<Tensor>,
 }
 
 impl AgentEncoder {
@@ -118,7 +118,14 @@ impl AgentEncoder {
             layers,
             hidden: d,
             t_h: cfg.t_h,
-            input_scale: cfg.input_scale,
+            input_scale: cfg
+                .input_scale
+                .map(|scale| {
+                    let scale: Vec<f32> = scale.iter().map(|&v| v as f32).collect();
+                    Tensor::from_vec(scale, (1, 1, AGENT_FEATURES), vb.device())?
+                        .to_dtype(vb.dtype())
+                })
+                .transpose()?,
         })
     }
 
@@ -203,9 +210,7 @@ impl AgentEncoder {
             .index_select(&rows, 0)?; // [M, T, F]
         let mut x = keep.where_cond(&x, &x.zeros_like()?)?;
         if let Some(scale) = &self.input_scale {
-            let scale: Vec<f32> = scale.iter().map(|&v| v as f32).collect();
-            let scale = Tensor::from_vec(scale, (1, 1, AGENT_FEATURES), device)?.to_dtype(dtype)?;
-            x = x.broadcast_div(&scale)?; // [M, T, F] / [1, 1, F]
+            x = x.broadcast_div(&scale.to_dtype(dtype)?)?; // [M, T, F] / [1, 1, F]
         }
 
         // Position and class embeddings looked up per token (`[M·T]` ids): their backward is
