@@ -6,6 +6,10 @@
 //! behind by a dead process does not block a later run. The file holds the holder's pid, host,
 //! start time and command line, so that a refused second writer can name them.
 //!
+//! The lock belongs to the open file, not to the process: a child forked while it is held
+//! (`std::process::Command::spawn`) shares it until its `exec` closes the descriptor, so a
+//! lock dropped in that window is released only then.
+//!
 //! Acquiring also checks that the folder is writable (the lock file is created and written in
 //! it), before anything expensive has been done.
 

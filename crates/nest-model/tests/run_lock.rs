@@ -6,6 +6,7 @@
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use nest_model::{ModelError, RunLock};
@@ -16,8 +17,21 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// The tests that take locks run one at a time. A `flock` belongs to the open file
+/// description, and a process forked by a parallel test (`Command::spawn`) holds a copy of
+/// every descriptor until its `exec` closes them (`O_CLOEXEC`): a lock dropped in that window
+/// stays held, and the next `acquire` of the same folder is refused.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 #[test]
 fn a_second_writer_is_refused_naming_folder_and_holder() {
+    let _serial = serial();
     let dir = temp_dir("second");
     let first = RunLock::acquire(&dir, "cargo xtask train --out first").unwrap();
     match RunLock::acquire(&dir, "cargo xtask train --out second") {
@@ -52,6 +66,7 @@ fn lock_holder_child() {
 
 #[test]
 fn the_lock_of_a_killed_process_does_not_block_a_later_run() {
+    let _serial = serial();
     let dir = temp_dir("killed");
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
@@ -86,6 +101,7 @@ fn the_lock_of_a_killed_process_does_not_block_a_later_run() {
 
 #[test]
 fn an_unwritable_folder_is_reported_naming_it() {
+    let _serial = serial();
     let dir = temp_dir("unwritable");
     std::fs::create_dir_all(&dir).unwrap();
     // A regular file where the run folder should be created.
