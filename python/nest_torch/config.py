@@ -111,6 +111,9 @@ class NestConfig:
     #: Per-feature divisors of the encoder's input (``NestConfig::input_scale``); ``None``:
     #: no scaling, and the field is left out of the JSON as in Rust.
     input_scale: Optional[tuple[float, ...]] = None
+    #: ``σ`` (metres) of the anchored ``C``'s spatial kernel (``NestConfig::anchor_sigma``);
+    #: ``None``: ``forming.ANCHOR_SIGMA`` (10 m), and the field is left out of the JSON as in Rust.
+    anchor_sigma: Optional[float] = None
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -246,6 +249,10 @@ class NestConfig:
                 raise ConfigError("size_prior_members", f"must be finite and > 0, got {m}")
         if not (0.0 <= self.fixed_beta <= 1.0):
             raise ConfigError("fixed_beta", f"must lie in [0, 1], got {self.fixed_beta}")
+        if self.anchor_sigma is not None:
+            a = self.anchor_sigma
+            if not (math.isfinite(a) and a > 0.0):
+                raise ConfigError("anchor_sigma", f"must be finite and > 0, got {a}")
         if self.input_scale is not None:
             if len(self.input_scale) != 8:
                 raise ConfigError("input_scale", f"must hold 8 divisors, got {len(self.input_scale)}")
@@ -285,11 +292,11 @@ class NestConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every field in declaration order (the Rust serialisation order); an unset
-        ``input_scale`` is left out, as Rust's ``skip_serializing_if``."""
+        ``input_scale`` or ``anchor_sigma`` is left out, as Rust's ``skip_serializing_if``."""
         return {
             f.name: getattr(self, f.name)
             for f in fields(self)
-            if not (f.name == "input_scale" and self.input_scale is None)
+            if not (f.name in _OPTIONAL_OMITTED and getattr(self, f.name) is None)
         }
 
     def to_json(self, pretty: bool = False) -> str:
@@ -303,6 +310,8 @@ class NestConfig:
             data["size_prior_members"] = float(data["size_prior_members"])
         if "input_scale" in data:
             data["input_scale"] = [float(v) for v in data["input_scale"]]
+        if "anchor_sigma" in data:
+            data["anchor_sigma"] = float(data["anchor_sigma"])
         if pretty:
             return json.dumps(data, indent=2)
         return json.dumps(data, separators=(",", ":"))
@@ -310,6 +319,10 @@ class NestConfig:
     def replace(self, **changes: Any) -> "NestConfig":
         """A validated copy with ``changes`` applied."""
         return dataclasses.replace(self, **changes).validate()
+
+
+#: Optional fields that Rust leaves out of the JSON when unset (``skip_serializing_if``).
+_OPTIONAL_OMITTED = ("input_scale", "anchor_sigma")
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:
@@ -332,7 +345,7 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         if not isinstance(value, str) or value not in _ENUMS[name]:
             raise ConfigError("json", f"{name}: unknown variant {value!r}")
         return value
-    if name == "size_prior_members" and value is None:
+    if name in ("size_prior_members", "anchor_sigma") and value is None:
         return None
     if name == "input_scale":
         if value is None:

@@ -201,6 +201,7 @@ class HypergraphForming(nn.Module):
         self.beta_min = cfg.beta_min
         self.ste_temperature = cfg.ste_temperature
         self.alpha_slope_floor = cfg.alpha_slope_floor
+        self.anchor_sigma = ANCHOR_SIGMA if cfg.anchor_sigma is None else cfg.anchor_sigma
 
     # ------------------------------------------------------------------ C
     def clustering(self, fa: Tensor, valid: Tensor, positions: Tensor) -> Tensor:
@@ -233,7 +234,8 @@ class HypergraphForming(nn.Module):
         cos = zn @ zn.transpose(1, 2)  # [B, N, N]
         pos = positions.to(fa.dtype)
         dist2 = (pos.unsqueeze(2) - pos.unsqueeze(1)).square().sum(-1)
-        kernel = torch.exp(dist2 * (1.0 / (-2.0 * ANCHOR_SIGMA * ANCHOR_SIGMA)))
+        sigma = self.anchor_sigma
+        kernel = torch.exp(dist2 * (1.0 / (-2.0 * sigma * sigma)))
         affinity = ((cos + 1.0) * 0.5) * kernel  # [B, N, N]
         with torch.no_grad():
             vb = valid > 0.5  # [B, N]

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -766,6 +767,39 @@ def test_ranked_alpha_input_hand_values() -> None:
     # Narrower than R, with a masked padded row holding a large value.
     x2 = alpha_input("ranked", torch.tensor([[[0.3], [0.95]]]), torch.tensor([[1.0, 0.0]]))
     assert torch.equal(x2[0, 0, 4:], torch.tensor([0.3, 0.0, 0.0, 0.0]))
+
+
+def test_anchor_sigma_sets_the_anchored_kernel_and_round_trips():
+    """``anchor_sigma`` (Rust ``NestConfig::anchor_sigma``): left out of the JSON when unset,
+    kept when set, rejected when not positive; with ``W_c = 0`` (every cosine 0) the anchored
+    ``C`` equals its formula computed here from the positions alone,
+    ``C_ij = mean_{m in group j} exp(-|x_i - x_m|^2 / (2 sigma^2)) / 2`` (group ``j``: anchor
+    ``j`` and its two nearest agents), with ``sigma`` 10 m when unset."""
+    from nest_torch.forming import HypergraphForming
+
+    cfg = NestConfig.eth_ucy()
+    assert "anchor_sigma" not in cfg.to_json()
+    set_cfg = cfg.replace(anchor_sigma=2.0)
+    assert '"anchor_sigma":2.0' in set_cfg.to_json()
+    assert NestConfig.from_json(set_cfg.to_json()) == set_cfg
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ConfigError) as err:
+            cfg.replace(anchor_sigma=bad)
+        assert err.value.field == "anchor_sigma"
+    pos = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [0.0, 3.0], [6.0, 0.0]]])
+    groups = [[0, 1, 2], [1, 0, 2], [2, 0, 1], [3, 1, 0]]
+    for c, sigma in ((cfg, 10.0), (set_cfg, 2.0), (cfg.replace(anchor_sigma=0.7), 0.7)):
+        forming = HypergraphForming(c).double()
+        with torch.no_grad():
+            forming.w_c.weight.zero_()
+            forming.w_c.bias.zero_()
+        fa = torch.randn(1, 4, c.hidden, dtype=torch.float64)
+        got = forming.clustering(fa, torch.ones(1, 4, dtype=torch.float64), pos.double())
+        d2 = (pos[0, :, None, :] - pos[0, None, :, :]).double().square().sum(-1)
+        a = 0.5 * torch.exp(-d2 / (2.0 * sigma * sigma))
+        for j, g in enumerate(groups):
+            want = a[:, g].mean(1)
+            torch.testing.assert_close(got[0, :4, j], want, atol=1e-12, rtol=0)
 
 
 def test_input_scale_divides_the_encoder_input_and_round_trips():

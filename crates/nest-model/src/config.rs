@@ -321,6 +321,12 @@ pub struct NestConfig {
     /// before the field existed; not written to the JSON). Every value finite and > 0.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub input_scale: Option<[f64; AGENT_FEATURES]>,
+    /// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_m‖² / (2σ²))` of the anchored `C`
+    /// ([`ClusteringMode::Anchored`]): the distance at which two agents stop counting as
+    /// close. `None` (default, not written to the JSON): [`crate::forming::ANCHOR_SIGMA`],
+    /// 10 m, the value of every checkpoint trained before the field existed. Finite and > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anchor_sigma: Option<f64>,
 }
 
 impl Default for NestConfig {
@@ -360,11 +366,18 @@ impl Default for NestConfig {
             ablation: Ablation::Full,
             alpha_slope_floor: 0.0,
             input_scale: None,
+            anchor_sigma: None,
         }
     }
 }
 
 impl NestConfig {
+    /// `σ` of the anchored `C`: [`NestConfig::anchor_sigma`], or
+    /// [`crate::forming::ANCHOR_SIGMA`] when it is unset.
+    pub fn anchor_sigma_m(&self) -> f64 {
+        self.anchor_sigma.unwrap_or(crate::forming::ANCHOR_SIGMA)
+    }
+
     /// The settings of issue 12 shared by every preset, on top of [`NestConfig::default`] (whose
     /// values are those of the checkpoints shipped before them, so that an old configuration
     /// file reads as it was written): `C` anchored at the agents ([`ClusteringMode::Anchored`];
@@ -639,6 +652,14 @@ impl NestConfig {
             return fail(
                 "input_scale",
                 format!("every divisor must be finite and > 0, got {bad}"),
+            );
+        }
+        if let Some(sigma) = self.anchor_sigma
+            && !(sigma.is_finite() && sigma > 0.0)
+        {
+            return fail(
+                "anchor_sigma",
+                format!("must be finite and > 0, got {sigma}"),
             );
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {

@@ -456,7 +456,7 @@ struct Forming {
 #[derive(Debug, Clone)]
 enum FastClustering {
     Prototypes(Box<Prototypes>),
-    Anchored { w_c: Dense },
+    Anchored { w_c: Dense, sigma: f64 },
 }
 
 #[derive(Debug, Clone)]
@@ -693,6 +693,7 @@ impl FastNest {
                 }
                 ClusteringMode::Anchored => FastClustering::Anchored {
                     w_c: w.dense("forming.w_c", d, d, true)?,
+                    sigma: config.anchor_sigma_m(),
                 },
             };
             let alpha_in = crate::forming::alpha_inputs(config.alpha_context, s);
@@ -1097,8 +1098,8 @@ impl FastNest {
         let rows = members.len();
         let c = match &f.clustering {
             FastClustering::Prototypes(p) => Self::prototype_c(p, v0, bc, starts, d, s),
-            FastClustering::Anchored { w_c } => {
-                Self::anchored_c(w_c, view, samples, starts, members, v0, d, s)
+            FastClustering::Anchored { w_c, sigma } => {
+                Self::anchored_c(w_c, *sigma, view, samples, starts, members, v0, d, s)
             }
         };
         // α, β [R].
@@ -1322,13 +1323,14 @@ impl FastNest {
     }
 
     /// `C [R, s]` of the anchored clustering, as [`crate::forming`] computes it: the affinity
-    /// `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` of the
-    /// sample's agents, hyperedge `j` anchored at its `j`-th agent with the anchor's
+    /// `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` (`σ` =
+    /// [`NestConfig::anchor_sigma_m`]) of the sample's agents, hyperedge `j` anchored at its `j`-th agent with the anchor's
     /// [`crate::forming::ANCHOR_TOP_K`] agents of highest affinity (ties by index) as the
     /// group, and `C_ij` the mean affinity of `i` to the group (0 without an anchor).
     #[allow(clippy::too_many_arguments)]
     fn anchored_c(
         w_c: &Dense,
+        sigma: f64,
         view: &View,
         samples: &[usize],
         starts: &[usize],
@@ -1346,8 +1348,7 @@ impl FastNest {
                 *v /= norm;
             }
         }
-        let inv_two_sigma2 =
-            (1.0 / (-2.0 * crate::forming::ANCHOR_SIGMA * crate::forming::ANCHOR_SIGMA)) as f32;
+        let inv_two_sigma2 = (1.0 / (-2.0 * sigma * sigma)) as f32;
         let mut c = vec![0f32; rows * s];
         let mut anchor_row = Vec::new();
         let mut order = Vec::new();

@@ -19,7 +19,7 @@
 //!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
 //!   target). The affinity of agents `i`, `m` is
 //!   `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` with
-//!   `σ = ANCHOR_SIGMA` metres and `x` the current position; the group of anchor `a` is its
+//!   `σ` = [`NestConfig::anchor_sigma`] metres ([`ANCHOR_SIGMA`] when unset) and `x` the current position; the group of anchor `a` is its
 //!   [`ANCHOR_TOP_K`] valid agents of highest affinity (ties by index); `C_ij` is the mean
 //!   affinity of `i` to the group's members. Hyperedges without an anchor have `C = 0`.
 //!
@@ -88,7 +88,7 @@ pub const SHORTCUT_TEMPERATURE: f64 = 0.5;
 /// (the anchor itself included).
 pub const ANCHOR_TOP_K: usize = 3;
 /// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_a‖² / (2σ²))` of
-/// [`ClusteringMode::Anchored`].
+/// [`ClusteringMode::Anchored`] when [`NestConfig::anchor_sigma`] is unset.
 pub const ANCHOR_SIGMA: f64 = 10.0;
 /// `β` and `η` are clamped to `[ε, 1 − ε]` before their logits are taken (soft part only).
 const LOGIT_EPS: f32 = 1e-6;
@@ -153,6 +153,8 @@ enum Clustering {
     },
     Anchored {
         w_c: Linear,
+        /// `σ` of the spatial kernel ([`NestConfig::anchor_sigma_m`]).
+        sigma: f64,
     },
 }
 
@@ -337,6 +339,7 @@ impl HypergraphForming {
             },
             ClusteringMode::Anchored => Clustering::Anchored {
                 w_c: crate::linear::linear(d, d, vb.pp("w_c"))?,
+                sigma: cfg.anchor_sigma_m(),
             },
         };
         let neuromodulator = cfg.ablation.uses_neuromodulator();
@@ -636,13 +639,13 @@ impl HypergraphForming {
                     }
                 }
             }
-            Clustering::Anchored { w_c } => {
+            Clustering::Anchored { w_c, sigma } => {
                 let zn = unit_rows(&w_c.forward(fa)?)?;
                 let cos = zn.matmul(&zn.t()?.contiguous()?)?; // [B, N, N]
                 let pos = positions.to_dtype(fa.dtype())?;
                 let diff = pos.unsqueeze(2)?.broadcast_sub(&pos.unsqueeze(1)?)?;
                 let dist2 = diff.sqr()?.sum(D::Minus1)?;
-                let kernel = (dist2 / (-2.0 * ANCHOR_SIGMA * ANCHOR_SIGMA))?.exp()?;
+                let kernel = (dist2 / (-2.0 * sigma * sigma))?.exp()?;
                 let affinity = ((cos + 1.0)? * 0.5)?.mul(&kernel)?; // [B, N, N] in [0, 1]
                 let a_cpu = affinity
                     .to_dtype(DType::F32)?

@@ -330,3 +330,84 @@ fn forward_batch_reads_positions_validity_and_ids_from_the_batch() {
     assert_eq!(via_batch.incidence, direct.incidence);
     assert_eq!(flat(&via_batch.clustering), flat(&direct.clustering));
 }
+
+/// The anchored `C` against its formula, computed here from the positions alone: with
+/// `W_c = 0` every cosine is 0, so `A_im = exp(−‖x_i − x_m‖² / (2σ²)) / 2`, anchor `j`'s group
+/// is itself and its two nearest agents, and `C_ij` is the mean of `A_im` over that group.
+/// `σ` is `anchor_sigma` when set and 10 m when not.
+#[test]
+fn anchored_c_follows_the_kernel_of_anchor_sigma() {
+    let pos = [(0.0f32, 0.0f32), (1.0, 0.0), (0.0, 3.0), (6.0, 0.0)];
+    let n = pos.len();
+    for (sigma, want_sigma) in [(None, 10.0f64), (Some(2.0), 2.0), (Some(0.7), 0.7)] {
+        let cfg = NestConfig {
+            anchor_sigma: sigma,
+            ..cfg()
+        };
+        let (mut vm, f) = build(&cfg, ClusteringMode::Anchored);
+        let d = cfg.hidden;
+        vm.set_one(
+            "w_c.weight",
+            Tensor::zeros((d, d), DType::F32, &Device::Cpu).unwrap(),
+        )
+        .unwrap();
+        vm.set_one(
+            "w_c.bias",
+            Tensor::zeros(d, DType::F32, &Device::Cpu).unwrap(),
+        )
+        .unwrap();
+        let mut rng = Rng::new(5);
+        let s = Scenes {
+            fa: rng.tensor(&[1, n, d]),
+            valid: Tensor::ones((1, n), DType::F32, &Device::Cpu).unwrap(),
+            pos: Tensor::from_vec(
+                pos.iter().flat_map(|&(x, y)| [x, y]).collect::<Vec<_>>(),
+                (1, n, 2),
+                &Device::Cpu,
+            )
+            .unwrap(),
+            ids: vec!["hand".into()],
+        };
+        let g = eval(&f, &s);
+        let c = flat(&g.clustering); // [1, 4, 4]
+        let a = |i: usize, m: usize| {
+            let (dx, dy) = (
+                f64::from(pos[i].0 - pos[m].0),
+                f64::from(pos[i].1 - pos[m].1),
+            );
+            0.5 * (-(dx * dx + dy * dy) / (2.0 * want_sigma * want_sigma)).exp()
+        };
+        // The two nearest agents of each anchor (itself first), by the distances above.
+        let groups = [[0, 1, 2], [1, 0, 2], [2, 0, 1], [3, 1, 0]];
+        for (j, group) in groups.iter().enumerate() {
+            for i in 0..n {
+                let want = group.iter().map(|&m| a(i, m)).sum::<f64>() / 3.0;
+                let got = f64::from(c[i * 4 + j]);
+                assert!(
+                    (got - want).abs() < 1e-6,
+                    "σ {want_sigma}: C[{i}, {j}] = {got}, want {want}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn anchor_sigma_must_be_positive_and_is_left_out_of_the_json_when_unset() {
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let cfg = NestConfig {
+            anchor_sigma: Some(bad),
+            ..cfg()
+        };
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains("anchor_sigma"), "{err}");
+    }
+    let json = serde_json::to_string(&cfg()).unwrap();
+    assert!(!json.contains("anchor_sigma"), "{json}");
+    let set = NestConfig {
+        anchor_sigma: Some(2.0),
+        ..cfg()
+    };
+    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&set).unwrap()).unwrap();
+    assert_eq!(back.anchor_sigma, Some(2.0));
+}
