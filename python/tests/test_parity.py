@@ -777,7 +777,7 @@ def test_anchor_sigma_sets_the_anchored_kernel_and_round_trips():
     ``j`` and its two nearest agents), with ``sigma`` 10 m when unset."""
     from nest_torch.forming import HypergraphForming
 
-    cfg = NestConfig.eth_ucy()
+    cfg = NestConfig.highway()
     assert "anchor_sigma" not in cfg.to_json()
     set_cfg = cfg.replace(anchor_sigma=2.0)
     assert '"anchor_sigma":2.0' in set_cfg.to_json()
