@@ -170,7 +170,7 @@ fn fast_path_is_independent_of_batching_and_threads() {
 
 /// The fast path of freshly initialised models (seeded) with the configuration options that no
 /// shipped checkpoint may hold: both clustering modes, every `Π_α` context and
-/// `input_scale` and `anchor_sigma`, on 64 real zara1 test samples.
+/// `input_scale`, `anchor_sigma` and the relative readout, on 64 real zara1 test samples.
 #[test]
 fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
     use candle_core::DType;
@@ -195,6 +195,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         (ClusteringMode::Anchored, AlphaContext::Ranked),
         (ClusteringMode::Anchored, AlphaContext::Ranked),
         (ClusteringMode::Anchored, AlphaContext::Ranked),
+        (ClusteringMode::Anchored, AlphaContext::Ranked),
     ]
     .into_iter()
     .enumerate()
@@ -203,11 +204,18 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         // anchored kernel's `σ` of a pedestrian scale (`NestConfig::anchor_sigma`).
         let input_scale = (k == 5).then_some([2.0, 2.0, 0.5, 0.5, 1.0, 1.0, 1.0, 1.0]);
         let anchor_sigma = (k == 6).then_some(1.5);
+        // Case 7: the relative readout (`Readout::TargetRelative`).
+        let readout = if k == 7 {
+            nest::model::Readout::TargetRelative
+        } else {
+            shipped.readout
+        };
         let cfg = NestConfig {
             clustering,
             alpha_context,
             input_scale,
             anchor_sigma,
+            readout,
             ..shipped.clone()
         };
         let varmap = VarMap::new();
@@ -219,7 +227,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         let fast = FastNest::from_varmap(&cfg, &varmap).unwrap();
         compare(
             &format!(
-                "{clustering:?} / {alpha_context:?} / input_scale {input_scale:?} / anchor_sigma {anchor_sigma:?}"
+                "{clustering:?} / {alpha_context:?} / input_scale {input_scale:?} / anchor_sigma {anchor_sigma:?} / {readout:?}"
             ),
             &model,
             || f64_model(&cfg, &varmap),

@@ -41,7 +41,7 @@ _ENUMS: dict[str, tuple[str, ...]] = {
     "ablation": ABLATIONS,
     "clustering": ("prototypes", "anchored"),
     "clustering_score": ("sigmoid_dot", "cosine", "centred_cosine"),
-    "readout": ("mean", "target"),
+    "readout": ("mean", "target", "target_relative"),
     "vertex_update": ("mlp", "residual"),
     "alpha_context": ("row", "scene", "ranked"),
     "decoder": ("offsets", "kinematic"),

@@ -28,7 +28,7 @@ from .config import NestConfig
 from .encoder import AgentEncoder
 from .forming import Hypergraph, HypergraphForming
 from .heads import ContextFusion, LaneEncoder, MultiModalPredictor
-from .layers import MultiHeadAttention
+from .layers import Mlp2, MultiHeadAttention
 from .pooling import HypergraphPooling
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "NestOutput",
     "PAIRWISE_LAYERS",
     "PairwiseInteraction",
+    "RelativeReadout",
     "cv_prior",
     "decode_locations",
 ]
@@ -73,6 +74,38 @@ class PairwiseInteraction(nn.Module):
         for layer in self.layers:
             v = layer.norm(v + layer.attn(v, v, v, valid)) * row_mask
         return v.sum(1) / valid.sum(1, keepdim=True).clamp(min=1.0)
+
+
+#: Divisors of ``r = (dx, dy, dvx, dvy)`` before ``G`` (Rust ``readout::RELATIVE_SCALE``).
+RELATIVE_SCALE: tuple[float, float, float, float] = (20.0, 4.0, 5.0, 1.0)
+
+
+class RelativeReadout(nn.Module):
+    """``readout = "target_relative"`` (twin of ``crates/nest-model/src/readout.rs``):
+    ``F_i = V_0 + MHA(V_0, K, K, co)``, ``K_j = F_a,j + G(r_j)``, ``r_j`` agent ``j``'s current
+    position and velocity minus the target's over ``RELATIVE_SCALE``, ``co`` the target and
+    the agents sharing a hyperedge with it. Keys ``attn.*``, ``geometry.{0,2}.*``.
+
+    Shapes: ``v0 [B, d]``, ``fa [B, N, d]``, ``agents [B, N, t_h, 8]``, ``incidence [B, N, s]``
+    → ``[B, d]``.
+    """
+
+    def __init__(self, cfg: NestConfig) -> None:
+        super().__init__()
+        self.attn = MultiHeadAttention(cfg.hidden, cfg.heads)
+        self.geometry = Mlp2(4, cfg.hidden, cfg.hidden)
+
+    def forward(self, v0: Tensor, fa: Tensor, agents: Tensor, incidence: Tensor) -> Tensor:
+        cur = agents[:, :, -1, 0:4].to(fa.dtype)  # [B, N, 4]
+        scale = torch.tensor(RELATIVE_SCALE, dtype=fa.dtype, device=fa.device)
+        rel = (cur - cur[:, 0:1]) / scale
+        keys = fa + self.geometry(rel)
+        with torch.no_grad():
+            hard = incidence > 0.5  # [B, N, s]
+            co = (hard & hard[:, 0:1]).any(-1)  # [B, N]
+            co[:, 0] = True
+        read = self.attn(v0.unsqueeze(1), keys, keys, co.to(fa.dtype)).squeeze(1)
+        return v0 + read
 
 
 @dataclass
@@ -168,10 +201,14 @@ class NestModel(nn.Module):
         if cfg.uses_hypergraph():
             self.forming: Optional[HypergraphForming] = HypergraphForming(cfg)
             self.pooling: Optional[HypergraphPooling] = HypergraphPooling(cfg)
+            self.relative: Optional[RelativeReadout] = (
+                RelativeReadout(cfg) if cfg.readout == "target_relative" else None
+            )
             self.pairwise: Optional[PairwiseInteraction] = None
         else:
             self.forming = None
             self.pooling = None
+            self.relative = None
             self.pairwise = PairwiseInteraction(cfg)
         if cfg.uses_context_fusion():
             self.lane_encoder: Optional[LaneEncoder] = LaneEncoder(cfg)
@@ -219,6 +256,8 @@ class NestModel(nn.Module):
             interaction, _ = self.pooling(
                 fa, batch.agent_valid, graph, gumbel=generator, noise=sampling == "train"
             )
+            if self.relative is not None:
+                interaction = self.relative(interaction, fa, batch.agents, graph.incidence)
         else:
             assert self.pairwise is not None
             interaction = self.pairwise(fa, batch.agent_valid)

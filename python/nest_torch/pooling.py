@@ -109,7 +109,7 @@ class HypergraphPooling(nn.Module):
             refined = update if layer.norm is None else layer.norm(v + update)
             v = refined * vmask
         vertices = v.reshape(b, n, d)
-        if self.readout == "mean":
+        if self.readout == "mean":  # "target" and "target_relative" read V_0
             interaction = vertices.sum(1) / valid.sum(1, keepdim=True).clamp(min=1.0)
         else:
             interaction = vertices[:, 0]

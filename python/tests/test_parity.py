@@ -802,6 +802,40 @@ def test_anchor_sigma_sets_the_anchored_kernel_and_round_trips():
             torch.testing.assert_close(got[0, :4, j], want, atol=1e-12, rtol=0)
 
 
+def test_relative_readout_reads_only_the_targets_co_members():
+    """``readout = "target_relative"`` (Rust ``readout::RelativeReadout``): agents outside the
+    target's hyperedges change nothing; moving a co-member changes ``F_i``; a target alone
+    reads its own row, ``F_i = V_0 + W_o (W_v (F_a,0 + G(0)) + b_v) + b_o``."""
+    from nest_torch.model import RelativeReadout
+
+    cfg = NestConfig.highway().replace(readout="target_relative", hidden=16, heads=2)
+    assert NestConfig.from_json(cfg.to_json()) == cfg
+    torch.manual_seed(3)
+    r = RelativeReadout(cfg).double()
+    b, n, d, s = 1, 5, cfg.hidden, 3
+    fa = torch.randn(b, n, d, dtype=torch.float64)
+    agents = torch.randn(b, n, 2, 8, dtype=torch.float64) * 5.0
+    inc = torch.zeros(b, n, s, dtype=torch.float64)
+    inc[0, [0, 2], 0] = 1.0  # the target and agent 2 share hyperedge 0
+    inc[0, [3, 4], 1] = 1.0  # 3 and 4 are grouped without the target
+    v0 = torch.randn(b, d, dtype=torch.float64)
+    base = r(v0, fa, agents, inc)
+    fa2, agents2 = fa.clone(), agents.clone()
+    fa2[0, [1, 3, 4]] = -3.0 * fa2[0, [1, 3, 4]] + 1.0
+    agents2[0, [1, 3, 4], -1, :4] += 7.5
+    assert torch.equal(r(v0, fa2, agents2, inc), base)
+    agents3 = agents.clone()
+    agents3[0, 2, -1, 0] += 7.5
+    assert (r(v0, fa, agents3, inc) - base).abs().max() > 1e-6
+    alone = torch.zeros_like(inc)
+    got = r(v0, fa, agents, alone)
+    g0 = r.geometry(torch.zeros(1, 4, dtype=torch.float64))[0]
+    w, bias = r.attn.in_proj_weight, r.attn.in_proj_bias
+    value = w[2 * d:] @ (fa[0, 0] + g0) + bias[2 * d:]
+    want = v0[0] + r.attn.out_proj.weight @ value + r.attn.out_proj.bias
+    torch.testing.assert_close(got[0], want, atol=1e-10, rtol=0)
+
+
 def test_input_scale_divides_the_encoder_input_and_round_trips():
     """``input_scale`` (Rust ``NestConfig::input_scale``): left out of the JSON when unset,
     kept when set, rejected when not positive; the encoder with divisors ``s`` equals the

@@ -153,6 +153,12 @@ pub enum Readout {
     /// `F_i` = the target's refined vertex `V_0 = M_v([V_0, Σ_{E_j ∋ 0} F_g,j])`: the scene
     /// reaches the prediction only through the target's hyperedges.
     Target,
+    /// `F_i = V_0 + MHA(V_0, K, K, co)` with `K_j = F_a,j + G(r_j)`, `r_j` agent `j`'s
+    /// current position and velocity relative to the target's and `G` a two-layer MLP, over the
+    /// agents that share a hyperedge with the target (`co`, the target included): the groups
+    /// decide whom the target reads, the relative geometry which of them matters
+    /// ([`crate::readout`]; parameters `relative.*`). Candle path, fast path and twin.
+    TargetRelative,
 }
 
 /// How hypergraph pooling's hyperedge-to-vertex step updates a vertex (see [`crate::pooling`]).

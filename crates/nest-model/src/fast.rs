@@ -487,6 +487,8 @@ enum Interaction {
     Hypergraph {
         forming: Box<Forming>,
         pooling: Vec<PoolLayer>,
+        /// [`Readout::TargetRelative`]'s `relative.attn` and `relative.geometry`.
+        relative: Option<Box<(Attention, Mlp)>>,
     },
     Pairwise(Vec<(Attention, Norm)>),
 }
@@ -722,9 +724,18 @@ impl FastNest {
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
+            let relative = if config.readout == Readout::TargetRelative {
+                Some(Box::new((
+                    w.attention("relative.attn", d, heads)?,
+                    w.mlp("relative.geometry", 4, d, d, true)?,
+                )))
+            } else {
+                None
+            };
             Interaction::Hypergraph {
                 forming: Box::new(Forming { clustering, pi }),
                 pooling,
+                relative,
             }
         } else {
             Interaction::Pairwise(
@@ -971,11 +982,27 @@ impl FastNest {
 
         let mut hypergraphs = Vec::new();
         let interaction: Vec<f32> = match &self.interaction {
-            Interaction::Hypergraph { forming, pooling } => {
+            Interaction::Hypergraph {
+                forming,
+                pooling,
+                relative,
+            } => {
                 let (graphs, entries) =
                     self.form(forming, view, &samples, &starts, &members, &v0, batch)?;
                 hypergraphs = graphs;
-                self.pool(pooling, &samples, &starts, &members, v0, &entries)
+                match relative {
+                    None => self.pool(pooling, &samples, &starts, &members, v0, &entries),
+                    Some(rel) => {
+                        let (attn, geometry) = &**rel;
+                        let mut fi =
+                            self.pool(pooling, &samples, &starts, &members, v0.clone(), &entries);
+                        Self::relative(
+                            attn, geometry, view, &samples, &starts, &members, &v0, &entries,
+                            &mut fi,
+                        );
+                        fi
+                    }
+                }
             }
             Interaction::Pairwise(layers) => self.pairwise(layers, &starts, v0, bc),
         };
@@ -1483,7 +1510,7 @@ impl FastNest {
         }
         match cfg.readout {
             Readout::Mean => run_means(&v, &starts[..=bc], d),
-            Readout::Target => {
+            Readout::Target | Readout::TargetRelative => {
                 let mut fi = vec![0f32; bc * d];
                 for slot in 0..bc {
                     let o = starts[slot];
@@ -1492,6 +1519,85 @@ impl FastNest {
                     }
                 }
                 fi
+            }
+        }
+    }
+
+    /// [`Readout::TargetRelative`] on the chunk, in place: `F_i ← V_0 + MHA(V_0, K, K)` over
+    /// the target's co-members (rows in agent order), `K_j = F_a,j + G(r_j)`, as
+    /// [`crate::readout::RelativeReadout`] computes it. `fi [Bc, d]` holds `V_0` on entry (zeros
+    /// for a sample without its target, which is left as it is).
+    #[allow(clippy::too_many_arguments)]
+    fn relative(
+        attn: &Attention,
+        geometry: &Mlp,
+        view: &View,
+        samples: &[usize],
+        starts: &[usize],
+        members: &[usize],
+        v0: &[f32],
+        entries: &[Vec<(usize, usize)>],
+        fi: &mut [f32],
+    ) {
+        let d = attn.d;
+        let (n, th) = (view.n, view.th);
+        let feats = crate::encoder::AGENT_FEATURES;
+        let scale = crate::readout::RELATIVE_SCALE;
+        let mut scores = Vec::new();
+        let mut merged = vec![0f32; d];
+        for (slot, &b) in samples.iter().enumerate() {
+            let o = starts[slot];
+            if starts[slot + 1] == o || members[o] != 0 {
+                continue;
+            }
+            let mine: Vec<usize> = entries[slot]
+                .iter()
+                .filter(|&&(r, _)| r == o)
+                .map(|&(_, j)| j)
+                .collect();
+            let mut co = vec![o];
+            for &(r, j) in &entries[slot] {
+                if r != o && mine.contains(&j) && !co.contains(&r) {
+                    co.push(r);
+                }
+            }
+            co.sort_unstable();
+            let cur = |r: usize| {
+                let base = ((b * n + members[r]) * th + th - 1) * feats;
+                &view.agents[base..base + 4]
+            };
+            let target = cur(o);
+            let mut rel = Vec::with_capacity(co.len() * 4);
+            for &r in &co {
+                for ((x, t), s) in cur(r).iter().zip(target).zip(&scale) {
+                    rel.push((x - t) / s);
+                }
+            }
+            let mut keys = geometry.forward(&rel, co.len());
+            for (k, &r) in co.iter().enumerate() {
+                for (x, f) in keys[k * d..(k + 1) * d]
+                    .iter_mut()
+                    .zip(&v0[r * d..(r + 1) * d])
+                {
+                    *x += f;
+                }
+            }
+            let q = attn.q.forward(&fi[slot * d..(slot + 1) * d], 1);
+            let kv = attn.kv.forward(&keys, co.len());
+            attn.attend(
+                &q,
+                d,
+                1,
+                &kv,
+                &kv[d..],
+                2 * d,
+                co.len(),
+                &mut merged,
+                &mut scores,
+            );
+            let read = attn.out.forward(&merged, 1);
+            for (x, r) in fi[slot * d..(slot + 1) * d].iter_mut().zip(&read) {
+                *x += r;
             }
         }
     }

@@ -51,6 +51,7 @@ pub mod model;
 pub mod norm;
 pub mod pooling;
 pub mod predictor;
+pub mod readout;
 pub mod run_lock;
 pub mod train;
 
@@ -78,6 +79,7 @@ pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};
+pub use readout::RelativeReadout;
 pub use run_lock::RunLock;
 pub use train::{
     AdamW, EpochRecord, Observer, Schedule, StepLosses, StepSampling, TrainOptions, TrainStep,

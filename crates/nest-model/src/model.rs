@@ -55,6 +55,7 @@ use crate::loss::{LossParts, NestLoss};
 use crate::norm::{LayerNorm, check_shape};
 use crate::pooling::HypergraphPooling;
 use crate::predictor::{MultiModalPredictor, Prediction};
+use crate::readout::RelativeReadout;
 
 /// Attention layers of the pairwise interaction module (ablation C).
 pub const PAIRWISE_LAYERS: usize = 2;
@@ -133,6 +134,7 @@ enum Interaction {
     Hypergraph {
         forming: HypergraphForming,
         pooling: HypergraphPooling,
+        relative: Option<Box<RelativeReadout>>,
     },
     Pairwise(PairwiseInteraction),
 }
@@ -178,6 +180,11 @@ impl NestModel {
             Interaction::Hypergraph {
                 forming: HypergraphForming::new(cfg, vb.pp("forming"))?,
                 pooling: HypergraphPooling::new(cfg, vb.pp("pooling"))?,
+                relative: if cfg.readout == crate::config::Readout::TargetRelative {
+                    Some(Box::new(RelativeReadout::new(cfg, vb.pp("relative"))?))
+                } else {
+                    None
+                },
             }
         } else {
             Interaction::Pairwise(PairwiseInteraction::new(cfg, vb.pp("pairwise"))?)
@@ -251,7 +258,11 @@ impl NestModel {
     pub fn forward(&self, batch: &Batch, sampling: Sampling<'_>) -> Result<ModelOutput> {
         let fa = self.agent_encoder.forward_batch(batch)?;
         let (interaction, hypergraph) = match &self.interaction {
-            Interaction::Hypergraph { forming, pooling } => match sampling {
+            Interaction::Hypergraph {
+                forming,
+                pooling,
+                relative,
+            } => match sampling {
                 Sampling::Eval { seed } => {
                     let graph = counterfactual(
                         forming.forward_batch(&fa, batch, Sampling::Eval { seed })?,
@@ -260,12 +271,20 @@ impl NestModel {
                         &batch.sample_ids,
                     )?;
                     let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
-                    (pooled.interaction, Some(graph))
+                    let fi = match relative {
+                        Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
+                        None => pooled.interaction,
+                    };
+                    (fi, Some(graph))
                 }
                 Sampling::Train(rng) => {
                     let graph = forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?;
                     let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, Some(rng))?;
-                    (pooled.interaction, Some(graph))
+                    let fi = match relative {
+                        Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
+                        None => pooled.interaction,
+                    };
+                    (fi, Some(graph))
                 }
             },
             Interaction::Pairwise(pairwise) => (pairwise.forward(&fa, &batch.agent_valid)?, None),

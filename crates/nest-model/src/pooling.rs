@@ -217,7 +217,9 @@ impl HypergraphPooling {
                 let count = valid.sum_keepdim(1)?.clamp(1.0, f64::INFINITY)?; // [B, 1]
                 vertices.sum(1)?.broadcast_div(&count)?
             }
-            Readout::Target => vertices.narrow(1, 0, 1)?.squeeze(1)?.contiguous()?,
+            Readout::Target | Readout::TargetRelative => {
+                vertices.narrow(1, 0, 1)?.squeeze(1)?.contiguous()?
+            }
         };
         Ok(Pooled {
             interaction,
