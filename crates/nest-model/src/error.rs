@@ -50,7 +50,7 @@ pub enum ModelError {
         holder: String,
     },
     /// A checkpoint's tensors do not match the model: every problem is counted at once, with
-    /// the first [`MISMATCH_NAMES_SHOWN`] names of each kind.
+    /// the first `MISMATCH_NAMES_SHOWN` (10) names of each kind.
     #[error(
         "checkpoint does not match the model: {}",
         mismatch_summary(missing, unexpected, mismatched)

@@ -7,8 +7,10 @@
 //! Sub-modules and their parameter prefixes (PyTorch `state_dict` style):
 //! `agent_encoder` ([`AgentEncoder`]), `forming` ([`HypergraphForming`]), `pooling`
 //! ([`HypergraphPooling`]), `lane_encoder` ([`LaneEncoder`]), `context_fusion`
-//! ([`ContextFusion`]), `predictor` ([`MultiModalPredictor`]), and `pairwise`
-//! ([`PairwiseInteraction`]) under ablation C.
+//! ([`ContextFusion`]), `predictor` ([`MultiModalPredictor`]), `pairwise`
+//! ([`PairwiseInteraction`]) under ablation C, and `relative`
+//! ([`crate::readout::RelativeReadout`], which turns pooling's `V_0` into `F_i`) with
+//! [`crate::config::Readout::TargetRelative`].
 //!
 //! Ablations ([`Ablation`], read through the `uses_*` switches):
 //! - A, B: forming uses fixed `α`, `β` (B, C: no shortcuts) — handled inside
