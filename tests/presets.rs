@@ -23,6 +23,19 @@ fn presets_equal_the_settings_files_of_the_shipped_checkpoints() {
     assert_eq!(NestConfig::highway(), settings("highway-groups.json"));
 }
 
+/// `weights/highway-relative.json` (the not yet shipped highway runs of `train.sh relative`)
+/// differs from the shipped highway settings in the readout alone.
+#[test]
+fn the_relative_settings_are_the_highway_settings_with_the_relative_readout() {
+    assert_eq!(
+        settings("highway-relative.json"),
+        NestConfig {
+            readout: nest::model::Readout::TargetRelative,
+            ..NestConfig::highway()
+        }
+    );
+}
+
 #[test]
 fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
     let device = Device::Cpu;

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone (default:
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone relative (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -8,7 +8,8 @@
 # into weights/; `alone` trains the no-neighbour baselines of weights/README.md
 # (`--target-only`): the five ETH/UCY folds into runs/eth_ucy-F-target and highway F at seeds
 # 0-2 into runs/highd-F-target-seed{0,1,2}, and E at seed 0 into runs/highd-E-target-seed0;
-# nothing is copied into weights/).
+# nothing is copied into weights/); `relative` trains highway F and B at seeds 0-2 with the relative
+# readout (weights/highway-relative.json) into runs/highd-rel-{F,B}-seed{0,1,2}, and copies nothing).
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
@@ -110,4 +111,18 @@ if has alone; then
   rm -rf runs/highd-E-target-seed0
   $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
     --ablation E --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --target-only --out runs/highd-E-target-seed0
+fi
+
+# 6. Not shipped: highway F and B with the relative readout (`"readout": "target_relative"`,
+#    otherwise weights/highway-groups.json), seeds 0-2, the budget of step 3
+#    (crates/nest-model/README.md, "a readout that knows where each co-member is").
+if has relative; then
+  [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
+  for s in 0 1 2; do
+    for ab in F B; do
+      rm -rf runs/highd-rel-$ab-seed$s
+      $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-relative.json \
+        --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-rel-$ab-seed$s
+    done
+  done
 fi
