@@ -192,6 +192,20 @@ pub struct Hypergraph {
 }
 
 impl Hypergraph {
+    /// Checks that `fa` is `[B, N, d]` for this hypergraph's `B` and `N`; returns `(B, N)`.
+    ///
+    /// # Errors
+    /// [`ModelError::Shape`] naming `fa` when it is not.
+    pub fn check_features(&self, fa: &Tensor, d: usize) -> Result<(usize, usize)> {
+        check_shape(
+            fa,
+            "fa",
+            "[B, N, d] of the hypergraph",
+            &[Some(self.batch), Some(self.agents), Some(d)],
+        )?;
+        Ok((self.batch, self.agents))
+    }
+
     /// Entries of sample `b` (its hypergraph alone, local indices `[N, s]`), or `None` when
     /// `b ≥ B`.
     pub fn sample_entries(&self, b: usize) -> Option<Vec<(usize, usize)>> {

@@ -144,13 +144,7 @@ impl HypergraphPooling {
         mut gumbel: Option<&mut ChaCha8Rng>,
     ) -> Result<Pooled> {
         let d = self.hidden;
-        check_shape(
-            fa,
-            "fa",
-            "[B, N, d] of the hypergraph",
-            &[Some(graph.batch), Some(graph.agents), Some(d)],
-        )?;
-        let (b, n, _) = fa.dims3()?;
+        let (b, n) = graph.check_features(fa, d)?;
         check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
         let ti = &graph.tensor_incidence;
         let (nnz, m) = (ti.nnz(), ti.n_edges());

@@ -79,13 +79,7 @@ impl RelativeReadout {
         graph: &Hypergraph,
     ) -> Result<Tensor> {
         let d = self.hidden;
-        check_shape(
-            fa,
-            "fa",
-            "[B, N, d] of the hypergraph",
-            &[Some(graph.batch), Some(graph.agents), Some(d)],
-        )?;
-        let (b, n, _) = fa.dims3()?;
+        let (b, n) = graph.check_features(fa, d)?;
         check_shape(v0, "v0", "[B, d]", &[Some(b), Some(d)])?;
         check_shape(
             &batch.agents,
