@@ -1351,9 +1351,10 @@ impl FastNest {
 
     /// `C [R, s]` of the anchored clustering, as [`crate::forming`] computes it: the affinity
     /// `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` (`σ` =
-    /// [`NestConfig::anchor_sigma_m`]) of the sample's agents, hyperedge `j` anchored at its `j`-th agent with the anchor's
-    /// [`crate::forming::ANCHOR_TOP_K`] agents of highest affinity (ties by index) as the
-    /// group, and `C_ij` the mean affinity of `i` to the group (0 without an anchor).
+    /// [`NestConfig::anchor_sigma_m`]) of the sample's agents, hyperedge `j` anchored at its
+    /// `j`-th agent with the anchor's [`crate::forming::ANCHOR_TOP_K`] agents of highest
+    /// affinity (ties by index) as the group, and `C_ij` the mean affinity of `i` to the group
+    /// (0 without an anchor).
     #[allow(clippy::too_many_arguments)]
     fn anchored_c(
         w_c: &Dense,

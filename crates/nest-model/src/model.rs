@@ -264,31 +264,31 @@ impl NestModel {
                 forming,
                 pooling,
                 relative,
-            } => match sampling {
-                Sampling::Eval { seed } => {
-                    let graph = counterfactual(
-                        forming.forward_batch(&fa, batch, Sampling::Eval { seed })?,
-                        self.hypergraph_mode,
-                        &batch.agent_valid,
-                        &batch.sample_ids,
-                    )?;
-                    let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
-                    let fi = match relative {
-                        Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
-                        None => pooled.interaction,
-                    };
-                    (fi, Some(graph))
-                }
-                Sampling::Train(rng) => {
-                    let graph = forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?;
-                    let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, Some(rng))?;
-                    let fi = match relative {
-                        Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
-                        None => pooled.interaction,
-                    };
-                    (fi, Some(graph))
-                }
-            },
+            } => {
+                let (graph, pooled) = match sampling {
+                    Sampling::Eval { seed } => {
+                        let graph = counterfactual(
+                            forming.forward_batch(&fa, batch, Sampling::Eval { seed })?,
+                            self.hypergraph_mode,
+                            &batch.agent_valid,
+                            &batch.sample_ids,
+                        )?;
+                        let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
+                        (graph, pooled)
+                    }
+                    Sampling::Train(rng) => {
+                        let graph =
+                            forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?;
+                        let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, Some(rng))?;
+                        (graph, pooled)
+                    }
+                };
+                let fi = match relative {
+                    Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
+                    None => pooled.interaction,
+                };
+                (fi, Some(graph))
+            }
             Interaction::Pairwise(pairwise) => (pairwise.forward(&fa, &batch.agent_valid)?, None),
         };
         let context = match (&self.context, &batch.lanes, &batch.lane_valid) {
