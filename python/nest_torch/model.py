@@ -4,7 +4,8 @@
 F_l)`` → ``(Y_k, P_k) = G_k([F_c, F_{a,0}])``, then the kinematic decode and the
 constant-velocity prior. Sub-modules and their ``state_dict`` prefixes are the Rust
 ``vb.pp(..)`` names: ``agent_encoder``, ``forming``, ``pooling`` (or ``pairwise`` under
-ablation C), ``lane_encoder`` and ``context_fusion`` (not under D), ``predictor``.
+ablation C), ``lane_encoder`` and ``context_fusion`` (not under D), ``predictor``, and
+``relative`` with ``readout = "target_relative"`` (:class:`RelativeReadout`).
 
 Sampling: ``"eval"`` (``η`` keyed by the seed and each sample id, bit for bit Rust's; no
 Gumbel noise) or ``"train"`` (``η`` and Gumbel noise from a ``torch.Generator``, the STE
