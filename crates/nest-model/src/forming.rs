@@ -19,7 +19,8 @@
 //!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
 //!   target). The affinity of agents `i`, `m` is
 //!   `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` with
-//!   `σ` = [`NestConfig::anchor_sigma`] metres ([`ANCHOR_SIGMA`] when unset) and `x` the current position; the group of anchor `a` is its
+//!   `σ` = [`NestConfig::anchor_sigma`] metres ([`ANCHOR_SIGMA`] when unset) and `x` the
+//!   current position; the group of anchor `a` is its
 //!   [`ANCHOR_TOP_K`] valid agents of highest affinity (ties by index); `C_ij` is the mean
 //!   affinity of `i` to the group's members. Hyperedges without an anchor have `C = 0`.
 //!

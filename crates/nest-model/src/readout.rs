@@ -1,6 +1,6 @@
-//! The relative readout ([`crate::config::Readout::TargetRelative`]): the target's refined vertex attends
-//! over the agents that share a hyperedge with it, with keys that carry where each of them is
-//! and how fast it moves relative to the target.
+//! The relative readout ([`crate::config::Readout::TargetRelative`]): the target's refined
+//! vertex attends over the agents that share a hyperedge with it, with keys that carry where
+//! each of them is and how fast it moves relative to the target.
 //!
 //! `F_i = V_0 + MHA(V_0, K, K, co)`, `K_j = F_a,j + G(r_j)`:
 //! - `V_0` is the target's refined vertex after the `H` pooling iterations
