@@ -23,16 +23,21 @@ fn presets_equal_the_settings_files_of_the_shipped_checkpoints() {
     assert_eq!(NestConfig::highway(), settings("highway-groups.json"));
 }
 
-/// `weights/highway-relative.json` (the not yet shipped highway runs of `train.sh relative`)
-/// differs from the shipped highway settings in the readout alone.
+/// `weights/highway-target.json` (the highway settings before the relative readout, with which
+/// the not shipped D / E and target-only highway rows of weights/README.md were trained) differs
+/// from the shipped highway settings in the readout alone.
 #[test]
-fn the_relative_settings_are_the_highway_settings_with_the_relative_readout() {
+fn the_earlier_highway_settings_are_the_shipped_ones_with_the_target_readout() {
     assert_eq!(
-        settings("highway-relative.json"),
+        settings("highway-target.json"),
         NestConfig {
-            readout: nest::model::Readout::TargetRelative,
+            readout: nest::model::Readout::Target,
             ..NestConfig::highway()
         }
+    );
+    assert_eq!(
+        NestConfig::highway().readout,
+        nest::model::Readout::TargetRelative
     );
 }
 

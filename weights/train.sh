@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone relative (default:
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -8,8 +8,9 @@
 # into weights/; `alone` trains the no-neighbour baselines of weights/README.md
 # (`--target-only`): the five ETH/UCY folds into runs/eth_ucy-F-target and highway F at seeds
 # 0-2 into runs/highd-F-target-seed{0,1,2}, and E at seed 0 into runs/highd-E-target-seed0;
-# nothing is copied into weights/); `relative` trains highway F and B at seeds 0-2 with the relative
-# readout (weights/highway-relative.json) into runs/highd-rel-{F,B}-seed{0,1,2}, and copies nothing).
+# nothing is copied into weights/). `highway-de` and the highway runs of `alone` use
+# weights/highway-target.json, the highway settings before the relative readout, with which
+# their rows in weights/README.md were measured.
 # Every run is seeded; on the same machine the numbers repeat exactly. The ETH/UCY folds are
 # trained with the default sharded step (2 shards on rayon's threads with fused CPU kernels,
 # one run at a time on the 2 cores; the shard count, not the thread count, fixes the result).
@@ -58,26 +59,29 @@ fi
 
 # 3. Highway: generated highD-format recordings (5 x 300 s; split by recording: 3 train, 1 val,
 #    1 test), full NEST and the ablations A-C with the settings of issue 12
-#    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps, epsilon 0.05
-#    and the slope floor kappa 0.05 on alpha) and the same budget, 12 epochs over 16000
-#    training windows, seed 0 (16-22 min per run with two runs at a time on the 2 cores, as
-#    they were trained). The step `highway-de` trains the ablations D and E the same way; they
-#    are not shipped (their seed-0 rows are in weights/README.md).
+#    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps, epsilon 0.05,
+#    the slope floor kappa 0.05 on alpha and the relative readout) and the same budget, 12
+#    epochs over 16000 training windows, seed 0 (20-28 min per run with two runs at a time on
+#    the 2 cores, as they were trained). The step `highway-de` trains the ablations D and E the
+#    same way with weights/highway-target.json; they are not shipped (their seed-0 rows are in
+#    weights/README.md).
 highway_runs() {
+  local config=$1
+  shift
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for ab in "$@"; do
     rm -rf runs/highd-$ab-seed0
-    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+    $X train --dataset highd --path runs/highd-gen --stride 5 --config "$config" \
       --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$ab-seed0
   done
 }
 if has highway; then
-  highway_runs F A B C
+  highway_runs weights/highway-groups.json F A B C
   cp runs/highd-F-seed0/best.safetensors weights/highway.safetensors
   for ab in A B C; do cp runs/highd-$ab-seed0/best.safetensors weights/highway-ablation-$ab.safetensors; done
 fi
 if has highway-de; then
-  highway_runs D E
+  highway_runs weights/highway-target.json D E
 fi
 
 # 4. The seed study of issue 12: F and the ablations B and C at seeds 1 and 2 with the budget of
@@ -104,25 +108,11 @@ if has alone; then
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
   for s in 0 1 2; do
     rm -rf runs/highd-F-target-seed$s
-    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+    $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-target.json \
       --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --target-only --out runs/highd-F-target-seed$s
   done
   # The single-mode ablation E on the targets alone (seed 0), against step 3's highway-de E.
   rm -rf runs/highd-E-target-seed0
-  $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-groups.json \
+  $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-target.json \
     --ablation E --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --target-only --out runs/highd-E-target-seed0
-fi
-
-# 6. Not shipped: highway F and B with the relative readout (`"readout": "target_relative"`,
-#    otherwise weights/highway-groups.json), seeds 0-2, the budget of step 3
-#    (crates/nest-model/README.md, "a readout that knows where each co-member is").
-if has relative; then
-  [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
-  for s in 0 1 2; do
-    for ab in F B; do
-      rm -rf runs/highd-rel-$ab-seed$s
-      $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-relative.json \
-        --ablation $ab --epochs 12 --train-limit 16000 --val-limit 500 --seed $s --out runs/highd-rel-$ab-seed$s
-    done
-  done
 fi

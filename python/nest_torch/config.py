@@ -148,10 +148,11 @@ class NestConfig:
     @classmethod
     def highway(cls) -> "NestConfig":
         """highD / MoCAD: ``K = 6``, 16 → 25 steps, 16 agents, the ETH/UCY settings with ``ε``
-        0.05 and the slope floor ``κ`` 0.05 on ``α`` (``NestConfig::highway``,
-        ``weights/highway-groups.json``)."""
+        0.05, the slope floor ``κ`` 0.05 on ``α`` and the relative readout
+        (``NestConfig::highway``, ``weights/highway-groups.json``)."""
+        groups = dict(cls._GROUPS, readout="target_relative")
         return cls(modes=6, max_agents=16, t_h=16, t_f=25, wta_epsilon=0.05,
-                   alpha_slope_floor=0.05, **cls._GROUPS)
+                   alpha_slope_floor=0.05, **groups)
 
     @classmethod
     def argoverse2(cls) -> "NestConfig":

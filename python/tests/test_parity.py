@@ -33,7 +33,7 @@ WEIGHTS = REPO / "weights"
 GOLDEN = REPO / "tests" / "golden"
 SHIPPED = sorted(WEIGHTS.glob("*.safetensors"))
 #: Parameter counts of the shipped models (weights/README.md).
-PARAMETERS = {"eth_ucy": 487_782, "highway.safetensors": 286_520}
+PARAMETERS = {"eth_ucy": 487_782, "highway.safetensors": 307_640}
 DISCRETE = ("incidence", "shortcut", "eta")
 INPUTS = ("agents", "agent_mask", "agent_valid", "agent_class", "lanes", "lane_valid",
           "future", "future_mask")

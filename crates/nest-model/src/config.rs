@@ -454,9 +454,12 @@ impl NestConfig {
     ///
     /// The settings of the shipped highway models (`weights/highway-groups.json`, equal to this
     /// preset): those of the ETH/UCY preset (anchored `C`, ranked `Π_α` context) with `ε` 0.05
-    /// for `K = 6` and the slope floor `κ` 0.05 on `α`
+    /// for `K = 6`, the slope floor `κ` 0.05 on `α`
     /// ([`NestConfig::alpha_slope_floor`]), without which `α` saturated at 0 on two of three
-    /// training seeds (crates/nest-model/README.md, "Fifth session").
+    /// training seeds (crates/nest-model/README.md, "Fifth session"), and the relative readout
+    /// ([`Readout::TargetRelative`]), with which the hyperedges carry the highway interaction
+    /// (crates/nest-model/README.md, "Eighth session: a readout that knows where each co-member
+    /// is"). `weights/highway-target.json` is the same with the earlier [`Readout::Target`].
     pub fn highway() -> Self {
         NestConfig {
             modes: 6,
@@ -465,6 +468,7 @@ impl NestConfig {
             t_f: 25,
             wta_epsilon: 0.05,
             alpha_slope_floor: 0.05,
+            readout: Readout::TargetRelative,
             ..NestConfig::default().groups()
         }
     }
