@@ -61,7 +61,7 @@ fi
 #    1 test), full NEST and the ablations A-C with the settings of issue 12
 #    (weights/highway-groups.json: those of the folds with K = 6, 16 -> 25 steps, epsilon 0.05,
 #    the slope floor kappa 0.05 on alpha and the relative readout) and the same budget, 12
-#    epochs over 16000 training windows, seed 0 (20-28 min per run with two runs at a time on
+#    epochs over 16000 training windows, seed 0 (19-25 min per run with two runs at a time on
 #    the 2 cores, as they were trained). The step `highway-de` trains the ablations D and E the
 #    same way with weights/highway-target.json; they are not shipped (their seed-0 rows are in
 #    weights/README.md).
