@@ -1,8 +1,11 @@
 //! The dataset presets of `NestConfig` are the settings the shipped checkpoints were trained
-//! with: `weights/eth_ucy-groups.json` (the five ETH/UCY folds) and `weights/highway-groups.json`
+//! with: `weights/eth_ucy-groups.json` (the ETH/UCY folds; zara1 with `weights/eth_ucy-zara1.json`,
+//! the same settings with one change) and `weights/highway-groups.json`
 //! (the highway models), read as a user's `--config` file is, and the configuration recorded in
 //! each shipped checkpoint. A user who trains with `cargo xtask train --dataset eth_ucy` and no
-//! `--config` then gets the model of the shipped tables, not the one from before issue 12.
+//! `--config` then gets the model of the shipped tables, not the one from before issue 12 (for
+//! zara1 the shipped file is trained with `--config weights/eth_ucy-zara1.json`, as
+//! `weights/train.sh` does).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -41,13 +44,34 @@ fn the_earlier_highway_settings_are_the_shipped_ones_with_the_target_readout() {
     );
 }
 
+/// `weights/eth_ucy-zara1.json` (the zara1 fold's settings, chosen on its validation split in
+/// issue 12's tenth session) is the ETH/UCY preset with the anchored kernel's `σ` at 5 m
+/// instead of the default 10 m, and nothing else.
+#[test]
+fn the_zara1_settings_are_the_eth_ucy_preset_with_a_5_m_anchor_kernel() {
+    assert_eq!(
+        settings("eth_ucy-zara1.json"),
+        NestConfig {
+            anchor_sigma: Some(5.0),
+            ..NestConfig::eth_ucy()
+        }
+    );
+    assert_eq!(NestConfig::eth_ucy().anchor_sigma, None);
+    assert_eq!(NestConfig::eth_ucy().anchor_sigma_m(), 10.0);
+}
+
 #[test]
 fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
     let device = Device::Cpu;
     for fold in ["eth", "hotel", "univ", "zara1", "zara2"] {
         let path = root().join(format!("weights/eth_ucy-{fold}.safetensors"));
         let ckpt = Checkpoint::read(&path, &device).unwrap();
-        assert_eq!(ckpt.config, NestConfig::eth_ucy(), "{fold}");
+        let expected = if fold == "zara1" {
+            settings("eth_ucy-zara1.json")
+        } else {
+            NestConfig::eth_ucy()
+        };
+        assert_eq!(ckpt.config, expected, "{fold}");
     }
     for (file, ablation) in [
         ("highway", Ablation::Full),

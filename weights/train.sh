@@ -48,10 +48,15 @@ fi
 #    epsilon 0.1, a size prior of 3 members per hyperedge), 8 epochs over every training
 #    sample (chosen on the validation splits, crates/nest-model/README.md). The sharded step:
 #    1.2 min (univ) to about 5 min per fold on the 2 cores.
+#    zara1 alone takes weights/eth_ucy-zara1.json: the same settings with the anchored kernel's
+#    sigma at 5 m instead of 10 m, chosen on zara1's validation split in issue 12's tenth
+#    session (crates/nest-model/README.md, "Tenth session"). zara1 was retrained then on an
+#    AMD EPYC; the four other folds are the Intel Xeon's (weights/README.md).
+fold_config() { if [[ -f weights/eth_ucy-$1.json ]]; then echo weights/eth_ucy-$1.json; else echo weights/eth_ucy-groups.json; fi; }
 if has folds; then
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f
-    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 8 \
+    $X train --dataset eth_ucy --fold $f --config "$(fold_config $f)" --epochs 8 \
       --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-$f
     cp runs/eth_ucy-$f/best.safetensors weights/eth_ucy-$f.safetensors
   done
@@ -102,7 +107,7 @@ fi
 if has alone; then
   for f in eth hotel univ zara1 zara2; do
     rm -rf runs/eth_ucy-$f-target
-    $X train --dataset eth_ucy --fold $f --config weights/eth_ucy-groups.json --epochs 8 \
+    $X train --dataset eth_ucy --fold $f --config "$(fold_config $f)" --epochs 8 \
       --train-limit 0 --val-limit 1000 --seed 0 --target-only --out runs/eth_ucy-$f-target
   done
   [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300

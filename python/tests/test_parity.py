@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -125,8 +126,10 @@ ETA_AT: list[tuple[int, int, int, int]] = [
 
 # ------------------------------------------------------------------ Rust reference values
 # Printed by a throwaway Rust program outside the repository (nest_model at commit 0b7d290 for
-# the ETH/UCY folds, 823965c for the highway models: `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed: 0 })`, and
-# `NestModel::loss` + `backward` under the same sampling) on the full 8-sample batch files.
+# eth, hotel, univ and zara2, fc018b7 for zara1 (its `anchor_sigma` 5 m checkpoint) and 823965c
+# for the highway models: `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed:
+# 0 })`, and `NestModel::loss` + `backward` under the same sampling) on the full 8-sample batch
+# files.
 #: (checkpoint stem, batch stem, checksums of the Rust outputs)
 RUST_OUTPUTS: list[tuple[str, str, dict]] = [
     (
@@ -174,16 +177,16 @@ RUST_OUTPUTS: list[tuple[str, str, dict]] = [
     (
         'eth_ucy-zara1',
         'eth_ucy-zara1-test',
-        {'loc_sum': 4580.259777941159,
-         'loc_abs_sum': 5242.360307665949,
-         'scale_sum': 795.65081046056,
-         'logits_sum': -75.75995913147926,
-         'best': [10, 10, 10, 10, 10, 10, 10, 10],
-         'fa_abs_sum': 2099.980417514482,
-         'entries': 220,
-         'shortcuts': 3,
-         'alpha_sum': 65.83871930465102,
-         'clustering_sum': 442.05663830041885},
+        {'loc_sum': 4497.106176061259,
+         'loc_abs_sum': 5172.652605127087,
+         'scale_sum': 789.0579188996926,
+         'logits_sum': -70.35903930664063,
+         'best': [9, 9, 9, 9, 9, 9, 9, 9],
+         'fa_abs_sum': 2389.941935264913,
+         'entries': 250,
+         'shortcuts': 4,
+         'alpha_sum': 50.42349579371512,
+         'clustering_sum': 361.76478815823793},
     ),
     (
         'eth_ucy-zara2',
@@ -256,15 +259,15 @@ RUST_OUTPUTS: list[tuple[str, str, dict]] = [
 RUST_GRADIENTS: list[tuple[str, float, float, dict[str, float]]] = [
     (
         'eth_ucy-zara1',
-        1.9905363321304321,
-        0.05059356614947319,
-        {'agent_encoder.input_proj.weight': 0.046009091999432435,
-         'predictor.generators.0.head.weight': 0.16939205759062995,
-         'forming.pi_alpha.0.weight': 0.17247554092676545,
-         'forming.pi_beta.0.weight': 0.000037388539404745766,
-         'forming.w_c.weight': 0.023449470245256343,
-         'pooling.layers.0.lambda.0.weight': 0.00017537541336298576,
-         'pooling.layers.1.vertex.0.weight': 0.07996844764091147},
+        2.0803191661834717,
+        0.06583641469478607,
+        {'agent_encoder.input_proj.weight': 0.2271237979482221,
+         'predictor.generators.0.head.weight': 0.20892115825203747,
+         'forming.pi_alpha.0.weight': 0.331137664878207,
+         'forming.pi_beta.0.weight': 0.0005287756531305426,
+         'forming.w_c.weight': 0.047043306414309184,
+         'pooling.layers.0.lambda.0.weight': 0.0056206564449865146,
+         'pooling.layers.1.vertex.0.weight': 0.11238177429922319},
     ),
     (
         'highway',
@@ -527,13 +530,18 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert list(NestConfig().to_dict()) == list(highway)
     assert NestConfig.from_dict(highway).to_dict() == highway
     # A field added after a checkpoint was written (`alpha_slope_floor`, after the ETH/UCY
-    # folds) comes last and takes its default on reading.
+    # folds of the Xeon) comes last and takes its default on reading.
     shipped = json.loads(
-        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]["config"])
+        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-eth.safetensors")[2]["config"])
     assert list(NestConfig().to_dict())[: len(shipped)] == list(shipped)
     assert list(NestConfig().to_dict())[len(shipped):] == ["alpha_slope_floor"]
     again = NestConfig.from_dict(shipped).to_dict()
     assert {k: again[k] for k in shipped} == shipped and again["alpha_slope_floor"] == 0.0
+    # `anchor_sigma` is written only when set, last (the zara1 fold sets it).
+    zara1 = json.loads(
+        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]["config"])
+    assert list(zara1) == list(NestConfig().to_dict()) + ["anchor_sigma"]
+    assert NestConfig.from_dict(zara1).to_dict() == zara1 and zara1["anchor_sigma"] == 5.0
 
 
 def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
@@ -541,6 +549,10 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
     for preset, name in [(NestConfig.eth_ucy(), "eth_ucy-groups.json"),
                          (NestConfig.highway(), "highway-groups.json")]:
         assert preset == NestConfig.from_json((WEIGHTS / name).read_text()), name
+    # zara1's settings are the ETH/UCY preset with the anchored kernel's sigma at 5 m.
+    zara1 = NestConfig.from_json((WEIGHTS / "eth_ucy-zara1.json").read_text())
+    assert zara1 == dataclasses.replace(NestConfig.eth_ucy(), anchor_sigma=5.0)
+    assert NestConfig.eth_ucy().anchor_sigma is None
     for preset in [NestConfig.eth_ucy(), NestConfig.nuscenes(), NestConfig.highway(),
                    NestConfig.argoverse2()]:
         assert preset.validate() == preset
