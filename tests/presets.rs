@@ -66,8 +66,10 @@ fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
     for fold in ["eth", "hotel", "univ", "zara1", "zara2"] {
         let path = root().join(format!("weights/eth_ucy-{fold}.safetensors"));
         let ckpt = Checkpoint::read(&path, &device).unwrap();
-        let expected = if fold == "zara1" {
-            settings("eth_ucy-zara1.json")
+        // A fold's own settings file where one exists, as `weights/train.sh` picks it.
+        let own = format!("eth_ucy-{fold}.json");
+        let expected = if root().join("weights").join(&own).exists() {
+            settings(&own)
         } else {
             NestConfig::eth_ucy()
         };
