@@ -333,6 +333,18 @@ pub struct NestConfig {
     /// 10 m, the value of every checkpoint trained before the field existed. Finite and > 0.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub anchor_sigma: Option<f64>,
+    /// `c`: with a value, the mode whose Laplace NLL a sample trains is assigned under a
+    /// capacity of `⌈c · n / K⌉` samples per mode among the `n` samples (with a valid future)
+    /// of each forward pass, instead of each sample's own best mode
+    /// ([`crate::loss::capped_assignment`]): a mode that is best for more samples than its
+    /// share trains only on those it fits best, and the rest go to their next best mode with
+    /// room, so no generator is left without data (a balanced winner-takes-all). The
+    /// cross-entropy of the mode probabilities still targets each sample's own best mode.
+    /// `None` (default, not written to the JSON): plain winner-takes-all, the value of every
+    /// checkpoint trained before the field existed. Training only; finite and ≥ 1 (so that
+    /// `K` modes have room for every sample).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wta_capacity: Option<f64>,
 }
 
 impl Default for NestConfig {
@@ -373,6 +385,7 @@ impl Default for NestConfig {
             alpha_slope_floor: 0.0,
             input_scale: None,
             anchor_sigma: None,
+            wta_capacity: None,
         }
     }
 }
@@ -671,6 +684,11 @@ impl NestConfig {
                 "anchor_sigma",
                 format!("must be finite and > 0, got {sigma}"),
             );
+        }
+        if let Some(c) = self.wta_capacity
+            && !(c.is_finite() && c >= 1.0)
+        {
+            return fail("wta_capacity", format!("must be finite and >= 1, got {c}"));
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
             return fail(

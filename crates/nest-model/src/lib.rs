@@ -72,7 +72,7 @@ pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
 pub use loss::{
-    LossNorm, LossParts, NestLoss, membership_prior, membership_prior_members,
+    LossNorm, LossParts, NestLoss, capped_assignment, membership_prior, membership_prior_members,
     membership_prior_normed,
 };
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};

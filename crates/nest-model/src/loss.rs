@@ -18,6 +18,18 @@
 //! never wins is still pulled towards the data instead of staying at its random initial
 //! output (`K = 1`: the winner's alone).
 //!
+//! Balanced winner-takes-all ([`NestLoss::wta_capacity`] `c`, [`capped_assignment`]): the mode
+//! whose NLL a sample trains (`k*` of step 2, the relaxed weights included) is assigned with a
+//! capacity of `⌈c · n / K⌉` samples per mode among the `n` samples of the forward pass that
+//! have a valid future step, going through the (sample, mode) pairs in increasing `ADE` and
+//! giving each sample the first mode with room. A mode that is best for more samples than its
+//! share keeps the samples it fits best and the rest train their next best mode with room, so
+//! every generator is trained on data, as the capacity of a mixture of experts' router (Shazeer
+//! et al., ICLR 2017; Fedus et al., JMLR 2022), not only the few it already wins. The
+//! cross-entropy of step 3 and `min_ade` keep each sample's own best mode, so `P` still
+//! predicts which mode is closest. The assignment is per forward pass: in the sharded training
+//! step, per shard.
+//!
 //! Batch values are the means over samples that have at least one valid future step (samples
 //! without any contribute nothing); `total = NLL + ce_weight · CE` (+ `size_prior_weight ·`
 //! [`membership_prior`], added by [`crate::NestModel::loss`], which has the hypergraph).
@@ -56,8 +68,11 @@ pub struct LossParts {
     pub nll: Tensor,
     /// Scalar cross-entropy of `P` towards the winning modes.
     pub ce: Tensor,
-    /// `[B]` u32 index of each sample's winning mode.
+    /// `[B]` u32 index of each sample's winning mode (lowest `ADE`; the cross-entropy's target).
     pub winner: Tensor,
+    /// `[B]` u32 index of the mode whose NLL each sample trains: `winner`, or with
+    /// [`NestLoss::wta_capacity`] the mode [`capped_assignment`] gives it.
+    pub assigned: Tensor,
     /// `[B]` ADE of each sample's winning mode (0 for a sample without valid steps).
     pub min_ade: Tensor,
     /// Scalar hyperedge-size prior [`membership_prior`] (unweighted; 0 when it is off or the
@@ -79,6 +94,9 @@ pub struct NestLoss {
     /// When set, [`membership_prior_members`] with this many members replaces the fraction
     /// `ρ`. Default `None`.
     pub size_prior_members: Option<f64>,
+    /// `c` of the balanced winner-takes-all ([`capped_assignment`]); `None` (default): each
+    /// sample trains its own best mode. Values below 1 act as 1.
+    pub wta_capacity: Option<f64>,
 }
 
 impl Default for NestLoss {
@@ -89,6 +107,7 @@ impl Default for NestLoss {
             size_prior_weight: 0.0,
             size_prior_density: 0.3,
             size_prior_members: None,
+            wta_capacity: None,
         }
     }
 }
@@ -96,7 +115,7 @@ impl Default for NestLoss {
 impl NestLoss {
     /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
     /// [`NestConfig::size_prior_weight`], [`NestConfig::size_prior_density`],
-    /// [`NestConfig::size_prior_members`], `ce_weight` 1.
+    /// [`NestConfig::size_prior_members`], [`NestConfig::wta_capacity`], `ce_weight` 1.
     pub fn for_config(cfg: &NestConfig) -> Self {
         NestLoss {
             ce_weight: 1.0,
@@ -104,6 +123,7 @@ impl NestLoss {
             size_prior_weight: cfg.size_prior_weight,
             size_prior_density: cfg.size_prior_density,
             size_prior_members: cfg.size_prior_members,
+            wta_capacity: cfg.wta_capacity,
         }
     }
 
@@ -177,7 +197,24 @@ impl NestLoss {
         let winner = ade.argmin_keepdim(1)?; // [B, 1] u32
         let modes = Tensor::arange(0u32, k as u32, future.device())?.reshape((1, k))?;
         let one_hot = modes.broadcast_eq(&winner)?.to_dtype(future.dtype())?; // [B, K]
-        let min_ade = (ade * &one_hot)?.sum(1)?;
+        let min_ade = (&ade * &one_hot)?.sum(1)?;
+        // The mode each sample's NLL trains: its winner, or the capped assignment.
+        let (assigned, train_hot) = match self.wta_capacity {
+            Some(c) if k > 1 => {
+                let rows = ade.to_dtype(DType::F32)?.to_vec2::<f32>()?;
+                let valid: Vec<bool> = has
+                    .to_dtype(DType::F32)?
+                    .to_vec1::<f32>()?
+                    .iter()
+                    .map(|&h| h > 0.5)
+                    .collect();
+                let picks = capped_assignment(&rows, &valid, c);
+                let assigned = Tensor::from_vec(picks, (b, 1), future.device())?; // [B, 1]
+                let hot = modes.broadcast_eq(&assigned)?.to_dtype(future.dtype())?; // [B, K]
+                (assigned, hot)
+            }
+            _ => (winner.clone(), one_hot.clone()),
+        };
 
         // 2. Laplace NLL per mode, then the winner's.
         let scale = &prediction.scale;
@@ -186,11 +223,11 @@ impl NestLoss {
         let nll_modes = per_step.sum(2)?.broadcast_div(&denom)?; // [B, K]
         let nll_b = if self.wta_epsilon > 0.0 && k > 1 {
             let eps = self.wta_epsilon;
-            let others = one_hot.affine(-1.0, 1.0)?; // [B, K]
-            let w = ((&one_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
+            let others = train_hot.affine(-1.0, 1.0)?; // [B, K]
+            let w = ((&train_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
             (nll_modes * w)?.sum(1)?
         } else {
-            (nll_modes * &one_hot)?.sum(1)? // [B]
+            (nll_modes * &train_hot)?.sum(1)? // [B]
         };
 
         // 3. Cross-entropy towards the winner.
@@ -219,10 +256,60 @@ impl NestLoss {
             nll,
             ce,
             winner: winner.squeeze(1)?.to_dtype(DType::U32)?,
+            assigned: assigned.squeeze(1)?.to_dtype(DType::U32)?,
             min_ade,
             prior: Tensor::zeros((), future.dtype(), future.device())?,
         })
     }
+}
+
+/// The balanced winner-takes-all assignment ([`NestLoss::wta_capacity`]): each sample with
+/// `valid[b]` gets a mode, no mode more than `cap = max(1, ⌈c · n / K⌉)` of the `n` valid
+/// samples, by going through the pairs `(b, k)` in increasing `ade[b][k]` (ties: lower `b`,
+/// then lower `k`; NaN last) and giving `b` the mode `k` when `b` has none yet and `k` has room.
+/// With `c ≥ 1`, `K · cap ≥ n`, so every valid sample is assigned. A sample without a valid
+/// future (which the loss leaves out) gets its own best mode and takes no room.
+///
+/// # Shapes
+/// `ade [B][K]`, `valid [B]` → `[B]` mode indices.
+pub fn capped_assignment(ade: &[Vec<f32>], valid: &[bool], c: f64) -> Vec<u32> {
+    let best = |row: &[f32]| {
+        let mut arg = 0usize;
+        for (k, v) in row.iter().enumerate() {
+            if v.total_cmp(&row[arg]).is_lt() {
+                arg = k;
+            }
+        }
+        arg as u32
+    };
+    let k = ade.iter().map(Vec::len).max().unwrap_or(0);
+    let mut picks: Vec<Option<u32>> = vec![None; ade.len()];
+    let n = ade
+        .iter()
+        .zip(valid)
+        .filter(|(row, v)| **v && !row.is_empty())
+        .count();
+    if k > 0 && n > 0 {
+        let cap = ((c.max(1.0) * n as f64 / k as f64).ceil() as usize).max(1);
+        let mut pairs: Vec<(f32, usize, usize)> = ade
+            .iter()
+            .enumerate()
+            .filter(|(b, _)| valid.get(*b).copied().unwrap_or(false))
+            .flat_map(|(b, row)| row.iter().enumerate().map(move |(m, &v)| (v, b, m)))
+            .collect();
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+        let mut load = vec![0usize; k];
+        for (_, b, m) in pairs {
+            if picks[b].is_none() && load[m] < cap {
+                picks[b] = Some(m as u32);
+                load[m] += 1;
+            }
+        }
+    }
+    ade.iter()
+        .zip(picks)
+        .map(|(row, pick)| pick.unwrap_or_else(|| best(row)))
+        .collect()
 }
 
 /// The hyperedge-size prior: the mean over samples with at least two valid agents and over

@@ -1,10 +1,11 @@
-//! `NestLoss`: winner selection, Laplace NLL (hard and relaxed WTA) and cross-entropy against hand computations,
+//! `NestLoss`: winner selection, Laplace NLL (hard, relaxed and balanced WTA) and cross-entropy against hand computations,
 //! masked steps and sample without future ignored, gradients only through the winner.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use candle_core::{Device, Tensor, Var};
-use nest_model::{NestLoss, Prediction};
+use nest_model::{NestLoss, Prediction, capped_assignment};
+use proptest::prelude::*;
 
 fn scalar(t: &Tensor) -> f64 {
     t.to_scalar::<f32>().unwrap() as f64
@@ -193,4 +194,131 @@ fn relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1() {
     let g = parts.total.backward().unwrap();
     let grad = flat(g.get(&loc).unwrap());
     assert!(grad[..4].iter().any(|&x| x != 0.0), "{grad:?}");
+}
+
+/// Hand-worked assignments: the pairs go in increasing ADE, each sample takes the first mode
+/// with room.
+#[test]
+fn capped_assignment_matches_hand_worked_cases() {
+    // n = 3, K = 2, c = 1: cap ⌈1.5⌉ = 2. Every sample prefers mode 0; pairs in order
+    // (0.1, s0, m0) → s0; (0.2, s1, m0) → s1, mode 0 full; (0.3, s2, m0) no room;
+    // (0.4, s2, m1) → s2.
+    let ade = vec![vec![0.1f32, 0.5], vec![0.2, 0.9], vec![0.3, 0.4]];
+    assert_eq!(capped_assignment(&ade, &[true; 3], 1.0), vec![0, 0, 1]);
+    // c = 2: cap ⌈3⌉ = 3, nothing binds: each sample's own best.
+    assert_eq!(capped_assignment(&ade, &[true; 3], 2.0), vec![0, 0, 0]);
+    // n = 2, cap 1: the sample closer to mode 0 keeps it, even the one listed second.
+    let ade = vec![vec![0.5f32, 0.6], vec![0.1, 0.9]];
+    assert_eq!(capped_assignment(&ade, &[true; 2], 1.0), vec![1, 0]);
+    // A sample without a future takes its best mode and no room; equal ADEs go to the
+    // lower sample index (s1 before s2 at 0.1).
+    let ade = vec![vec![0.0f32, 1.0], vec![0.1, 0.2], vec![0.1, 0.3]];
+    assert_eq!(
+        capped_assignment(&ade, &[false, true, true], 1.0),
+        vec![0, 0, 1]
+    );
+    // c below 1 acts as 1 (every sample still gets a mode with room).
+    let ade = vec![vec![0.1f32, 0.5], vec![0.2, 0.9], vec![0.3, 0.4]];
+    assert_eq!(capped_assignment(&ade, &[true; 3], 0.1), vec![0, 0, 1]);
+}
+
+proptest! {
+    /// Invariants of the capped assignment: no mode holds more than ⌈c n / K⌉ valid samples; a
+    /// valid sample that does not get its own best mode finds every mode closer to it full; a
+    /// sample without a future keeps its own best; with c ≥ K nothing binds.
+    #[test]
+    fn capped_assignment_respects_the_capacity_and_only_moves_samples_off_full_modes(
+        k in 1usize..6,
+        rows in prop::collection::vec((prop::collection::vec(0f32..10.0, 6), any::<bool>()), 1..24),
+        c in 1.0f64..4.0,
+    ) {
+        let ade: Vec<Vec<f32>> = rows.iter().map(|(r, _)| r[..k].to_vec()).collect();
+        let valid: Vec<bool> = rows.iter().map(|(_, v)| *v).collect();
+        let own = |row: &[f32]| {
+            let mut a = 0;
+            for (m, v) in row.iter().enumerate() {
+                if *v < row[a] { a = m; }
+            }
+            a as u32
+        };
+        let picks = capped_assignment(&ade, &valid, c);
+        prop_assert_eq!(picks.len(), ade.len());
+        let n = valid.iter().filter(|v| **v).count();
+        let cap = ((c * n as f64 / k as f64).ceil() as usize).max(1);
+        let mut load = vec![0usize; k];
+        for (p, v) in picks.iter().zip(&valid) {
+            prop_assert!((*p as usize) < k);
+            if *v { load[*p as usize] += 1; }
+        }
+        prop_assert!(load.iter().all(|&l| l <= cap), "load {:?} cap {}", load, cap);
+        for (b, row) in ade.iter().enumerate() {
+            let p = picks[b] as usize;
+            if !valid[b] {
+                prop_assert_eq!(picks[b], own(row));
+                continue;
+            }
+            for (m, v) in row.iter().enumerate() {
+                if *v < row[p] {
+                    prop_assert_eq!(load[m], cap, "sample {} left mode {} with room", b, m);
+                }
+            }
+        }
+        let free = capped_assignment(&ade, &valid, k as f64);
+        let own_all: Vec<u32> = ade.iter().map(|r| own(r)).collect();
+        prop_assert_eq!(free, own_all);
+    }
+}
+
+/// Two identical samples of [`case`] both closest to mode 1, `K = 2`, `c = 1`: cap ⌈1·2/2⌉ = 1,
+/// so the first keeps mode 1 (equal ADE, lower index) and the second trains mode 0; the
+/// cross-entropy still targets mode 1 for both.
+#[test]
+fn balanced_wta_trains_the_next_mode_when_the_best_is_full() {
+    let (p, future) = case([2., 0.]);
+    let cat = |t: &Tensor| Tensor::cat(&[t, t], 0).unwrap();
+    let two = Prediction {
+        loc: cat(&p.loc),
+        scale: cat(&p.scale),
+        logits: cat(&p.logits),
+        probs: cat(&p.probs),
+    };
+    let future = cat(&future);
+    let mask = Tensor::new(&[[1f32, 1.], [1., 1.]], &Device::Cpu).unwrap();
+    let ln2 = 2f64.ln();
+    let (nll_1, nll_0) = (ln2 + 0.25, 2.0 * ln2 + 1.5);
+    let parts = NestLoss {
+        wta_capacity: Some(1.0),
+        ..NestLoss::default()
+    }
+    .forward(&two, &future, &mask)
+    .unwrap();
+    assert_eq!(parts.winner.to_vec1::<u32>().unwrap(), vec![1, 1]);
+    assert_eq!(parts.assigned.to_vec1::<u32>().unwrap(), vec![1, 0]);
+    close_to(scalar(&parts.nll), (nll_1 + nll_0) / 2.0, 1e-6);
+    close_to(scalar(&parts.ce), ce_of_mode_1(), 1e-6);
+    // min ADE stays each sample's own best (0.25).
+    assert_eq!(parts.min_ade.to_vec1::<f32>().unwrap(), vec![0.25, 0.25]);
+    // With the relaxed weights ε on top, the assigned mode has 1 − ε.
+    let eps = 0.2;
+    let both = NestLoss {
+        wta_capacity: Some(1.0),
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&two, &future, &mask)
+    .unwrap();
+    let first = (1.0 - eps) * nll_1 + eps * nll_0;
+    let second = (1.0 - eps) * nll_0 + eps * nll_1;
+    close_to(scalar(&both.nll), (first + second) / 2.0, 1e-6);
+    // c = 2 gives room for both: the plain loss.
+    let plain = NestLoss::default().forward(&two, &future, &mask).unwrap();
+    let roomy = NestLoss {
+        wta_capacity: Some(2.0),
+        ..NestLoss::default()
+    }
+    .forward(&two, &future, &mask)
+    .unwrap();
+    assert_eq!(roomy.assigned.to_vec1::<u32>().unwrap(), vec![1, 1]);
+    close_to(scalar(&roomy.nll), scalar(&plain.nll), 1e-7);
+    close_to(scalar(&plain.nll), nll_1, 1e-6);
 }
