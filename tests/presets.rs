@@ -1,6 +1,7 @@
 //! The dataset presets of `NestConfig` are the settings the shipped checkpoints were trained
 //! with: `weights/eth_ucy-groups.json` (the ETH/UCY folds; zara1 with `weights/eth_ucy-zara1.json`,
-//! the same settings with one change) and `weights/highway-groups.json`
+//! the same settings with a 5 m anchored kernel and the relative readout) and
+//! `weights/highway-groups.json`
 //! (the highway models), read as a user's `--config` file is, and the configuration recorded in
 //! each shipped checkpoint. A user who trains with `cargo xtask train --dataset eth_ucy` and no
 //! `--config` then gets the model of the shipped tables, not the one from before issue 12 (for
@@ -45,19 +46,29 @@ fn the_earlier_highway_settings_are_the_shipped_ones_with_the_target_readout() {
 }
 
 /// `weights/eth_ucy-zara1.json` (the zara1 fold's settings, chosen on its validation split in
-/// issue 12's tenth session) is the ETH/UCY preset with the anchored kernel's `σ` at 5 m
-/// instead of the default 10 m, and nothing else.
+/// issue 12's tenth and eleventh sessions) is the ETH/UCY preset with the anchored kernel's `σ`
+/// at 5 m instead of the default 10 m and the relative readout
+/// ([`nest::model::Readout::TargetRelative`], the highway preset's) instead of the target's
+/// own vertex, and nothing else; no other fold has a settings file of its own.
 #[test]
-fn the_zara1_settings_are_the_eth_ucy_preset_with_a_5_m_anchor_kernel() {
+fn the_zara1_settings_are_the_eth_ucy_preset_with_a_5_m_anchor_kernel_and_the_relative_readout() {
     assert_eq!(
         settings("eth_ucy-zara1.json"),
         NestConfig {
             anchor_sigma: Some(5.0),
+            readout: nest::model::Readout::TargetRelative,
             ..NestConfig::eth_ucy()
         }
     );
+    for fold in ["eth", "hotel", "univ", "zara2"] {
+        assert!(
+            !root().join(format!("weights/eth_ucy-{fold}.json")).exists(),
+            "{fold}"
+        );
+    }
     assert_eq!(NestConfig::eth_ucy().anchor_sigma, None);
     assert_eq!(NestConfig::eth_ucy().anchor_sigma_m(), 10.0);
+    assert_eq!(NestConfig::eth_ucy().readout, nest::model::Readout::Target);
 }
 
 #[test]

@@ -49,9 +49,11 @@ fi
 #    sample (chosen on the validation splits, crates/nest-model/README.md). The sharded step:
 #    1.2 min (univ) to about 5 min per fold on the 2 cores.
 #    zara1 alone takes weights/eth_ucy-zara1.json: the same settings with the anchored kernel's
-#    sigma at 5 m instead of 10 m, chosen on zara1's validation split in issue 12's tenth
-#    session (crates/nest-model/README.md, "Tenth session"). zara1 was retrained then on an
-#    AMD EPYC; the four other folds are the Intel Xeon's (weights/README.md).
+#    sigma at 5 m instead of 10 m and the relative readout (readout: target_relative, the
+#    highway model's), chosen on zara1's validation split in issue 12's tenth and eleventh
+#    sessions (crates/nest-model/README.md, "Tenth session", "Eleventh session"). zara1 was
+#    trained then on an AMD EPYC (8-11 min); the four other folds are the Intel Xeon's
+#    (weights/README.md).
 fold_config() { if [[ -f weights/eth_ucy-$1.json ]]; then echo weights/eth_ucy-$1.json; else echo weights/eth_ucy-groups.json; fi; }
 if has folds; then
   for f in eth hotel univ zara1 zara2; do

@@ -114,6 +114,9 @@ class NestConfig:
     #: ``σ`` (metres) of the anchored ``C``'s spatial kernel (``NestConfig::anchor_sigma``);
     #: ``None``: ``forming.ANCHOR_SIGMA`` (10 m), and the field is left out of the JSON as in Rust.
     anchor_sigma: Optional[float] = None
+    #: ``c`` of the balanced winner-takes-all (``NestConfig::wta_capacity``, training only);
+    #: ``None``: each sample trains its own best mode, and the field is left out of the JSON.
+    wta_capacity: Optional[float] = None
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -254,6 +257,10 @@ class NestConfig:
             a = self.anchor_sigma
             if not (math.isfinite(a) and a > 0.0):
                 raise ConfigError("anchor_sigma", f"must be finite and > 0, got {a}")
+        if self.wta_capacity is not None:
+            c = self.wta_capacity
+            if not (math.isfinite(c) and c >= 1.0):
+                raise ConfigError("wta_capacity", f"must be finite and >= 1, got {c}")
         if self.input_scale is not None:
             if len(self.input_scale) != 8:
                 raise ConfigError("input_scale", f"must hold 8 divisors, got {len(self.input_scale)}")
@@ -293,7 +300,8 @@ class NestConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every field in declaration order (the Rust serialisation order); an unset
-        ``input_scale`` or ``anchor_sigma`` is left out, as Rust's ``skip_serializing_if``."""
+        ``input_scale``, ``anchor_sigma`` or ``wta_capacity`` is left out, as Rust's
+        ``skip_serializing_if``."""
         return {
             f.name: getattr(self, f.name)
             for f in fields(self)
@@ -311,8 +319,9 @@ class NestConfig:
             data["size_prior_members"] = float(data["size_prior_members"])
         if "input_scale" in data:
             data["input_scale"] = [float(v) for v in data["input_scale"]]
-        if "anchor_sigma" in data:
-            data["anchor_sigma"] = float(data["anchor_sigma"])
+        for name in ("anchor_sigma", "wta_capacity"):
+            if name in data:
+                data[name] = float(data[name])
         if pretty:
             return json.dumps(data, indent=2)
         return json.dumps(data, separators=(",", ":"))
@@ -323,7 +332,7 @@ class NestConfig:
 
 
 #: Optional fields that Rust leaves out of the JSON when unset (``skip_serializing_if``).
-_OPTIONAL_OMITTED = ("input_scale", "anchor_sigma")
+_OPTIONAL_OMITTED = ("input_scale", "anchor_sigma", "wta_capacity")
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:
@@ -346,7 +355,7 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         if not isinstance(value, str) or value not in _ENUMS[name]:
             raise ConfigError("json", f"{name}: unknown variant {value!r}")
         return value
-    if name in ("size_prior_members", "anchor_sigma") and value is None:
+    if name in ("size_prior_members", "anchor_sigma", "wta_capacity") and value is None:
         return None
     if name == "input_scale":
         if value is None:

@@ -54,7 +54,9 @@ STEP_BATCH = "tests/golden/batches/eth_ucy-zara1-test.safetensors"
 def golden_tensors(batch: Batch, out: nest_torch.NestOutput) -> dict[str, torch.Tensor]:
     """Inputs and outputs as contiguous CPU tensors (f32; ``agent_class`` i64)."""
     tensors = {k: v.contiguous() for k, v in batch.tensors().items()}
-    tensors.update({k: v.detach().float().contiguous() for k, v in out.tensors().items()})
+    # Copies: two outputs may be one tensor (`context` is `interaction` without lanes and with
+    # the relative readout), which safetensors refuses to write twice.
+    tensors.update({k: v.detach().float().clone().contiguous() for k, v in out.tensors().items()})
     return tensors
 
 

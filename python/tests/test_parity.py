@@ -34,7 +34,9 @@ WEIGHTS = REPO / "weights"
 GOLDEN = REPO / "tests" / "golden"
 SHIPPED = sorted(WEIGHTS.glob("*.safetensors"))
 #: Parameter counts of the shipped models (weights/README.md).
-PARAMETERS = {"eth_ucy": 487_782, "highway.safetensors": 307_640}
+#: Parameter counts (as `cargo xtask inspect` prints them): the ETH/UCY folds with the target
+#: readout, zara1 with the relative readout (its `relative.*` tensors), the highway model.
+PARAMETERS = {"eth_ucy": 487_782, "eth_ucy_relative": 508_902, "highway.safetensors": 307_640}
 DISCRETE = ("incidence", "shortcut", "eta")
 INPUTS = ("agents", "agent_mask", "agent_valid", "agent_class", "lanes", "lane_valid",
           "future", "future_mask")
@@ -126,10 +128,10 @@ ETA_AT: list[tuple[int, int, int, int]] = [
 
 # ------------------------------------------------------------------ Rust reference values
 # Printed by a throwaway Rust program outside the repository (nest_model at commit 0b7d290 for
-# eth, hotel, univ and zara2, fc018b7 for zara1 (its `anchor_sigma` 5 m checkpoint) and 823965c
-# for the highway models: `Checkpoint::read` + `NestModel::forward(batch, Sampling::Eval { seed:
-# 0 })`, and `NestModel::loss` + `backward` under the same sampling) on the full 8-sample batch
-# files.
+# eth, hotel, univ and zara2, fc018b7 for zara1 (its relative-readout checkpoint of the
+# eleventh session) and 823965c for the highway models: `Checkpoint::read` +
+# `NestModel::forward(batch, Sampling::Eval { seed: 0 })`, and `NestModel::loss` + `backward`
+# under the same sampling) on the full 8-sample batch files.
 #: (checkpoint stem, batch stem, checksums of the Rust outputs)
 RUST_OUTPUTS: list[tuple[str, str, dict]] = [
     (
@@ -177,16 +179,16 @@ RUST_OUTPUTS: list[tuple[str, str, dict]] = [
     (
         'eth_ucy-zara1',
         'eth_ucy-zara1-test',
-        {'loc_sum': 4497.106176061259,
-         'loc_abs_sum': 5172.652605127087,
-         'scale_sum': 789.0579188996926,
-         'logits_sum': -70.35903930664063,
-         'best': [9, 9, 9, 9, 9, 9, 9, 9],
-         'fa_abs_sum': 2389.941935264913,
-         'entries': 250,
-         'shortcuts': 4,
-         'alpha_sum': 50.42349579371512,
-         'clustering_sum': 361.76478815823793},
+        {'loc_sum': 4560.846680994368,
+         'loc_abs_sum': 5241.231936670473,
+         'scale_sum': 756.3943525459617,
+         'logits_sum': -59.368458468467,
+         'best': [6, 9, 6, 6, 6, 6, 9, 6],
+         'fa_abs_sum': 2294.6956410796556,
+         'entries': 255,
+         'shortcuts': 5,
+         'alpha_sum': 50.11916055218899,
+         'clustering_sum': 358.5674630254507},
     ),
     (
         'eth_ucy-zara2',
@@ -259,15 +261,17 @@ RUST_OUTPUTS: list[tuple[str, str, dict]] = [
 RUST_GRADIENTS: list[tuple[str, float, float, dict[str, float]]] = [
     (
         'eth_ucy-zara1',
-        2.0803191661834717,
-        0.06583641469478607,
-        {'agent_encoder.input_proj.weight': 0.2271237979482221,
-         'predictor.generators.0.head.weight': 0.20892115825203747,
-         'forming.pi_alpha.0.weight': 0.331137664878207,
-         'forming.pi_beta.0.weight': 0.0005287756531305426,
-         'forming.w_c.weight': 0.047043306414309184,
-         'pooling.layers.0.lambda.0.weight': 0.0056206564449865146,
-         'pooling.layers.1.vertex.0.weight': 0.11238177429922319},
+        1.8416075706481934,
+        0.06449062377214432,
+        {'agent_encoder.input_proj.weight': 0.12245538776703192,
+         'predictor.generators.0.head.weight': 6.594327904593795,
+         'forming.pi_alpha.0.weight': 0.29451667536688214,
+         'forming.pi_beta.0.weight': 0.00012333269785567893,
+         'forming.w_c.weight': 0.06894267472427264,
+         'pooling.layers.0.lambda.0.weight': 0.00014015071071295788,
+         'pooling.layers.1.vertex.0.weight': 0.09473455118883543,
+         'relative.attn.in_proj_weight': 0.7742392590321188,
+         'relative.geometry.0.weight': 0.044843997523385956},
     ),
     (
         'highway',
@@ -387,7 +391,8 @@ def test_shipped_checkpoint_loads_strictly(path: Path) -> None:
     assert NestConfig.from_json(meta["config"]) == model.config
     count = sum(p.numel() for p in model.parameters())
     if path.name.startswith("eth_ucy"):
-        assert count == PARAMETERS["eth_ucy"]
+        relative = model.config.readout == "target_relative"
+        assert count == PARAMETERS["eth_ucy_relative" if relative else "eth_ucy"]
     if path.name == "highway.safetensors":
         assert count == PARAMETERS["highway.safetensors"]
     model.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
@@ -537,11 +542,13 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert list(NestConfig().to_dict())[len(shipped):] == ["alpha_slope_floor"]
     again = NestConfig.from_dict(shipped).to_dict()
     assert {k: again[k] for k in shipped} == shipped and again["alpha_slope_floor"] == 0.0
-    # `anchor_sigma` is written only when set, last (the zara1 fold sets it).
+    # `anchor_sigma` is written only when set, last (the zara1 fold sets it; zara1 also has
+    # the relative readout).
     zara1 = json.loads(
         nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]["config"])
     assert list(zara1) == list(NestConfig().to_dict()) + ["anchor_sigma"]
     assert NestConfig.from_dict(zara1).to_dict() == zara1 and zara1["anchor_sigma"] == 5.0
+    assert zara1["readout"] == "target_relative"
 
 
 def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
@@ -549,10 +556,14 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
     for preset, name in [(NestConfig.eth_ucy(), "eth_ucy-groups.json"),
                          (NestConfig.highway(), "highway-groups.json")]:
         assert preset == NestConfig.from_json((WEIGHTS / name).read_text()), name
-    # zara1's settings are the ETH/UCY preset with the anchored kernel's sigma at 5 m.
+    # zara1's own file: the ETH/UCY preset with the anchored kernel's sigma at 5 m and the
+    # relative readout; no other fold has one.
     zara1 = NestConfig.from_json((WEIGHTS / "eth_ucy-zara1.json").read_text())
-    assert zara1 == dataclasses.replace(NestConfig.eth_ucy(), anchor_sigma=5.0)
-    assert NestConfig.eth_ucy().anchor_sigma is None
+    assert zara1 == dataclasses.replace(NestConfig.eth_ucy(), anchor_sigma=5.0,
+                                        readout="target_relative")
+    for fold in ("eth", "hotel", "univ", "zara2"):
+        assert not (WEIGHTS / f"eth_ucy-{fold}.json").exists(), fold
+    assert NestConfig.eth_ucy().anchor_sigma is None and NestConfig.eth_ucy().readout == "target"
     for preset in [NestConfig.eth_ucy(), NestConfig.nuscenes(), NestConfig.highway(),
                    NestConfig.argoverse2()]:
         assert preset.validate() == preset
@@ -572,6 +583,7 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
         ('{"fixed_beta": 2}', "fixed_beta"),
         ('{"size_prior_members": -1}', "size_prior_members"),
         ('{"alpha_slope_floor": 0.3}', "alpha_slope_floor"),
+        ('{"wta_capacity": 0.5}', "wta_capacity"),
         ('{"bogus": 1}', "json"),
         ('{"readout": "max"}', "json"),
         ('{"hidden": 6.5}', "json"),
@@ -581,6 +593,35 @@ def test_config_validation(text: str, field: str) -> None:
     with pytest.raises(ConfigError) as err:
         NestConfig.from_json(text)
     assert err.value.field == field
+
+
+def test_balanced_wta_matches_the_hand_worked_cases_of_the_rust_tests() -> None:
+    # The cases of crates/nest-model/tests/loss.rs, worked by hand there.
+    from nest_torch.loss import NestLoss, capped_assignment
+
+    ade = [[0.1, 0.5], [0.2, 0.9], [0.3, 0.4]]
+    assert capped_assignment(ade, [True] * 3, 1.0) == [0, 0, 1]
+    assert capped_assignment(ade, [True] * 3, 2.0) == [0, 0, 0]
+    assert capped_assignment([[0.5, 0.6], [0.1, 0.9]], [True, True], 1.0) == [1, 0]
+    ade = [[0.0, 1.0], [0.1, 0.2], [0.1, 0.3]]
+    assert capped_assignment(ade, [False, True, True], 1.0) == [0, 0, 1]
+    # Two identical samples closest to mode 1 (K = 2, c = 1): the second trains mode 0, the
+    # cross-entropy still targets mode 1.
+    loc = torch.tensor([[[[0.0, 0.0], [0.0, 0.0]], [[1.0, 0.5], [2.0, 0.0]]]] * 2)
+    scale = torch.tensor([[[[1.0, 1.0], [1.0, 1.0]], [[0.5, 1.0], [2.0, 0.25]]]] * 2)
+    logits = torch.tensor([[0.3, -0.2]] * 2)
+    future = torch.tensor([[[1.0, 0.0], [2.0, 0.0]]] * 2)
+    mask = torch.ones(2, 2)
+    parts = NestLoss(wta_capacity=1.0)(loc, scale, logits, future, mask)
+    ln2 = math.log(2.0)
+    assert parts.winner.tolist() == [1, 1] and parts.assigned.tolist() == [1, 0]
+    assert abs(parts.nll.item() - ((ln2 + 0.25) + (2 * ln2 + 1.5)) / 2) < 1e-6
+    ce_1 = math.log(math.exp(0.3) + math.exp(-0.2)) + 0.2
+    assert abs(parts.ce.item() - ce_1) < 1e-6
+    cfg = NestConfig.from_json('{"wta_capacity": 1.5}')
+    assert NestLoss.for_config(cfg).wta_capacity == 1.5
+    assert json.loads(cfg.to_json())["wta_capacity"] == 1.5
+    assert "wta_capacity" not in NestConfig().to_dict()
 
 
 # ----------------------------------------------------------------- options and ablations
