@@ -21,6 +21,7 @@ Shapes: ``loc``, ``scale [B, K, t_f, 2]``, ``logits [B, K]``, ``future [B, t_f, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -53,11 +54,14 @@ def capped_assignment(ade: list[list[float]], valid: list[bool], c: float) -> li
     """The balanced winner-takes-all assignment (``loss::capped_assignment``): the pairs
     ``(b, k)`` in increasing ``ade[b][k]`` (ties: lower ``b``, then lower ``k``), each valid
     sample taking the first mode with room under ``cap = max(1, ⌈max(c, 1) · n / K⌉)``; a
-    sample that is not valid takes its own best mode and no room."""
-    import math
+    sample that is not valid takes its own best mode and no room. NaN sorts last, as Rust's
+    ``total_cmp``."""
+
+    def order(v: float) -> tuple[bool, float]:
+        return (math.isnan(v), 0.0 if math.isnan(v) else v)
 
     def own(row: list[float]) -> int:
-        return min(range(len(row)), key=lambda m: (row[m], m))
+        return min(range(len(row)), key=lambda m: (*order(row[m]), m))
 
     k = max((len(r) for r in ade), default=0)
     n = sum(1 for r, v in zip(ade, valid) if v and r)
@@ -65,9 +69,9 @@ def capped_assignment(ade: list[list[float]], valid: list[bool], c: float) -> li
     if k > 0 and n > 0:
         cap = max(1, math.ceil(max(c, 1.0) * n / k))
         load = [0] * k
-        pairs = sorted((v, b, m) for b, row in enumerate(ade) if valid[b]
+        pairs = sorted((*order(v), b, m) for b, row in enumerate(ade) if valid[b]
                        for m, v in enumerate(row))
-        for _, b, m in pairs:
+        for _, _, b, m in pairs:
             if picks[b] is None and load[m] < cap:
                 picks[b] = m
                 load[m] += 1
