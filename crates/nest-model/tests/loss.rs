@@ -86,17 +86,27 @@ fn a_masked_step_changes_nothing() {
     assert_eq!(moved.winner.to_vec1::<u32>().unwrap(), vec![0]);
 }
 
+/// `t` with a second sample, `second(t)`, stacked after it along the batch axis.
+fn stack2(t: &Tensor, second: impl Fn(&Tensor) -> Tensor) -> Tensor {
+    Tensor::cat(&[t, &second(t)], 0).unwrap()
+}
+
+/// Every tensor of `p` with a second sample stacked after it ([`stack2`]).
+fn stack2_prediction(p: &Prediction, second: impl Fn(&Tensor) -> Tensor) -> Prediction {
+    Prediction {
+        loc: stack2(&p.loc, &second),
+        scale: stack2(&p.scale, &second),
+        logits: stack2(&p.logits, &second),
+        probs: stack2(&p.probs, &second),
+    }
+}
+
 #[test]
 fn a_sample_without_future_is_left_out_of_the_mean() {
     let (p, future) = case([2., 0.]);
-    let cat = |a: &Tensor| Tensor::cat(&[a, &(a * 3.0).unwrap()], 0).unwrap();
-    let p2 = Prediction {
-        loc: cat(&p.loc),
-        scale: cat(&p.scale),
-        logits: cat(&p.logits),
-        probs: cat(&p.probs),
-    };
-    let future2 = cat(&future);
+    let triple = |a: &Tensor| (a * 3.0).unwrap();
+    let p2 = stack2_prediction(&p, triple);
+    let future2 = stack2(&future, triple);
     let mask = Tensor::new(&[[1f32, 1.], [0., 0.]], &Device::Cpu).unwrap();
     let one = NestLoss::default()
         .forward(
@@ -275,14 +285,9 @@ proptest! {
 #[test]
 fn balanced_wta_trains_the_next_mode_when_the_best_is_full() {
     let (p, future) = case([2., 0.]);
-    let cat = |t: &Tensor| Tensor::cat(&[t, t], 0).unwrap();
-    let two = Prediction {
-        loc: cat(&p.loc),
-        scale: cat(&p.scale),
-        logits: cat(&p.logits),
-        probs: cat(&p.probs),
-    };
-    let future = cat(&future);
+    let same = |t: &Tensor| t.clone();
+    let two = stack2_prediction(&p, same);
+    let future = stack2(&future, same);
     let mask = Tensor::new(&[[1f32, 1.], [1., 1.]], &Device::Cpu).unwrap();
     let ln2 = 2f64.ln();
     let (nll_1, nll_0) = (ln2 + 0.25, 2.0 * ln2 + 1.5);
