@@ -345,6 +345,21 @@ pub struct NestConfig {
     /// `K` modes have room for every sample).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wta_capacity: Option<f64>,
+    /// `λ_cf`: with a value, training adds `λ_cf ·` [`crate::loss::counterfactual_hinge`], the
+    /// hinge `max(0, NLL_learned − NLL_random + m)` per sample between the prediction with the
+    /// formed hypergraph and with a counterfactual one whose hyperedges keep their sizes and
+    /// redraw their members at random ([`crate::diagnostics::counterfactual`], the
+    /// `--hypergraph random` of evaluation), as the counterfactual attention learning of Rao
+    /// et al. (ICCV 2021): the formed groups must predict better than random groups of the
+    /// same sizes. `None` (default, not written to the JSON): no counterfactual branch, the
+    /// value of every checkpoint trained before the field existed. Training only; finite and
+    /// > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub counterfactual_weight: Option<f64>,
+    /// `m` (nats) of the counterfactual hinge; `None` (default, not written to the JSON):
+    /// [`crate::loss::COUNTERFACTUAL_MARGIN`]. Finite and ≥ 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub counterfactual_margin: Option<f64>,
 }
 
 impl Default for NestConfig {
@@ -386,6 +401,8 @@ impl Default for NestConfig {
             input_scale: None,
             anchor_sigma: None,
             wta_capacity: None,
+            counterfactual_weight: None,
+            counterfactual_margin: None,
         }
     }
 }
@@ -689,6 +706,22 @@ impl NestConfig {
             && !(c.is_finite() && c >= 1.0)
         {
             return fail("wta_capacity", format!("must be finite and >= 1, got {c}"));
+        }
+        if let Some(w) = self.counterfactual_weight
+            && !(w.is_finite() && w > 0.0)
+        {
+            return fail(
+                "counterfactual_weight",
+                format!("must be finite and > 0, got {w}"),
+            );
+        }
+        if let Some(m) = self.counterfactual_margin
+            && !(m.is_finite() && m >= 0.0)
+        {
+            return fail(
+                "counterfactual_margin",
+                format!("must be finite and >= 0, got {m}"),
+            );
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
             return fail(

@@ -72,8 +72,8 @@ pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
 pub use loss::{
-    LossNorm, LossParts, NestLoss, capped_assignment, membership_prior, membership_prior_members,
-    membership_prior_normed,
+    COUNTERFACTUAL_MARGIN, LossNorm, LossParts, NestLoss, capped_assignment, counterfactual_hinge,
+    membership_prior, membership_prior_members, membership_prior_normed,
 };
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;

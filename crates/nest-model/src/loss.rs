@@ -75,9 +75,15 @@ pub struct LossParts {
     pub assigned: Tensor,
     /// `[B]` ADE of each sample's winning mode (0 for a sample without valid steps).
     pub min_ade: Tensor,
+    /// `[B]` Laplace NLL each sample trains (with gradient; the unreduced `nll`, 0 for a
+    /// sample without valid steps), for [`counterfactual_hinge`].
+    pub nll_sample: Tensor,
     /// Scalar hyperedge-size prior [`membership_prior`] (unweighted; 0 when it is off or the
     /// model has no hypergraph).
     pub prior: Tensor,
+    /// Scalar [`counterfactual_hinge`] (unweighted; 0 when it is off, in evaluation, or the
+    /// model has no hypergraph).
+    pub counterfactual: Tensor,
 }
 
 /// Winner-takes-all Laplace NLL + mode cross-entropy (see the module docs).
@@ -238,14 +244,14 @@ impl NestLoss {
             None => {
                 let n_samples = has.sum_all()?.clamp(1.0, f64::MAX)?;
                 (
-                    (nll_b * &has)?.sum_all()?.div(&n_samples)?,
+                    (&nll_b * &has)?.sum_all()?.div(&n_samples)?,
                     (ce_b * &has)?.sum_all()?.div(&n_samples)?,
                 )
             }
             Some(norm) => {
                 let inv = 1.0 / norm.samples.max(1.0);
                 (
-                    (nll_b * &has)?.sum_all()?.affine(inv, 0.0)?,
+                    (&nll_b * &has)?.sum_all()?.affine(inv, 0.0)?,
                     (ce_b * &has)?.sum_all()?.affine(inv, 0.0)?,
                 )
             }
@@ -258,9 +264,50 @@ impl NestLoss {
             winner: winner.squeeze(1)?.to_dtype(DType::U32)?,
             assigned: assigned.squeeze(1)?.to_dtype(DType::U32)?,
             min_ade,
+            nll_sample: (nll_b * &has)?,
             prior: Tensor::zeros((), future.dtype(), future.device())?,
+            counterfactual: Tensor::zeros((), future.dtype(), future.device())?,
         })
     }
+}
+
+/// `m` of [`counterfactual_hinge`] when [`NestConfig::counterfactual_margin`] is unset: 0.02
+/// nats, about a 1 % smaller error (two Laplace coordinates whose `|y − μ| / b` is of order
+/// one each).
+pub const COUNTERFACTUAL_MARGIN: f64 = 0.02;
+
+/// The counterfactual hinge ([`NestConfig::counterfactual_weight`]):
+/// `L_cf = (1/S) Σ_b w_b · max(0, NLL_b(E) − NLL_b(Ẽ) + m)`, with `NLL_b(E)` the Laplace NLL
+/// that sample `b` trains under the formed hypergraph `E` and `NLL_b(Ẽ)` the same under a
+/// counterfactual `Ẽ` (random members, same sizes), `w_b ∈ {0, 1}` the samples that count
+/// (a valid future and at least two agents: with one agent `Ẽ = E`) and `S` = `samples`, the
+/// NLL's denominator (the samples with a valid future of the batch, of the whole batch for a
+/// shard, so the shards' terms add up to the batch's). The gradient flows through both NLLs
+/// while the hinge is active: the formed groups are pushed to predict better, and the
+/// prediction to depend on whom they hold (the effect loss of counterfactual attention
+/// learning, Rao et al., ICCV 2021, with a margin in place of a classifier).
+///
+/// # Shapes
+/// `learned`, `random`, `counts [B]` (same dtype) → a scalar.
+///
+/// # Errors
+/// [`crate::ModelError::Shape`] when the shapes disagree; [`crate::ModelError::Candle`]
+/// otherwise.
+pub fn counterfactual_hinge(
+    learned: &Tensor,
+    random: &Tensor,
+    counts: &Tensor,
+    margin: f64,
+    samples: f64,
+) -> Result<Tensor> {
+    let b = learned.dims1()?;
+    check_shape(random, "random", "[B]", &[Some(b)])?;
+    check_shape(counts, "counts", "[B]", &[Some(b)])?;
+    let hinge = ((learned - random)? + margin)?
+        .relu()?
+        .mul(counts)?
+        .sum_all()?;
+    Ok(hinge.affine(1.0 / samples.max(1.0), 0.0)?)
 }
 
 /// The balanced winner-takes-all assignment ([`NestLoss::wta_capacity`]): each sample with

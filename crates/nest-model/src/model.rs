@@ -44,6 +44,7 @@
 use candle_core::Tensor;
 use candle_nn::{Module, VarBuilder};
 use nest_data::Batch;
+use rand::SeedableRng;
 
 use crate::attention::MultiHeadAttention;
 use crate::config::{Ablation, Decoder, NestConfig};
@@ -260,45 +261,79 @@ impl NestModel {
     pub fn forward(&self, batch: &Batch, sampling: Sampling<'_>) -> Result<ModelOutput> {
         let fa = self.agent_encoder.forward_batch(batch)?;
         let (interaction, hypergraph) = match &self.interaction {
-            Interaction::Hypergraph {
-                forming,
-                pooling,
-                relative,
-            } => {
-                let (graph, pooled) = match sampling {
-                    Sampling::Eval { seed } => {
-                        let graph = counterfactual(
+            Interaction::Hypergraph { forming, .. } => {
+                let (graph, gumbel) = match sampling {
+                    Sampling::Eval { seed } => (
+                        counterfactual(
                             forming.forward_batch(&fa, batch, Sampling::Eval { seed })?,
                             self.hypergraph_mode,
                             &batch.agent_valid,
                             &batch.sample_ids,
-                        )?;
-                        let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, None)?;
-                        (graph, pooled)
-                    }
-                    Sampling::Train(rng) => {
-                        let graph =
-                            forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?;
-                        let pooled = pooling.forward(&fa, &batch.agent_valid, &graph, Some(rng))?;
-                        (graph, pooled)
-                    }
+                        )?,
+                        None,
+                    ),
+                    Sampling::Train(rng) => (
+                        forming.forward_batch(&fa, batch, Sampling::Train(&mut *rng))?,
+                        Some(rng),
+                    ),
                 };
-                let fi = match relative {
-                    Some(r) => r.forward(&pooled.interaction, &fa, batch, &graph)?,
-                    None => pooled.interaction,
-                };
+                let fi = self.pool_over(&fa, batch, &graph, gumbel)?;
                 (fi, Some(graph))
             }
             Interaction::Pairwise(pairwise) => (pairwise.forward(&fa, &batch.agent_valid)?, None),
         };
+        let (context, prediction) = self.decode(&fa, &interaction, batch)?;
+        Ok(ModelOutput {
+            prediction,
+            hypergraph,
+            agent_features: fa,
+            interaction,
+            context,
+        })
+    }
+
+    /// `F_i`: hypergraph pooling of `F_a [B, N, d]` over `graph`, then the readout (`[B, d]`);
+    /// `gumbel` is pooling's noise in training (`None` in evaluation). Under ablation C (no
+    /// hypergraph) an error.
+    fn pool_over(
+        &self,
+        fa: &Tensor,
+        batch: &Batch,
+        graph: &Hypergraph,
+        gumbel: Option<&mut rand_chacha::ChaCha8Rng>,
+    ) -> Result<Tensor> {
+        let Interaction::Hypergraph {
+            pooling, relative, ..
+        } = &self.interaction
+        else {
+            return Err(crate::ModelError::Config {
+                field: "ablation",
+                reason: "ablation C has no hypergraph to pool over".into(),
+            });
+        };
+        let pooled = pooling.forward(fa, &batch.agent_valid, graph, gumbel)?;
+        match relative {
+            Some(r) => r.forward(&pooled.interaction, fa, batch, graph),
+            None => Ok(pooled.interaction),
+        }
+    }
+
+    /// `F_c` and the prediction from `F_i [B, d]` (lanes fused when the batch has them; the
+    /// kinematic decoder and the constant-velocity prior applied as configured).
+    fn decode(
+        &self,
+        fa: &Tensor,
+        interaction: &Tensor,
+        batch: &Batch,
+    ) -> Result<(Tensor, Prediction)> {
         let context = match (&self.context, &batch.lanes, &batch.lane_valid) {
             (Some((lane_encoder, fusion)), Some(lanes), Some(lane_valid)) => {
                 let fl = lane_encoder.forward(lanes, lane_valid)?;
-                fusion.forward(&interaction, Some((&fl, lane_valid)))?
+                fusion.forward(interaction, Some((&fl, lane_valid)))?
             }
             _ => interaction.clone(),
         };
-        let mut prediction = self.predictor.forward(&context, &target_feature(&fa)?)?;
+        let mut prediction = self.predictor.forward(&context, &target_feature(fa)?)?;
         if self.config.decoder == Decoder::Kinematic {
             prediction.loc = decode_locations(&prediction.loc, batch.dt)?;
         }
@@ -307,13 +342,7 @@ impl NestModel {
                 .loc
                 .broadcast_add(&cv_prior(batch, self.config.t_f)?)?;
         }
-        Ok(ModelOutput {
-            prediction,
-            hypergraph,
-            agent_features: fa,
-            interaction,
-            context,
-        })
+        Ok((context, prediction))
     }
 
     /// The forward pass and the loss against `batch.future`, plus
@@ -344,13 +373,70 @@ impl NestModel {
         criterion: &NestLoss,
         norm: Option<&crate::loss::LossNorm>,
     ) -> Result<(ModelOutput, LossParts)> {
-        let output = self.forward(batch, sampling)?;
+        // The counterfactual branch draws its own generator after the forward pass, and only
+        // when it is on, so that a configuration without it trains on the same stream.
+        let cf_on = self.config.counterfactual_weight.is_some()
+            && matches!(self.interaction, Interaction::Hypergraph { .. });
+        let (output, cf_rng) = match sampling {
+            Sampling::Train(rng) if cf_on => {
+                let output = self.forward(batch, Sampling::Train(&mut *rng))?;
+                let cf = rand_chacha::ChaCha8Rng::seed_from_u64(rand::RngCore::next_u64(rng));
+                (output, Some(cf))
+            }
+            sampling => (self.forward(batch, sampling)?, None),
+        };
         let mut parts = criterion.forward_normed(
             &output.prediction,
             &batch.future,
             &batch.future_mask,
             norm,
         )?;
+        if let (Some(mut rng), Some(graph), Some(weight)) = (
+            cf_rng,
+            &output.hypergraph,
+            self.config.counterfactual_weight,
+        ) {
+            let seed = rand::RngCore::next_u64(&mut rng);
+            let random = counterfactual(
+                graph.clone(),
+                HypergraphMode::Random { seed },
+                &batch.agent_valid,
+                &batch.sample_ids,
+            )?;
+            let fi = self.pool_over(&output.agent_features, batch, &random, Some(&mut rng))?;
+            let (_, prediction) = self.decode(&output.agent_features, &fi, batch)?;
+            let cf_parts =
+                criterion.forward_normed(&prediction, &batch.future, &batch.future_mask, norm)?;
+            let several = batch
+                .agent_valid
+                .sum(1)?
+                .ge(2.0)?
+                .to_dtype(parts.nll_sample.dtype())?;
+            let has = batch
+                .future_mask
+                .sum(1)?
+                .gt(0.0)?
+                .to_dtype(parts.nll_sample.dtype())?;
+            let samples = match norm {
+                Some(norm) => norm.samples,
+                None => f64::from(
+                    has.to_dtype(candle_core::DType::F32)?
+                        .sum_all()?
+                        .to_scalar::<f32>()?,
+                ),
+            };
+            let hinge = crate::loss::counterfactual_hinge(
+                &parts.nll_sample,
+                &cf_parts.nll_sample,
+                &(several * has)?,
+                self.config
+                    .counterfactual_margin
+                    .unwrap_or(crate::loss::COUNTERFACTUAL_MARGIN),
+                samples,
+            )?;
+            parts.total = (&parts.total + (&hinge * weight)?)?;
+            parts.counterfactual = hinge;
+        }
         if criterion.size_prior_weight > 0.0 {
             if let Some(graph) = &output.hypergraph {
                 let prior = match (norm, criterion.size_prior_members) {

@@ -327,3 +327,48 @@ fn balanced_wta_trains_the_next_mode_when_the_best_is_full() {
     close_to(scalar(&roomy.nll), scalar(&plain.nll), 1e-7);
     close_to(scalar(&plain.nll), nll_1, 1e-6);
 }
+
+/// `L_cf = (1/S) Σ_b w_b max(0, NLL_b(E) − NLL_b(Ẽ) + m)`, worked by hand: B = 3, m = 0.1,
+/// S = 3; sample 0 is active (1.0 − 0.8 + 0.1 = 0.3), sample 1 is past the margin
+/// (0.5 − 0.9 + 0.1 < 0), sample 2 does not count (w = 0, e.g. a single agent).
+#[test]
+fn counterfactual_hinge_matches_the_hand_computation() {
+    let dev = Device::Cpu;
+    let learned = Var::from_vec(vec![1.0f32, 0.5, 2.0], 3, &dev).unwrap();
+    let random = Var::from_vec(vec![0.8f32, 0.9, 1.0], 3, &dev).unwrap();
+    let counts = Tensor::new(&[1f32, 1., 0.], &dev).unwrap();
+    let l = nest_model::counterfactual_hinge(&learned, &random, &counts, 0.1, 3.0).unwrap();
+    close_to(scalar(&l), 0.3 / 3.0, 1e-6);
+    // Gradient: +1/S on the active sample's learned NLL, −1/S on its random one, 0 elsewhere.
+    let grads = l.backward().unwrap();
+    let gl = flat(grads.get(&learned).unwrap());
+    let gr = flat(grads.get(&random).unwrap());
+    for (g, want) in gl.iter().zip([1.0 / 3.0, 0.0, 0.0]) {
+        close_to(f64::from(*g), want, 1e-6);
+    }
+    for (g, want) in gr.iter().zip([-1.0 / 3.0, 0.0, 0.0]) {
+        close_to(f64::from(*g), want, 1e-6);
+    }
+    // A shard's share: the same sum over the whole batch's S = 6.
+    let half = nest_model::counterfactual_hinge(&learned, &random, &counts, 0.1, 6.0).unwrap();
+    close_to(scalar(&half), 0.3 / 6.0, 1e-6);
+    // m = 0 and equal NLLs: nothing to learn.
+    let zero = nest_model::counterfactual_hinge(&learned, &learned, &counts, 0.0, 3.0).unwrap();
+    assert_eq!(scalar(&zero), 0.0);
+    // Shapes must agree.
+    let short = Tensor::new(&[1f32, 1.], &dev).unwrap();
+    assert!(nest_model::counterfactual_hinge(&learned, &random, &short, 0.1, 3.0).is_err());
+}
+
+#[test]
+fn nll_sample_is_the_unreduced_nll() {
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let parts = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    let nll = (2.0f64.ln() + 0.5 + 2.0f64.ln()) / 2.0;
+    close_to(f64::from(flat(&parts.nll_sample)[0]), nll, 1e-6);
+    // Without any valid step the sample's NLL is 0, as it is left out of the mean.
+    let none = Tensor::new(&[[0f32, 0.]], &Device::Cpu).unwrap();
+    let parts = NestLoss::default().forward(&p, &future, &none).unwrap();
+    assert_eq!(flat(&parts.nll_sample), vec![0.0]);
+}

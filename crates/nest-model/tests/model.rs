@@ -638,3 +638,90 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
         assert!(s.is_finite() && s > 0.0, "{name}: |g| = {s}");
     }
 }
+
+/// `counterfactual_weight`: in training the total gains `λ_cf · L_cf` (the hinge of the formed
+/// against a random hypergraph of the same sizes), the rest of the loss is that of the same
+/// configuration without it (the branch draws its generator after the forward pass); a
+/// sample with a single agent (where random members are the formed ones) adds nothing, and
+/// evaluation has no counterfactual branch.
+#[test]
+fn the_counterfactual_hinge_adds_to_the_training_loss_only() {
+    let base = NestConfig {
+        clustering: nest_model::ClusteringMode::Anchored,
+        readout: nest_model::Readout::TargetRelative,
+        beta_max: 0.05,
+        ..small_cfg(Ablation::Full)
+    };
+    let cfg = NestConfig {
+        counterfactual_weight: Some(2.0),
+        counterfactual_margin: Some(50.0),
+        ..base.clone()
+    };
+    let varmap = VarMap::new();
+    let model = NestModel::new(&cfg, vb(&varmap)).unwrap();
+    let plain = NestModel::new(&base, vb(&varmap)).unwrap();
+    let criterion = NestLoss::for_config(&cfg);
+    let s = |t: &Tensor| f64::from(t.to_scalar::<f32>().unwrap());
+    let train = |m: &NestModel, batch: &Batch| {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        m.loss(batch, Sampling::Train(&mut rng), &criterion)
+            .unwrap()
+            .1
+    };
+    let batch = collate(&samples(&cfg, false));
+    let on = train(&model, &batch);
+    let off = train(&plain, &batch);
+    assert_eq!(s(&on.nll), s(&off.nll));
+    assert_eq!(s(&on.ce), s(&off.ce));
+    assert_eq!(s(&off.counterfactual), 0.0);
+    let cf = s(&on.counterfactual);
+    // Every sample has neighbours and the margin (50 nats) keeps each hinge active, so
+    // L_cf = 50 + mean(NLL(E) − NLL(Ẽ)), and the NLLs are of order one.
+    assert!((cf - 50.0).abs() < 5.0, "{cf}");
+    assert!((s(&on.total) - s(&off.total) - 2.0 * cf).abs() < 1e-3);
+    // The hinge's gradient reaches the pooling and the readout through the random branch.
+    let grads = on.counterfactual.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    let g = grads.get(vars.get("relative.attn.in_proj_weight").unwrap());
+    assert!(g.is_some_and(|g| common::sum_abs(g) > 0.0));
+    drop(vars);
+    // A batch of lone targets: random members are the formed ones, nothing counts.
+    let lone = vec![
+        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 0, false, &cfg),
+        straight_sample("b", 1.6, [-10.0, 5.0], -2.0, 0, false, &cfg),
+    ];
+    assert_eq!(s(&train(&model, &collate(&lone)).counterfactual), 0.0);
+    // Evaluation: no counterfactual branch.
+    let (_, eval) = model
+        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
+        .unwrap();
+    assert_eq!(s(&eval.counterfactual), 0.0);
+}
+
+#[test]
+fn counterfactual_settings_are_validated_and_left_out_of_the_json_when_unset() {
+    for (w, m, field) in [
+        (Some(0.0), None, "counterfactual_weight"),
+        (Some(f64::NAN), None, "counterfactual_weight"),
+        (Some(1.0), Some(-0.1), "counterfactual_margin"),
+        (Some(1.0), Some(f64::INFINITY), "counterfactual_margin"),
+    ] {
+        let cfg = NestConfig {
+            counterfactual_weight: w,
+            counterfactual_margin: m,
+            ..NestConfig::default()
+        };
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains(field), "{err}");
+    }
+    let json = serde_json::to_string(&NestConfig::default()).unwrap();
+    assert!(!json.contains("counterfactual"), "{json}");
+    let set = NestConfig {
+        counterfactual_weight: Some(0.5),
+        counterfactual_margin: Some(0.0),
+        ..NestConfig::default()
+    };
+    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&set).unwrap()).unwrap();
+    assert_eq!(back.counterfactual_weight, Some(0.5));
+    assert_eq!(back.counterfactual_margin, Some(0.0));
+}
