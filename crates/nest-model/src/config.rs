@@ -360,6 +360,14 @@ pub struct NestConfig {
     /// [`crate::loss::COUNTERFACTUAL_MARGIN`]. Finite and ≥ 0.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub counterfactual_margin: Option<f64>,
+    /// With [`Readout::TargetRelative`]: the relative readout's co-member mask carries a
+    /// straight-through gradient to the memberships (`co_j = 1 − Π_e (1 − E_0e E_je)` over the
+    /// dense `E_hard + E_soft − detach(E_soft)`, [`crate::readout::soft_co_members`]), so that
+    /// forming learns whom the target should read; the forward pass is unchanged. `false`
+    /// (default, not written to the JSON): the mask is a constant, as in every checkpoint
+    /// trained before the field existed.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub co_member_gradient: bool,
 }
 
 impl Default for NestConfig {
@@ -403,6 +411,7 @@ impl Default for NestConfig {
             wta_capacity: None,
             counterfactual_weight: None,
             counterfactual_margin: None,
+            co_member_gradient: false,
         }
     }
 }

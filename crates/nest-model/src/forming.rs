@@ -184,6 +184,11 @@ pub struct Hypergraph {
     /// the forward pass, the gradient of `σ((C − α)/T)` in the backward pass (straight-through);
     /// what [`crate::loss::membership_prior`] regularises.
     pub membership: Tensor,
+    /// `E_soft [B, N, s]`, the relaxation of every (vertex, hyperedge) pair (with gradient;
+    /// 0 for padded agents): `σ((C − α)/T)`, plus the shortcuts' relaxed Bernoulli with the
+    /// small-world network. The STE `weights` are its values at the entries; the relative
+    /// readout's co-member gradient ([`crate::readout::soft_co_members`]) uses it everywhere.
+    pub soft: Tensor,
     /// `B`.
     pub batch: usize,
     /// `N` (padded agents per sample).
@@ -596,6 +601,7 @@ impl HypergraphForming {
             beta,
             eta: eta_t,
             membership,
+            soft: soft.broadcast_mul(&vmask3)?,
             batch: b,
             agents: n,
             hyperedges: s,

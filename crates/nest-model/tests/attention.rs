@@ -35,6 +35,28 @@ fn reference(
     lk: usize,
     valid: &[Vec<bool>],
 ) -> Vec<f32> {
+    let weight: Vec<Vec<f64>> = valid
+        .iter()
+        .map(|row| row.iter().map(|&x| f64::from(u8::from(x))).collect())
+        .collect();
+    reference_weighted(varmap, d, h, q, k, v, b, lq, lk, &weight)
+}
+
+/// The same computation with real key weights `m`: attention weights `m_j e^{s_j} / Σ_k m_k e^{s_k}`
+/// (0/1 weights are the key padding mask).
+#[allow(clippy::too_many_arguments)]
+fn reference_weighted(
+    varmap: &VarMap,
+    d: usize,
+    h: usize,
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    b: usize,
+    lq: usize,
+    lk: usize,
+    weight: &[Vec<f64>],
+) -> Vec<f32> {
     let w = values(varmap, "in_proj_weight");
     let bias = values(varmap, "in_proj_bias");
     let wo = values(varmap, "out_proj.weight");
@@ -61,18 +83,20 @@ fn reference(
         for i in 0..lq {
             let mut concat = vec![0f64; d];
             for head in 0..h {
-                let mut scores = vec![f64::NEG_INFINITY; lk];
+                let mut scores = vec![0f64; lk];
                 for (j, s) in scores.iter_mut().enumerate() {
-                    if valid[bi][j] {
-                        let mut dot = 0.0;
-                        for c in 0..dh {
-                            dot += qp[i * d + head * dh + c] * kp[j * d + head * dh + c];
-                        }
-                        *s = dot / (dh as f64).sqrt();
+                    let mut dot = 0.0;
+                    for c in 0..dh {
+                        dot += qp[i * d + head * dh + c] * kp[j * d + head * dh + c];
                     }
+                    *s = dot / (dh as f64).sqrt();
                 }
                 let m = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                let e: Vec<f64> = scores.iter().map(|s| (s - m).exp()).collect();
+                let e: Vec<f64> = scores
+                    .iter()
+                    .zip(&weight[bi])
+                    .map(|(s, w)| w * (s - m).exp())
+                    .collect();
                 let z: f64 = e.iter().sum();
                 for c in 0..dh {
                     concat[head * dh + c] =
@@ -254,4 +278,73 @@ fn wrong_shapes_and_head_counts_are_reported() {
         }) => assert_eq!(got, vec![1, 2, 6]),
         other => panic!("{other:?}"),
     }
+}
+
+/// `forward_with_key_gradient`: the output of the hard mask, and the gradient with respect to
+/// the key weights of `reference_weighted` (attention with real key weights), by central
+/// differences in f64 — for masked keys (weight 0) too: what including them would do.
+#[test]
+fn key_gradient_is_that_of_attention_with_real_key_weights() {
+    let (b, lq, lk, d, h) = (2, 1, 5, 8, 2);
+    let varmap = VarMap::new();
+    let attn = MultiHeadAttention::new(d, h, vb(&varmap)).unwrap();
+    let mut rng = Rng::new(21);
+    let q = rng.tensor(&[b, lq, d]);
+    let k = rng.tensor(&[b, lk, d]);
+    let v = rng.tensor(&[b, lk, d]);
+    let r = rng.tensor(&[b, lq, d]);
+    let mask = [[1f32, 0., 1., 1., 0.], [1., 1., 0., 0., 0.]];
+    // The last key of sample 1 is padding: no gradient, and not in p.
+    let real = Tensor::new(
+        &[[1f32, 1., 1., 1., 1.], [1., 1., 1., 1., 0.]],
+        &Device::Cpu,
+    )
+    .unwrap();
+    let hard = Tensor::new(&mask, &Device::Cpu).unwrap();
+    let m = candle_core::Var::from_tensor(&hard).unwrap();
+    let out = attn
+        .forward_with_key_gradient(&q, &k, &v, &hard, m.as_tensor(), &real)
+        .unwrap();
+    assert!(max_abs_diff(&out, &attn.forward(&q, &k, &v, Some(&hard)).unwrap()) < 1e-6);
+    let loss = out.mul(&r).unwrap().sum_all().unwrap();
+    let g = common::flat(loss.backward().unwrap().get(m.as_tensor()).unwrap());
+    let (qf, kf, vf, rf) = (
+        common::flat(&q),
+        common::flat(&k),
+        common::flat(&v),
+        common::flat(&r),
+    );
+    let objective = |weight: &[Vec<f64>]| -> f64 {
+        // Padding is out of p: a zero weight for sample 1's last key.
+        reference_weighted(&varmap, d, h, &qf, &kf, &vf, b, lq, lk, weight)
+            .iter()
+            .zip(&rf)
+            .map(|(o, r)| f64::from(*o) * f64::from(*r))
+            .sum()
+    };
+    let eps = 1e-3;
+    let mut nonzero = 0;
+    for bi in 0..b {
+        for j in 0..lk {
+            let base: Vec<Vec<f64>> = mask
+                .iter()
+                .map(|row| row.iter().map(|&x| f64::from(x)).collect())
+                .collect();
+            let want = if bi == 1 && j == lk - 1 {
+                0.0
+            } else {
+                let (mut up, mut down) = (base.clone(), base);
+                up[bi][j] += eps;
+                down[bi][j] -= eps;
+                (objective(&up) - objective(&down)) / (2.0 * eps)
+            };
+            let got = f64::from(g[bi * lk + j]);
+            assert!(
+                (got - want).abs() < 2e-3,
+                "sample {bi} key {j}: {got} vs {want}"
+            );
+            nonzero += usize::from(mask[bi][j] == 0.0 && want.abs() > 1e-3);
+        }
+    }
+    assert!(nonzero > 0, "masked keys should get a gradient");
 }

@@ -725,3 +725,64 @@ fn counterfactual_settings_are_validated_and_left_out_of_the_json_when_unset() {
     assert_eq!(back.counterfactual_weight, Some(0.5));
     assert_eq!(back.counterfactual_margin, Some(0.0));
 }
+
+/// `co_member_gradient`: the same forward pass (evaluation and training outputs equal bit for
+/// bit, the fast path included through `forward`'s values), another backward pass (the
+/// relative readout's mask reaches forming), and absent from the JSON when off.
+#[test]
+fn the_co_member_gradient_changes_only_the_backward_pass() {
+    let base = NestConfig {
+        clustering: nest_model::ClusteringMode::Anchored,
+        readout: nest_model::Readout::TargetRelative,
+        beta_max: 0.05,
+        ..small_cfg(Ablation::Full)
+    };
+    let cfg = NestConfig {
+        co_member_gradient: true,
+        ..base.clone()
+    };
+    assert!(!serde_json::to_string(&base).unwrap().contains("co_member"));
+    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    assert!(back.co_member_gradient);
+    let varmap = VarMap::new();
+    let on = NestModel::new(&cfg, vb(&varmap)).unwrap();
+    let off = NestModel::new(&base, vb(&varmap)).unwrap();
+    // Scenes of 10 and 8 walkers 1.5 m apart: not every agent shares a hyperedge with the
+    // target, so some masked keys can learn to join.
+    let batch = collate(&[
+        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, &cfg),
+        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, &cfg),
+    ]);
+    assert!(
+        nest_model::readout::co_members(
+            on.forward(&batch, Sampling::Eval { seed: 7 })
+                .unwrap()
+                .hypergraph
+                .as_ref()
+                .unwrap()
+        )[..10]
+            .contains(&0.0),
+        "the target of the unpadded sample should not read every agent"
+    );
+    assert_eq!(pred_diff(&eval(&on, &batch), &eval(&off, &batch)), 0.0);
+    let criterion = NestLoss::for_config(&cfg);
+    let train = |m: &NestModel| {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        m.loss(&batch, Sampling::Train(&mut rng), &criterion)
+            .unwrap()
+            .1
+    };
+    let (a, b) = (train(&on), train(&off));
+    let s = |t: &Tensor| t.to_scalar::<f32>().unwrap();
+    assert_eq!(s(&a.total), s(&b.total));
+    let (ga, gb) = (a.total.backward().unwrap(), b.total.backward().unwrap());
+    let vars = varmap.data().lock().unwrap();
+    let w = vars
+        .get("forming.w_c.weight")
+        .expect("anchored C's projection");
+    let diff = common::max_abs_diff(ga.get(w).unwrap(), gb.get(w).unwrap());
+    assert!(diff > 0.0, "the readout's mask must add a gradient to C");
+    // Parameters after forming see the same gradient: the attention's own gradient is w's.
+    let p = vars.get("predictor.generators.0.head.weight").unwrap();
+    assert!(common::max_abs_diff(ga.get(p).unwrap(), gb.get(p).unwrap()) < 1e-6);
+}
