@@ -117,6 +117,16 @@ class NestConfig:
     #: ``c`` of the balanced winner-takes-all (``NestConfig::wta_capacity``, training only);
     #: ``None``: each sample trains its own best mode, and the field is left out of the JSON.
     wta_capacity: Optional[float] = None
+    #: ``λ_cf`` of the counterfactual hinge (``NestConfig::counterfactual_weight``, training
+    #: only, not implemented by the twin's training step); ``None``: off, left out of the JSON.
+    counterfactual_weight: Optional[float] = None
+    #: ``m`` of the counterfactual hinge (``NestConfig::counterfactual_margin``); ``None``:
+    #: ``COUNTERFACTUAL_MARGIN`` in Rust, left out of the JSON.
+    counterfactual_margin: Optional[float] = None
+    #: The relative readout's co-member mask with a straight-through gradient
+    #: (``NestConfig::co_member_gradient``; the forward pass is the same); ``False`` is left out
+    #: of the JSON, as Rust's ``skip_serializing_if``.
+    co_member_gradient: bool = False
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -261,6 +271,14 @@ class NestConfig:
             c = self.wta_capacity
             if not (math.isfinite(c) and c >= 1.0):
                 raise ConfigError("wta_capacity", f"must be finite and >= 1, got {c}")
+        if self.counterfactual_weight is not None:
+            w = self.counterfactual_weight
+            if not (math.isfinite(w) and w > 0.0):
+                raise ConfigError("counterfactual_weight", f"must be finite and > 0, got {w}")
+        if self.counterfactual_margin is not None:
+            m = self.counterfactual_margin
+            if not (math.isfinite(m) and m >= 0.0):
+                raise ConfigError("counterfactual_margin", f"must be finite and >= 0, got {m}")
         if self.input_scale is not None:
             if len(self.input_scale) != 8:
                 raise ConfigError("input_scale", f"must hold 8 divisors, got {len(self.input_scale)}")
@@ -300,12 +318,14 @@ class NestConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every field in declaration order (the Rust serialisation order); an unset
-        ``input_scale``, ``anchor_sigma`` or ``wta_capacity`` is left out, as Rust's
+        ``input_scale``, ``anchor_sigma``, ``wta_capacity``, ``counterfactual_weight`` or
+        ``counterfactual_margin`` and a false ``co_member_gradient`` are left out, as Rust's
         ``skip_serializing_if``."""
         return {
             f.name: getattr(self, f.name)
             for f in fields(self)
             if not (f.name in _OPTIONAL_OMITTED and getattr(self, f.name) is None)
+            and not (f.name == "co_member_gradient" and not self.co_member_gradient)
         }
 
     def to_json(self, pretty: bool = False) -> str:
@@ -319,7 +339,7 @@ class NestConfig:
             data["size_prior_members"] = float(data["size_prior_members"])
         if "input_scale" in data:
             data["input_scale"] = [float(v) for v in data["input_scale"]]
-        for name in ("anchor_sigma", "wta_capacity"):
+        for name in _OPTIONAL_OMITTED[1:]:
             if name in data:
                 data[name] = float(data[name])
         if pretty:
@@ -332,7 +352,8 @@ class NestConfig:
 
 
 #: Optional fields that Rust leaves out of the JSON when unset (``skip_serializing_if``).
-_OPTIONAL_OMITTED = ("input_scale", "anchor_sigma", "wta_capacity")
+_OPTIONAL_OMITTED = ("input_scale", "anchor_sigma", "wta_capacity", "counterfactual_weight",
+                     "counterfactual_margin")
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:
@@ -347,7 +368,7 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError("json", f"{name}: expected an integer or null, got {value!r}")
         return value
-    if name == "cv_prior":
+    if name in ("cv_prior", "co_member_gradient"):
         if not isinstance(value, bool):
             raise ConfigError("json", f"{name}: expected a boolean, got {value!r}")
         return value
@@ -355,7 +376,7 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         if not isinstance(value, str) or value not in _ENUMS[name]:
             raise ConfigError("json", f"{name}: unknown variant {value!r}")
         return value
-    if name in ("size_prior_members", "anchor_sigma", "wta_capacity") and value is None:
+    if name in ("size_prior_members",) + _OPTIONAL_OMITTED[1:] and value is None:
         return None
     if name == "input_scale":
         if value is None:

@@ -584,6 +584,9 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
         ('{"size_prior_members": -1}', "size_prior_members"),
         ('{"alpha_slope_floor": 0.3}', "alpha_slope_floor"),
         ('{"wta_capacity": 0.5}', "wta_capacity"),
+        ('{"counterfactual_weight": 0}', "counterfactual_weight"),
+        ('{"counterfactual_margin": -0.1}', "counterfactual_margin"),
+        ('{"co_member_gradient": 1}', "json"),
         ('{"bogus": 1}', "json"),
         ('{"readout": "max"}', "json"),
         ('{"hidden": 6.5}', "json"),
@@ -622,6 +625,17 @@ def test_balanced_wta_matches_the_hand_worked_cases_of_the_rust_tests() -> None:
     assert NestLoss.for_config(cfg).wta_capacity == 1.5
     assert json.loads(cfg.to_json())["wta_capacity"] == 1.5
     assert "wta_capacity" not in NestConfig().to_dict()
+
+
+def test_training_only_options_round_trip_and_are_left_out_when_unset() -> None:
+    text = '{"counterfactual_weight": 1, "counterfactual_margin": 0.05, "co_member_gradient": true}'
+    cfg = NestConfig.from_json(text)
+    back = json.loads(cfg.to_json())
+    assert back["counterfactual_weight"] == 1.0 and back["counterfactual_margin"] == 0.05
+    assert back["co_member_gradient"] is True
+    plain = NestConfig().to_dict()
+    for name in ("counterfactual_weight", "counterfactual_margin", "co_member_gradient"):
+        assert name not in plain
 
 
 # ----------------------------------------------------------------- options and ablations

@@ -36,7 +36,7 @@ pub type Published = (&'static str, &'static str, [(f64, f64); 6]);
 
 /// One fold's numbers in the main job: samples, then (minADE, minFDE) of NEST (best-of-K),
 /// constant velocity (one mode) and cv-multi (best-of-K).
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 struct FoldRow {
     samples: u64,
     nest: (f64, f64),
@@ -44,6 +44,52 @@ struct FoldRow {
     nest5: (f64, f64),
     cv: (f64, f64),
     cvm: (f64, f64),
+    /// NEST's (minADE, minFDE) of each random draw (one entry without `--draws`).
+    draws: Vec<(f64, f64)>,
+}
+
+/// Mean, sample standard deviation (0 for one draw) and the values over the draws, per fold
+/// (in table order) and for the five-fold average of each draw.
+type Spread = ((f64, f64), (f64, f64), Vec<(f64, f64)>);
+
+fn draw_spread(per_fold: &BTreeMap<&str, FoldRow>) -> Vec<(String, Spread)> {
+    let stats = |values: Vec<(f64, f64)>| -> Spread {
+        let n = values.len().max(1) as f64;
+        let mean = values
+            .iter()
+            .fold((0.0, 0.0), |acc, v| (acc.0 + v.0 / n, acc.1 + v.1 / n));
+        let sd = if values.len() < 2 {
+            (0.0, 0.0)
+        } else {
+            let (a, b) = values.iter().fold((0.0, 0.0), |acc, v| {
+                (
+                    acc.0 + (v.0 - mean.0).powi(2),
+                    acc.1 + (v.1 - mean.1).powi(2),
+                )
+            });
+            ((a / (n - 1.0)).sqrt(), (b / (n - 1.0)).sqrt())
+        };
+        (mean, sd, values)
+    };
+    let mut out: Vec<(String, Spread)> = FOLDS
+        .iter()
+        .filter_map(|f| {
+            per_fold
+                .get(f)
+                .map(|v| ((*f).to_string(), stats(v.draws.clone())))
+        })
+        .collect();
+    let draws = per_fold.values().map(|v| v.draws.len()).min().unwrap_or(0);
+    let folds = per_fold.len().max(1) as f64;
+    let averages = (0..draws)
+        .map(|d| {
+            per_fold.values().fold((0.0, 0.0), |acc, v| {
+                (acc.0 + v.draws[d].0 / folds, acc.1 + v.draws[d].1 / folds)
+            })
+        })
+        .collect();
+    out.push(("average".into(), stats(averages)));
+    out
 }
 
 /// The five ETH/UCY folds in the conventional table order.
@@ -128,6 +174,12 @@ pub struct Args {
     /// its interaction module (also ablation C).
     #[arg(long)]
     target_only: bool,
+    /// With `--hypergraph random[:SEED]` and no checkpoint: evaluate `N` random draws, seeds
+    /// `SEED .. SEED + N`, and report their mean (the table's NEST row) and, per fold and for
+    /// the average, the standard deviation over the draws. One draw is a noisy estimate of a
+    /// counterfactual whose expected effect may be smaller than its spread.
+    #[arg(long, default_value_t = 1)]
+    draws: u64,
 }
 
 /// Leaves every sample with only its target agent ([`Sample::keep_target_only`]).
@@ -282,6 +334,16 @@ fn split_dataset(recorded: &str) -> (String, Option<String>) {
 
 /// Runs the task.
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    if args.draws == 0 {
+        bail!("--draws must be at least 1");
+    }
+    if args.draws > 1
+        && (args.checkpoint.is_some() || !matches!(args.hypergraph, HypergraphMode::Random { .. }))
+    {
+        bail!(
+            "--draws N > 1 needs --hypergraph random[:SEED] and no --checkpoint (the five-fold table)"
+        );
+    }
     match &args.checkpoint {
         Some(path) => one(args, path),
         None => main_job(args),
@@ -393,14 +455,40 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 _ => bail!("fold {fold}: no metrics"),
             }
         };
+        // Further random draws: the model's predictions only (the baselines do not change).
+        let mut draws = vec![(get(0, k)?, get(0, 5.min(k))?)];
+        if let HypergraphMode::Random { seed } = args.hypergraph {
+            for d in 1..args.draws {
+                let drawn = model
+                    .clone()
+                    .with_hypergraph_mode(HypergraphMode::Random { seed: seed + d });
+                let records = predict_dataset_with(&drawn, &samples, args.batch_size, false)?;
+                let summary = summarise(&records, &[5.min(k), k])?;
+                let row = ReportRow::new(drawn.name(), summary);
+                match (at(&row, k), at(&row, 5.min(k))) {
+                    ((Some(a), Some(f)), (Some(a5), Some(f5))) => draws.push(((a, f), (a5, f5))),
+                    _ => bail!("fold {fold}, draw {}: no metrics", seed + d),
+                }
+                eprintln!("{fold}: random draw {} of {}", d + 1, args.draws);
+            }
+        }
+        let n = draws.len() as f64;
+        let mean = |f: &dyn Fn(&((f64, f64), (f64, f64))) -> (f64, f64)| {
+            let (a, b) = draws
+                .iter()
+                .map(f)
+                .fold((0.0, 0.0), |acc, v| (acc.0 + v.0, acc.1 + v.1));
+            (a / n, b / n)
+        };
         per_fold.insert(
             fold,
             FoldRow {
                 samples: rows.first().map_or(0, |r| r.summary.samples),
-                nest: get(0, k)?,
-                nest5: get(0, 5.min(k))?,
+                nest: mean(&|d| d.0),
+                nest5: mean(&|d| d.1),
                 cv: get(1, 1)?,
                 cvm: get(2, k)?,
+                draws: draws.iter().map(|d| d.0).collect(),
             },
         );
     }
@@ -467,6 +555,31 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
     for (name, _, values) in PUBLISHED {
         line(&format!("{name} (published)"), &values);
     }
+    let spread = draw_spread(&per_fold);
+    if args.draws > 1 {
+        if let HypergraphMode::Random { seed } = args.hypergraph {
+            println!(
+                "\nrandom hypergraph, {} draws (seeds {seed}..{}): mean ± standard deviation over the draws\n",
+                args.draws,
+                seed + args.draws - 1
+            );
+        }
+        println!("| minADE_{k} / minFDE_{k} | mean | sd | per draw |\n|---|---:|---:|---|");
+        for (name, (mean, sd, per)) in &spread {
+            let per: Vec<String> = per
+                .iter()
+                .map(|(a, f)| format!("{a:.4} / {f:.4}"))
+                .collect();
+            println!(
+                "| {name} | {:.4} / {:.4} | {:.4} / {:.4} | {} |",
+                mean.0,
+                mean.1,
+                sd.0,
+                sd.1,
+                per.join(", ")
+            );
+        }
+    }
     let samples: Vec<String> = FOLDS
         .iter()
         .filter_map(|f| per_fold.get(f).map(|v| format!("{f} {}", v.samples)))
@@ -521,9 +634,71 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 "cv-multi": baseline(&|v| v.cvm, cvm_avg, &ade, &fde),
             },
             "published": published,
+            "draws": {
+                "count": args.draws,
+                "rows": spread
+                    .iter()
+                    .map(|(name, (mean, sd, per))| {
+                        (
+                            name.clone(),
+                            json!({
+                                "mean": { ade.clone(): mean.0, fde.clone(): mean.1 },
+                                "sd": { ade.clone(): sd.0, fde.clone(): sd.1 },
+                                "per_draw": per.iter().map(|(a, f)| json!({ ade.clone(): a, fde.clone(): f })).collect::<Vec<_>>(),
+                            }),
+                        )
+                    })
+                    .collect::<serde_json::Map<String, Value>>(),
+            },
         });
         write(out, &(serde_json::to_string_pretty(&value)? + "\n"))?;
         println!("wrote {}", out.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(draws: Vec<(f64, f64)>) -> FoldRow {
+        FoldRow {
+            samples: 1,
+            nest: draws[0],
+            nest5: draws[0],
+            cv: (0.0, 0.0),
+            cvm: (0.0, 0.0),
+            draws,
+        }
+    }
+
+    /// Mean and sample standard deviation (n − 1) worked by hand: draws (1, 2), (3, 6) on one
+    /// fold and (2, 2), (2, 4) on another. Fold a: mean (2, 4), sd (√2, √8); fold b: mean (2, 3),
+    /// sd (0, √2); the per-draw averages (1.5, 2), (2.5, 5): mean (2, 3.5), sd (√0.5, √4.5).
+    #[test]
+    fn draw_spread_matches_the_hand_computation() {
+        let mut folds = BTreeMap::new();
+        folds.insert("eth", row(vec![(1.0, 2.0), (3.0, 6.0)]));
+        folds.insert("hotel", row(vec![(2.0, 2.0), (2.0, 4.0)]));
+        let spread = draw_spread(&folds);
+        let names: Vec<&str> = spread.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["eth", "hotel", "average"]);
+        let close = |a: (f64, f64), b: (f64, f64)| {
+            assert!(
+                (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                "{a:?} vs {b:?}"
+            );
+        };
+        close(spread[0].1.0, (2.0, 4.0));
+        close(spread[0].1.1, (2f64.sqrt(), 8f64.sqrt()));
+        close(spread[1].1.0, (2.0, 3.0));
+        close(spread[1].1.1, (0.0, 2f64.sqrt()));
+        close(spread[2].1.0, (2.0, 3.5));
+        close(spread[2].1.1, (0.5f64.sqrt(), 4.5f64.sqrt()));
+        assert_eq!(spread[2].1.2, vec![(1.5, 2.0), (2.5, 5.0)]);
+        // One draw: no spread.
+        let mut one = BTreeMap::new();
+        one.insert("eth", row(vec![(1.0, 2.0)]));
+        close(draw_spread(&one)[0].1.1, (0.0, 0.0));
+    }
 }
