@@ -48,6 +48,9 @@ struct FoldRow {
     draws: Vec<(f64, f64)>,
 }
 
+/// One draw's NEST (minADE_K, minFDE_K) and (minADE_5, minFDE_5).
+type DrawMetrics = ((f64, f64), (f64, f64));
+
 /// Mean, sample standard deviation (0 for one draw) and the values over the draws, per fold
 /// (in table order) and for the five-fold average of each draw.
 type Spread = ((f64, f64), (f64, f64), Vec<(f64, f64)>);
@@ -456,7 +459,8 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             }
         };
         // Further random draws: the model's predictions only (the baselines do not change).
-        let mut draws = vec![(get(0, k)?, get(0, 5.min(k))?)];
+        // (best-of-K, top-5) of each draw.
+        let mut draws: Vec<DrawMetrics> = vec![(get(0, k)?, get(0, 5.min(k))?)];
         if let HypergraphMode::Random { seed } = args.hypergraph {
             for d in 1..args.draws {
                 let drawn = model
@@ -473,7 +477,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             }
         }
         let n = draws.len() as f64;
-        let mean = |f: &dyn Fn(&((f64, f64), (f64, f64))) -> (f64, f64)| {
+        let mean = |f: &dyn Fn(&DrawMetrics) -> (f64, f64)| {
             let (a, b) = draws
                 .iter()
                 .map(f)
