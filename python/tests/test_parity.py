@@ -636,6 +636,13 @@ def test_training_only_options_round_trip_and_are_left_out_when_unset() -> None:
     plain = NestConfig().to_dict()
     for name in ("counterfactual_weight", "counterfactual_margin", "co_member_gradient"):
         assert name not in plain
+    # Training with them is Rust's alone: the twin refuses rather than differ.
+    from nest_torch.loss import model_loss
+
+    model = nest_torch.NestModel(NestConfig(hidden=16, heads=2, co_member_gradient=True))
+    batch = nest_torch.load_batch(sorted(GOLDEN.glob("*.safetensors"))[0])
+    with pytest.raises(NotImplementedError):
+        model_loss(model, batch, sampling="train", generator=torch.Generator().manual_seed(0))
 
 
 # ----------------------------------------------------------------- options and ablations
