@@ -127,6 +127,9 @@ class NestConfig:
     #: (``NestConfig::co_member_gradient``; the forward pass is the same); ``False`` is left out
     #: of the JSON, as Rust's ``skip_serializing_if``.
     co_member_gradient: bool = False
+    #: ``λ_o`` of the overlap prior (``NestConfig::overlap_prior_weight``, training only, not
+    #: implemented by the twin's training step); ``None``: off, left out of the JSON.
+    overlap_prior_weight: Optional[float] = None
 
     # ----------------------------------------------------------------- presets
     # The settings of issue 12 shared by every preset (``NestConfig::groups`` in Rust); the
@@ -275,6 +278,10 @@ class NestConfig:
             w = self.counterfactual_weight
             if not (math.isfinite(w) and w > 0.0):
                 raise ConfigError("counterfactual_weight", f"must be finite and > 0, got {w}")
+        if self.overlap_prior_weight is not None:
+            w = self.overlap_prior_weight
+            if not (math.isfinite(w) and w > 0.0):
+                raise ConfigError("overlap_prior_weight", f"must be finite and > 0, got {w}")
         if self.counterfactual_margin is not None:
             m = self.counterfactual_margin
             if not (math.isfinite(m) and m >= 0.0):
@@ -319,7 +326,8 @@ class NestConfig:
     def to_dict(self) -> dict[str, Any]:
         """Every field in declaration order (the Rust serialisation order); an unset
         ``input_scale``, ``anchor_sigma``, ``wta_capacity``, ``counterfactual_weight`` or
-        ``counterfactual_margin`` and a false ``co_member_gradient`` are left out, as Rust's
+        ``counterfactual_margin``, ``overlap_prior_weight`` and a false ``co_member_gradient``
+        are left out, as Rust's
         ``skip_serializing_if``."""
         return {
             f.name: getattr(self, f.name)
@@ -353,7 +361,7 @@ class NestConfig:
 
 #: Optional fields that Rust leaves out of the JSON when unset (``skip_serializing_if``).
 _OPTIONAL_OMITTED = ("input_scale", "anchor_sigma", "wta_capacity", "counterfactual_weight",
-                     "counterfactual_margin")
+                     "counterfactual_margin", "overlap_prior_weight")
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:

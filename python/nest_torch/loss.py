@@ -183,11 +183,15 @@ def model_loss(
     hypergraph's memberships when ``size_prior_weight > 0`` (and there is a hypergraph)."""
     criterion = criterion or NestLoss.for_config(model.config)
     cfg = model.config
-    if sampling == "train" and (cfg.counterfactual_weight is not None or cfg.co_member_gradient):
+    if sampling == "train" and (
+        cfg.counterfactual_weight is not None
+        or cfg.co_member_gradient
+        or cfg.overlap_prior_weight is not None
+    ):
         # Rather an error than a training step that silently differs from Rust's.
         raise NotImplementedError(
-            "the twin does not train with counterfactual_weight or co_member_gradient "
-            "(Rust-only training options; inference is unaffected)"
+            "the twin does not train with counterfactual_weight, co_member_gradient or "
+            "overlap_prior_weight (Rust-only training options; inference is unaffected)"
         )
     out = model(batch, sampling=sampling, seed=seed, generator=generator)
     parts = criterion(out.loc, out.scale, out.logits, batch.future, batch.future_mask)

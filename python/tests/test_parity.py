@@ -587,6 +587,7 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
         ('{"counterfactual_weight": 0}', "counterfactual_weight"),
         ('{"counterfactual_margin": -0.1}', "counterfactual_margin"),
         ('{"co_member_gradient": 1}', "json"),
+        ('{"overlap_prior_weight": -1}', "overlap_prior_weight"),
         ('{"bogus": 1}', "json"),
         ('{"readout": "max"}', "json"),
         ('{"hidden": 6.5}', "json"),
@@ -628,13 +629,16 @@ def test_balanced_wta_matches_the_hand_worked_cases_of_the_rust_tests() -> None:
 
 
 def test_training_only_options_round_trip_and_are_left_out_when_unset() -> None:
-    text = '{"counterfactual_weight": 1, "counterfactual_margin": 0.05, "co_member_gradient": true}'
+    text = ('{"counterfactual_weight": 1, "counterfactual_margin": 0.05, '
+            '"co_member_gradient": true, "overlap_prior_weight": 2}')
     cfg = NestConfig.from_json(text)
     back = json.loads(cfg.to_json())
     assert back["counterfactual_weight"] == 1.0 and back["counterfactual_margin"] == 0.05
+    assert back["overlap_prior_weight"] == 2.0
     assert back["co_member_gradient"] is True
     plain = NestConfig().to_dict()
-    for name in ("counterfactual_weight", "counterfactual_margin", "co_member_gradient"):
+    for name in ("counterfactual_weight", "counterfactual_margin", "co_member_gradient",
+                 "overlap_prior_weight"):
         assert name not in plain
     # Training with them is Rust's alone: the twin refuses rather than differ.
     from nest_torch.loss import model_loss

@@ -368,6 +368,12 @@ pub struct NestConfig {
     /// trained before the field existed.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub co_member_gradient: bool,
+    /// `λ_o`: with a value, training adds `λ_o ·` [`crate::loss::overlap_prior`], the mean
+    /// over the samples' pairs of hyperedges of the fraction of agents the two share, so that
+    /// groups do not repeat one another. `None` (default, not written to the JSON): off, as
+    /// in every checkpoint trained before the field existed. Training only; finite and > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlap_prior_weight: Option<f64>,
 }
 
 impl Default for NestConfig {
@@ -412,6 +418,7 @@ impl Default for NestConfig {
             counterfactual_weight: None,
             counterfactual_margin: None,
             co_member_gradient: false,
+            overlap_prior_weight: None,
         }
     }
 }
@@ -721,6 +728,14 @@ impl NestConfig {
         {
             return fail(
                 "counterfactual_weight",
+                format!("must be finite and > 0, got {w}"),
+            );
+        }
+        if let Some(w) = self.overlap_prior_weight
+            && !(w.is_finite() && w > 0.0)
+        {
+            return fail(
+                "overlap_prior_weight",
                 format!("must be finite and > 0, got {w}"),
             );
         }

@@ -73,7 +73,7 @@ pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
 pub use loss::{
     COUNTERFACTUAL_MARGIN, LossNorm, LossParts, NestLoss, capped_assignment, counterfactual_hinge,
-    membership_prior, membership_prior_members, membership_prior_normed,
+    membership_prior, membership_prior_members, membership_prior_normed, overlap_prior,
 };
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;

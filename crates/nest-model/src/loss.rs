@@ -271,6 +271,50 @@ impl NestLoss {
     }
 }
 
+/// The overlap prior ([`NestConfig::overlap_prior_weight`]): for each sample `b` with
+/// `n_b ≥ 2` valid agents and each pair of hyperedges `j < k`, the fraction of the sample's
+/// agents in both, `o_bjk = (1/n_b) Σ_i p_bij p_bik`, of the definite memberships `p` (as
+/// [`membership_prior`]'s); the prior is the mean of `o_bjk` over those samples and pairs
+/// (`S · s(s − 1)/2` of them, `S` the samples, or `norm.cells · (s − 1)/2` for a shard of a
+/// larger batch). Computed per agent as `Σ_{j<k} p_ij p_ik = ((Σ_j p_ij)² − Σ_j p_ij²) / 2`.
+///
+/// # Shapes
+/// `membership [B, N, s]`, `agent_valid [B, N]` → a scalar.
+///
+/// # Errors
+/// [`crate::ModelError::Shape`] when the shapes disagree; [`crate::ModelError::Candle`]
+/// otherwise.
+pub fn overlap_prior(
+    membership: &Tensor,
+    agent_valid: &Tensor,
+    norm: Option<&LossNorm>,
+) -> Result<Tensor> {
+    let (b, n, s) = membership.dims3()?;
+    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+    let valid = agent_valid.to_dtype(membership.dtype())?;
+    let count = valid.sum_keepdim(1)?; // [B, 1]
+    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
+    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
+    let pairs = ((p.sum(2)?.sqr()? - p.sqr()?.sum(2)?)? * 0.5)?; // [B, N]
+    let per_sample = pairs
+        .sum_keepdim(1)?
+        .broadcast_div(&count.clamp(1.0, f64::MAX)?)?
+        .mul(&eligible)?; // [B, 1]
+    let per_pair = (s * s.saturating_sub(1)) as f64 / 2.0;
+    let cells = match norm {
+        Some(norm) => norm.cells / s.max(1) as f64 * per_pair,
+        None => {
+            f64::from(
+                eligible
+                    .to_dtype(DType::F32)?
+                    .sum_all()?
+                    .to_scalar::<f32>()?,
+            ) * per_pair
+        }
+    };
+    Ok(per_sample.sum_all()?.affine(1.0 / cells.max(1.0), 0.0)?)
+}
+
 /// `m` of [`counterfactual_hinge`] when [`NestConfig::counterfactual_margin`] is unset: 0.02
 /// nats, about a 1 % smaller error (two Laplace coordinates whose `|y − μ| / b` is of order
 /// one each).

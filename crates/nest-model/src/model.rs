@@ -462,6 +462,11 @@ impl NestModel {
                 parts.prior = prior;
             }
         }
+        if let (Some(weight), Some(graph)) = (self.config.overlap_prior_weight, &output.hypergraph)
+        {
+            let overlap = crate::loss::overlap_prior(&graph.membership, &batch.agent_valid, norm)?;
+            parts.total = (&parts.total + (&overlap * weight)?)?;
+        }
         Ok((output, parts))
     }
 }

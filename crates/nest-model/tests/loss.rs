@@ -372,3 +372,43 @@ fn nll_sample_is_the_unreduced_nll() {
     let parts = NestLoss::default().forward(&p, &future, &none).unwrap();
     assert_eq!(flat(&parts.nll_sample), vec![0.0]);
 }
+
+/// `overlap_prior`, worked by hand: sample 0 has three agents with memberships (1, 1, 0),
+/// (1, 1, 1), (0, 0, 1) in three hyperedges; pairs (0, 1) share agents 0 and 1 (2/3), (0, 2)
+/// and (1, 2) agent 1 (1/3 each): mean 4/9. Sample 1 has one valid agent and counts for nothing
+/// (its padded rows hold garbage memberships). With a soft membership 0.5 the shared fraction
+/// is the product.
+#[test]
+fn overlap_prior_matches_the_hand_computation() {
+    let dev = Device::Cpu;
+    let membership = Tensor::new(
+        &[
+            [[1f32, 1., 0.], [1., 1., 1.], [0., 0., 1.]],
+            [[1., 1., 1.], [1., 1., 1.], [1., 1., 1.]],
+        ],
+        &dev,
+    )
+    .unwrap();
+    let valid = Tensor::new(&[[1f32, 1., 1.], [1., 0., 0.]], &dev).unwrap();
+    let o = nest_model::overlap_prior(&membership, &valid, None).unwrap();
+    close_to(scalar(&o), 4.0 / 9.0, 1e-6);
+    // A shard's share of a batch whose (sample, hyperedge) cells are twice these: half.
+    let norm = nest_model::LossNorm {
+        samples: 2.0,
+        cells: 6.0,
+        agents: 6.0,
+    };
+    let half = nest_model::overlap_prior(&membership, &valid, Some(&norm)).unwrap();
+    close_to(scalar(&half), 2.0 / 9.0, 1e-6);
+    // Soft: agent 0 at (0.5, 0.5, 0) shares 0.25 between hyperedges 0 and 1.
+    let soft = Tensor::new(&[[[0.5f32, 0.5, 0.], [0., 0., 1.]]], &dev).unwrap();
+    let v2 = Tensor::new(&[[1f32, 1.]], &dev).unwrap();
+    let o = nest_model::overlap_prior(&soft, &v2, None).unwrap();
+    close_to(scalar(&o), (0.25 / 2.0) / 3.0, 1e-6);
+    // Disjoint groups: nothing.
+    let apart = Tensor::new(&[[[1f32, 0., 0.], [0., 1., 0.]]], &dev).unwrap();
+    assert_eq!(
+        scalar(&nest_model::overlap_prior(&apart, &v2, None).unwrap()),
+        0.0
+    );
+}

@@ -786,3 +786,48 @@ fn the_co_member_gradient_changes_only_the_backward_pass() {
     let p = vars.get("predictor.generators.0.head.weight").unwrap();
     assert!(common::max_abs_diff(ga.get(p).unwrap(), gb.get(p).unwrap()) < 1e-6);
 }
+
+/// `overlap_prior_weight`: the loss gains `λ_o · overlap_prior` of the formed memberships; the
+/// weight is validated and left out of the JSON when unset.
+#[test]
+fn the_overlap_prior_is_added_with_its_weight() {
+    let base = NestConfig {
+        clustering: nest_model::ClusteringMode::Anchored,
+        beta_max: 0.05,
+        ..small_cfg(Ablation::Full)
+    };
+    let cfg = NestConfig {
+        overlap_prior_weight: Some(2.0),
+        ..base.clone()
+    };
+    for bad in [0.0, -1.0, f64::NAN] {
+        let err = NestConfig {
+            overlap_prior_weight: Some(bad),
+            ..base.clone()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("overlap_prior_weight"), "{err}");
+    }
+    assert!(!serde_json::to_string(&base).unwrap().contains("overlap"));
+    let varmap = VarMap::new();
+    let on = NestModel::new(&cfg, vb(&varmap)).unwrap();
+    let off = NestModel::new(&base, vb(&varmap)).unwrap();
+    let batch = collate(&[
+        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, &cfg),
+        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, &cfg),
+    ]);
+    let criterion = NestLoss::for_config(&cfg);
+    let (out, a) = on
+        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
+        .unwrap();
+    let (_, b) = off
+        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
+        .unwrap();
+    let graph = out.hypergraph.as_ref().unwrap();
+    let overlap = nest_model::overlap_prior(&graph.membership, &batch.agent_valid, None).unwrap();
+    let s = |t: &Tensor| f64::from(t.to_scalar::<f32>().unwrap());
+    assert!(s(&overlap) > 0.0, "groups of 10 and 8 walkers overlap");
+    assert!((s(&a.total) - s(&b.total) - 2.0 * s(&overlap)).abs() < 1e-5);
+}
