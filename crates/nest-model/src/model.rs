@@ -348,7 +348,13 @@ impl NestModel {
     /// The forward pass and the loss against `batch.future`, plus
     /// `criterion.size_prior_weight ·` [`crate::loss::membership_prior`] (or
     /// [`crate::loss::membership_prior_members`]) of the hypergraph's
-    /// soft memberships when that weight is positive (and the model has a hypergraph).
+    /// soft memberships when that weight is positive (and the model has a hypergraph). Two
+    /// terms come from the model's own configuration, not from `criterion`: with
+    /// [`NestConfig::overlap_prior_weight`] `λ_o ·` [`crate::loss::overlap_prior`] of the
+    /// same memberships, and, under [`Sampling::Train`] only, with
+    /// [`NestConfig::counterfactual_weight`] `λ_cf ·` [`crate::loss::counterfactual_hinge`]
+    /// against a second pass over the `random` counterfactual of the formed hypergraph
+    /// (`LossParts::counterfactual`).
     ///
     /// # Errors
     /// As [`NestModel::forward`] and [`NestLoss::forward`].
