@@ -289,12 +289,13 @@ pub fn overlap_prior(
     agent_valid: &Tensor,
     norm: Option<&LossNorm>,
 ) -> Result<Tensor> {
-    let (b, n, s) = membership.dims3()?;
-    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
-    let valid = agent_valid.to_dtype(membership.dtype())?;
-    let count = valid.sum_keepdim(1)?; // [B, 1]
-    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
-    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
+    let Masked {
+        p,
+        count,
+        eligible,
+        s,
+        ..
+    } = masked(membership, agent_valid)?;
     let pairs = ((p.sum(2)?.sqr()? - p.sqr()?.sum(2)?)? * 0.5)?; // [B, N]
     let per_sample = pairs
         .sum_keepdim(1)?
@@ -522,18 +523,49 @@ enum SizeTarget {
     Members(f64),
 }
 
+/// The memberships of the valid agents and the counts both priors share.
+struct Masked {
+    /// `p [B, N, s]`, 0 on padded rows.
+    p: Tensor,
+    /// `agent_valid [B, N]` in `p`'s dtype.
+    valid: Tensor,
+    /// Valid agents per sample `[B, 1]`.
+    count: Tensor,
+    /// 1 for the samples with at least two valid agents `[B, 1]`.
+    eligible: Tensor,
+    /// Hyperedges `s`.
+    s: usize,
+}
+
+fn masked(membership: &Tensor, agent_valid: &Tensor) -> Result<Masked> {
+    let (b, n, s) = membership.dims3()?;
+    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+    let valid = agent_valid.to_dtype(membership.dtype())?;
+    let count = valid.sum_keepdim(1)?;
+    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?;
+    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
+    Ok(Masked {
+        p,
+        valid,
+        count,
+        eligible,
+        s,
+    })
+}
+
 fn prior(
     membership: &Tensor,
     agent_valid: &Tensor,
     target: SizeTarget,
     norm: Option<&LossNorm>,
 ) -> Result<Tensor> {
-    let (b, n, s) = membership.dims3()?;
-    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
-    let valid = agent_valid.to_dtype(membership.dtype())?;
-    let count = valid.sum_keepdim(1)?; // [B, 1]
-    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
-    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
+    let Masked {
+        p,
+        valid,
+        count,
+        eligible,
+        s,
+    } = masked(membership, agent_valid)?;
     let count1 = count.clamp(1.0, f64::MAX)?;
     let m = p.sum(1)?.broadcast_div(&count1)?; // [B, s]
     let rho = match target {
