@@ -639,6 +639,29 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
     }
 }
 
+/// Seeded weights: the properties below hold for these weights, not for every draw.
+fn seeded(varmap: &VarMap) -> candle_nn::VarBuilder<'static> {
+    nest_model::seeded_var_builder(varmap, 17, candle_core::DType::F32, &Device::Cpu)
+}
+
+/// The anchored `C` with the relative readout, the setting of the issue-12 training options.
+fn anchored_relative_cfg() -> NestConfig {
+    NestConfig {
+        clustering: nest_model::ClusteringMode::Anchored,
+        readout: nest_model::Readout::TargetRelative,
+        beta_max: 0.05,
+        ..small_cfg(Ablation::Full)
+    }
+}
+
+/// Scenes of 10 and 8 walkers 1.5 m apart, large enough for overlapping groups.
+fn crowd(cfg: &NestConfig) -> Batch {
+    collate(&[
+        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, cfg),
+        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, cfg),
+    ])
+}
+
 /// `counterfactual_weight`: in training the total gains `λ_cf · L_cf` (the hinge of the formed
 /// against a random hypergraph of the same sizes), the rest of the loss is that of the same
 /// configuration without it (the branch draws its generator after the forward pass); a
@@ -646,20 +669,15 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
 /// evaluation has no counterfactual branch.
 #[test]
 fn the_counterfactual_hinge_adds_to_the_training_loss_only() {
-    let base = NestConfig {
-        clustering: nest_model::ClusteringMode::Anchored,
-        readout: nest_model::Readout::TargetRelative,
-        beta_max: 0.05,
-        ..small_cfg(Ablation::Full)
-    };
+    let base = anchored_relative_cfg();
     let cfg = NestConfig {
         counterfactual_weight: Some(2.0),
         counterfactual_margin: Some(50.0),
         ..base.clone()
     };
     let varmap = VarMap::new();
-    let model = NestModel::new(&cfg, vb(&varmap)).unwrap();
-    let plain = NestModel::new(&base, vb(&varmap)).unwrap();
+    let model = NestModel::new(&cfg, seeded(&varmap)).unwrap();
+    let plain = NestModel::new(&base, seeded(&varmap)).unwrap();
     let criterion = NestLoss::for_config(&cfg);
     let s = |t: &Tensor| f64::from(t.to_scalar::<f32>().unwrap());
     let train = |m: &NestModel, batch: &Batch| {
@@ -727,16 +745,11 @@ fn counterfactual_settings_are_validated_and_left_out_of_the_json_when_unset() {
 }
 
 /// `co_member_gradient`: the same forward pass (evaluation and training outputs equal bit for
-/// bit, the fast path included through `forward`'s values), another backward pass (the
+/// bit), another backward pass (the
 /// relative readout's mask reaches forming), and absent from the JSON when off.
 #[test]
 fn the_co_member_gradient_changes_only_the_backward_pass() {
-    let base = NestConfig {
-        clustering: nest_model::ClusteringMode::Anchored,
-        readout: nest_model::Readout::TargetRelative,
-        beta_max: 0.05,
-        ..small_cfg(Ablation::Full)
-    };
+    let base = anchored_relative_cfg();
     let cfg = NestConfig {
         co_member_gradient: true,
         ..base.clone()
@@ -745,14 +758,11 @@ fn the_co_member_gradient_changes_only_the_backward_pass() {
     let back: NestConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
     assert!(back.co_member_gradient);
     let varmap = VarMap::new();
-    let on = NestModel::new(&cfg, vb(&varmap)).unwrap();
-    let off = NestModel::new(&base, vb(&varmap)).unwrap();
-    // Scenes of 10 and 8 walkers 1.5 m apart: not every agent shares a hyperedge with the
-    // target, so some masked keys can learn to join.
-    let batch = collate(&[
-        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, &cfg),
-        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, &cfg),
-    ]);
+    let on = NestModel::new(&cfg, seeded(&varmap)).unwrap();
+    let off = NestModel::new(&base, seeded(&varmap)).unwrap();
+    // Not every agent of the crowd shares a hyperedge with the target, so some masked keys
+    // can learn to join.
+    let batch = crowd(&cfg);
     assert!(
         nest_model::readout::co_members(
             on.forward(&batch, Sampling::Eval { seed: 7 })
@@ -812,12 +822,9 @@ fn the_overlap_prior_is_added_with_its_weight() {
     }
     assert!(!serde_json::to_string(&base).unwrap().contains("overlap"));
     let varmap = VarMap::new();
-    let on = NestModel::new(&cfg, vb(&varmap)).unwrap();
-    let off = NestModel::new(&base, vb(&varmap)).unwrap();
-    let batch = collate(&[
-        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, &cfg),
-        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, &cfg),
-    ]);
+    let on = NestModel::new(&cfg, seeded(&varmap)).unwrap();
+    let off = NestModel::new(&base, seeded(&varmap)).unwrap();
+    let batch = crowd(&cfg);
     let criterion = NestLoss::for_config(&cfg);
     let (out, a) = on
         .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
