@@ -169,13 +169,17 @@ fn fast_path_is_independent_of_batching_and_threads() {
 }
 
 /// The fast path of freshly initialised models (seeded) with the configuration options that no
-/// shipped checkpoint may hold: both clustering modes, every `Π_α` context and
-/// `input_scale`, `anchor_sigma` and the relative readout, on 64 real zara1 test samples.
+/// shipped checkpoint may hold: both clustering variants, every `Π_α` context, the anchored
+/// kernel's `σ` and the relative readout, on 64 real zara1 test samples.
 #[test]
 fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
     use candle_core::DType;
     use candle_nn::VarMap;
-    use nest::model::{AlphaContext, ClusteringMode, NestConfig, seeded_var_builder};
+    use nest::model::{AlphaContext, Clustering, ClusteringScore, NestConfig, seeded_var_builder};
+    let prototypes = Clustering::Prototypes {
+        score: ClusteringScore::CentredCosine { temperature: 0.07 },
+    };
+    let anchored = |sigma| Clustering::Anchored { sigma };
     let shipped = nest::model::Checkpoint::read(
         root().join("weights/eth_ucy-zara1.safetensors"),
         &Device::Cpu,
@@ -188,22 +192,19 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
     let samples: Vec<_> = (0..64).map(|i| data.get(i * n / 64).unwrap()).collect();
     let batch = Batch::collate(&samples, &Device::Cpu).unwrap();
     for (k, (clustering, alpha_context)) in [
-        (ClusteringMode::Prototypes, AlphaContext::Row),
-        (ClusteringMode::Prototypes, AlphaContext::Scene),
-        (ClusteringMode::Prototypes, AlphaContext::Ranked),
-        (ClusteringMode::Anchored, AlphaContext::Scene),
-        (ClusteringMode::Anchored, AlphaContext::Ranked),
-        (ClusteringMode::Anchored, AlphaContext::Ranked),
-        (ClusteringMode::Anchored, AlphaContext::Ranked),
-        (ClusteringMode::Anchored, AlphaContext::Ranked),
+        (prototypes, AlphaContext::Row),
+        (prototypes, AlphaContext::Scene),
+        (prototypes, AlphaContext::Ranked),
+        (anchored(10.0), AlphaContext::Scene),
+        (anchored(10.0), AlphaContext::Ranked),
+        (anchored(10.0), AlphaContext::Ranked),
+        (anchored(1.5), AlphaContext::Ranked),
+        (anchored(10.0), AlphaContext::Ranked),
     ]
     .into_iter()
     .enumerate()
     {
-        // Case 5 adds per-feature input divisors (`NestConfig::input_scale`), case 6 the
-        // anchored kernel's `σ` of a pedestrian scale (`NestConfig::anchor_sigma`).
-        let input_scale = (k == 5).then_some([2.0, 2.0, 0.5, 0.5, 1.0, 1.0, 1.0, 1.0]);
-        let anchor_sigma = (k == 6).then_some(1.5);
+        // Case 6: the anchored kernel's `σ` of a pedestrian scale.
         // Case 7: the relative readout (`Readout::TargetRelative`).
         let readout = if k == 7 {
             nest::model::Readout::TargetRelative
@@ -213,8 +214,6 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         let cfg = NestConfig {
             clustering,
             alpha_context,
-            input_scale,
-            anchor_sigma,
             readout,
             ..shipped.clone()
         };
@@ -226,9 +225,7 @@ fn fast_path_equals_candle_for_every_clustering_and_alpha_context() {
         .unwrap();
         let fast = FastNest::from_varmap(&cfg, &varmap).unwrap();
         compare(
-            &format!(
-                "{clustering:?} / {alpha_context:?} / input_scale {input_scale:?} / anchor_sigma {anchor_sigma:?} / {readout:?}"
-            ),
+            &format!("{clustering:?} / {alpha_context:?} / {readout:?}"),
             &model,
             || f64_model(&cfg, &varmap),
             &fast,

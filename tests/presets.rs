@@ -14,7 +14,7 @@ mod common;
 
 use candle_core::Device;
 use common::root;
-use nest::model::{Ablation, Checkpoint, NestConfig};
+use nest::model::{ANCHOR_SIGMA, Ablation, Checkpoint, Clustering, NestConfig};
 
 fn settings(file: &str) -> NestConfig {
     let path = root().join("weights").join(file);
@@ -55,7 +55,7 @@ fn the_zara1_settings_are_the_eth_ucy_preset_with_a_5_m_anchor_kernel_and_the_re
     assert_eq!(
         settings("eth_ucy-zara1.json"),
         NestConfig {
-            anchor_sigma: Some(5.0),
+            clustering: Clustering::Anchored { sigma: 5.0 },
             readout: nest::model::Readout::TargetRelative,
             ..NestConfig::eth_ucy()
         }
@@ -66,8 +66,13 @@ fn the_zara1_settings_are_the_eth_ucy_preset_with_a_5_m_anchor_kernel_and_the_re
             "{fold}"
         );
     }
-    assert_eq!(NestConfig::eth_ucy().anchor_sigma, None);
-    assert_eq!(NestConfig::eth_ucy().anchor_sigma_m(), 10.0);
+    assert_eq!(
+        NestConfig::eth_ucy().clustering,
+        Clustering::Anchored {
+            sigma: ANCHOR_SIGMA
+        }
+    );
+    assert_eq!(ANCHOR_SIGMA, 10.0);
     assert_eq!(NestConfig::eth_ucy().readout, nest::model::Readout::Target);
 }
 
@@ -102,15 +107,23 @@ fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
     }
 }
 
-/// Every preset validates; a file without the fields of issue 12 still reads as it was written
-/// (the defaults are those of the checkpoints before issue 12, not the presets').
+/// Every preset validates, and `Default` is the settings the shipped checkpoints share: the
+/// ETH/UCY preset is the default with the dataset's sizes and `K` alone.
 #[test]
-fn presets_validate_and_old_files_read_as_written() {
+fn presets_validate_and_the_default_is_what_weights_ships() {
     let d = NestConfig::default();
     assert_eq!(NestConfig::from_json("{}").unwrap(), d);
-    let e = NestConfig::eth_ucy();
-    assert!(e.size_prior_weight > 0.0 && d.size_prior_weight == 0.0);
-    assert!(e.beta_max < 1.0 && e.beta_min > 0.0);
+    assert_eq!(
+        NestConfig::eth_ucy(),
+        NestConfig {
+            modes: 20,
+            max_agents: Some(16),
+            t_h: 8,
+            t_f: 12,
+            ..d.clone()
+        }
+    );
+    assert_eq!(NestConfig::nuscenes(), d);
     for preset in [
         NestConfig::eth_ucy(),
         NestConfig::nuscenes(),
@@ -118,5 +131,27 @@ fn presets_validate_and_old_files_read_as_written() {
         NestConfig::argoverse2(),
     ] {
         preset.validate().unwrap();
+    }
+}
+
+/// The shipped checkpoints are of format 1 and stay byte for byte as trained: their flat
+/// configuration folds into this schema (checked above against the presets), and the format-1
+/// text of a preset, as the shipped files hold it, folds into the preset itself.
+#[test]
+fn the_shipped_checkpoints_are_of_format_1_and_fold_into_the_presets() {
+    for file in ["eth_ucy-eth", "eth_ucy-zara1", "highway"] {
+        let path = root().join(format!("weights/{file}.safetensors"));
+        let ckpt = Checkpoint::read(&path, &Device::Cpu).unwrap();
+        assert_eq!(ckpt.metadata()["format_version"], "1", "{file}");
+        let json = &ckpt.metadata()["config"];
+        assert!(json.contains("\"clustering_score\""), "{file}: {json}");
+        assert_eq!(
+            NestConfig::from_v1_json(json).unwrap(),
+            ckpt.config,
+            "{file}"
+        );
+        // This build's reader names the format of such a text instead of misreading it.
+        let err = NestConfig::from_json(json).unwrap_err().to_string();
+        assert!(err.contains("format 1"), "{err}");
     }
 }

@@ -1,6 +1,6 @@
 """The transformer agent encoder ``F_a = Enc(X)`` (twin of ``encoder.rs``).
 
-Per step ``input_proj(x / input_scale) + pos_embedding[t] + class_embedding[class]``, ``encoder_layers``
+Per step ``input_proj(x) + pos_embedding[t] + class_embedding[class]``, ``encoder_layers``
 post-norm ``TransformerEncoderLayer``s (ReLU, no dropout) over each agent's history with the
 unobserved steps masked as keys, then the masked mean over the observed steps. Only the
 valid agents are encoded (gathered into ``[M, t_h, ..]``); padded rows are exactly zero.
@@ -87,19 +87,11 @@ class AgentEncoder(nn.Module):
         self.hidden = d
         self.t_h = cfg.t_h
         self.input_proj = nn.Linear(AGENT_FEATURES, d)
-        #: ``NestConfig.input_scale``: the features' divisors (``None``: none).
-        self.input_scale = cfg.input_scale
         self.pos_embedding = nn.Embedding(cfg.t_h, d)
         self.class_embedding = nn.Embedding(AGENT_CLASSES, d)
         self.layers = nn.ModuleList(TransformerEncoderLayer(cfg) for _ in range(cfg.encoder_layers))
         #: Encode the observed steps only (exact for 0/1 masks; ``False``: the dense path).
         self.packed = True
-
-    def _scaled(self, x: Tensor) -> Tensor:
-        """``x [..., F] / input_scale`` (``x`` itself without a scale)."""
-        if self.input_scale is None:
-            return x
-        return x / torch.tensor(self.input_scale, dtype=x.dtype, device=x.device)
 
     def forward(
         self, agents: Tensor, agent_mask: Tensor, agent_valid: Tensor, agent_class: Tensor
@@ -123,7 +115,6 @@ class AgentEncoder(nn.Module):
             return self._encode_packed(agents, agent_class, rows, mask, tokens, out, (b, n))
         x = agents.reshape(s, th, nf).index_select(0, rows)  # [M, T, F]
         x = torch.where(observed.unsqueeze(2), x, torch.zeros_like(x))
-        x = self._scaled(x)
         cls = agent_class.reshape(s).index_select(0, rows).long()  # [M]
         h = self.input_proj(x) + self.pos_embedding.weight.unsqueeze(0)
         h = h + self.class_embedding(cls).unsqueeze(1)  # [M, T, d]
@@ -154,7 +145,7 @@ class AgentEncoder(nn.Module):
         agent = tokens // th  # [n_tok] row in 0..M
         step = tokens % th
         flat = rows.index_select(0, agent) * th + step  # [n_tok] into [B·N·T]
-        x = self._scaled(agents.reshape(s * th, AGENT_FEATURES).index_select(0, flat))  # [n_tok, F]
+        x = agents.reshape(s * th, AGENT_FEATURES).index_select(0, flat)  # [n_tok, F]
         cls = agent_class.reshape(s).index_select(0, rows).long().index_select(0, agent)
         h = self.input_proj(x) + self.pos_embedding.weight.index_select(0, step)
         h = h + self.class_embedding(cls)  # [n_tok, d]

@@ -33,7 +33,6 @@ from .layers import Mlp2, MultiHeadAttention, softplus, unit_rows
 __all__ = [
     "ALPHA_RANKS",
     "ALPHA_SD_EPS",
-    "ANCHOR_SIGMA",
     "ANCHOR_TOP_K",
     "Hypergraph",
     "HypergraphForming",
@@ -50,8 +49,6 @@ __all__ = [
 SHORTCUT_TEMPERATURE: float = 0.5
 #: Group size ``k`` of the anchored clustering.
 ANCHOR_TOP_K: int = 3
-#: ``σ`` (metres) of the anchored clustering's spatial kernel.
-ANCHOR_SIGMA: float = 10.0
 #: ``β``, ``η`` are clamped to ``[ε, 1 − ε]`` before their logits.
 LOGIT_EPS: float = 1e-6
 #: Floor added to the variance of ``alpha_context = scene``'s ``sd(C)``.
@@ -178,9 +175,9 @@ class HypergraphForming(nn.Module):
         super().__init__()
         d, s = cfg.hidden, cfg.hyperedges
         self.hidden, self.s = d, s
-        self.mode = cfg.clustering
-        self.score = cfg.clustering_score
-        self.temperature = cfg.clustering_temperature
+        self.mode = cfg.clustering.kind
+        self.score = cfg.clustering.score
+        self.temperature = cfg.clustering.temperature
         if self.mode == "prototypes":
             self.prototypes = nn.Parameter(torch.randn(s, d))
             self.proto_attn = MultiHeadAttention(d, cfg.heads)
@@ -201,7 +198,7 @@ class HypergraphForming(nn.Module):
         self.beta_min = cfg.beta_min
         self.ste_temperature = cfg.ste_temperature
         self.alpha_slope_floor = cfg.alpha_slope_floor
-        self.anchor_sigma = ANCHOR_SIGMA if cfg.anchor_sigma is None else cfg.anchor_sigma
+        self.anchor_sigma = cfg.clustering.sigma
 
     # ------------------------------------------------------------------ C
     def clustering(self, fa: Tensor, valid: Tensor, positions: Tensor) -> Tensor:

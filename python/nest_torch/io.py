@@ -1,10 +1,11 @@
 """Checkpoints and batch files (twins of ``checkpoint.rs`` and ``nest_data::batch_file``).
 
-Checkpoint format version ``"1"``: one safetensors file, every parameter under its module
-path (the ``state_dict`` key), f32 little-endian; string metadata ``format_version = "1"``,
+Checkpoint format version ``"2"``: one safetensors file, every parameter under its module
+path (the ``state_dict`` key), f32 little-endian; string metadata ``format_version = "2"``,
 ``config`` = the :class:`~nest_torch.config.NestConfig` as compact JSON, plus ``run.*`` keys.
-Loading accepts f16/bf16/f64 tensors and converts them; it rejects a missing or different
-format version, an invalid configuration, non-finite tensors, and any missing, unexpected or
+Version ``"1"`` (before issue 29; the shipped checkpoints) is read too, its flat configuration
+folded by :meth:`~nest_torch.config.NestConfig.from_v1_json`. Loading accepts f16/bf16/f64
+tensors and converts them; it rejects a missing or unknown format version, an invalid configuration, non-finite tensors, and any missing, unexpected or
 mis-shaped tensor (all reported together).
 
 Batch files (``nest-batch-1``): tensors ``agents [B, N, t_h, 8]``, ``agent_mask``,
@@ -30,6 +31,7 @@ from .model import NestModel
 __all__ = [
     "CheckpointError",
     "FORMAT_VERSION",
+    "FORMAT_VERSION_1",
     "load",
     "load_batch",
     "read_checkpoint",
@@ -38,7 +40,10 @@ __all__ = [
 ]
 
 #: The checkpoint format version.
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"
+#: The earlier format that loading still reads: the configuration in format 1's flat schema
+#: (every checkpoint written before issue 29, the shipped ones included).
+FORMAT_VERSION_1 = "1"
 #: The batch file format.
 BATCH_FORMAT = "nest-batch-1"
 
@@ -64,12 +69,18 @@ def read_checkpoint(
     version = meta.get("format_version")
     if version is None:
         raise CheckpointError(f"{name}: metadata has no format_version")
-    if version != FORMAT_VERSION:
-        raise CheckpointError(f"{name}: format_version {version!r}, this reads {FORMAT_VERSION!r}")
+    if version not in (FORMAT_VERSION, FORMAT_VERSION_1):
+        raise CheckpointError(
+            f"{name}: format_version {version!r}, this reads {FORMAT_VERSION!r} and "
+            f"{FORMAT_VERSION_1!r}"
+        )
     if "config" not in meta:
         raise CheckpointError(f"{name}: metadata has no config")
     try:
-        config = NestConfig.from_json(meta["config"])
+        if version == FORMAT_VERSION:
+            config = NestConfig.from_json(meta["config"])
+        else:
+            config = NestConfig.from_v1_json(meta["config"])
     except ValueError as e:
         raise CheckpointError(f"{name}: metadata config: {e}") from e
     out: dict[str, torch.Tensor] = {}

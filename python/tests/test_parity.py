@@ -25,7 +25,7 @@ safetensors_torch = pytest.importorskip("safetensors.torch")
 import nest_torch  # noqa: E402
 from nest_torch import NestConfig, NestModel  # noqa: E402
 from nest_torch.batch import Batch  # noqa: E402
-from nest_torch.config import ConfigError  # noqa: E402
+from nest_torch.config import Clustering, ConfigError, SizePrior  # noqa: E402
 from nest_torch.eta import EtaKey, eta_matrix, fnv1a64  # noqa: E402
 from nest_torch.layers import MultiHeadAttention  # noqa: E402
 
@@ -388,7 +388,7 @@ def test_shipped_checkpoint_loads_strictly(path: Path) -> None:
     for key, value in model.state_dict().items():
         assert torch.equal(value, tensors[key].float()), key
     assert meta["format_version"] == "1"
-    assert NestConfig.from_json(meta["config"]) == model.config
+    assert NestConfig.from_v1_json(meta["config"]) == model.config
     count = sum(p.numel() for p in model.parameters())
     if path.name.startswith("eth_ucy"):
         relative = model.config.readout == "target_relative"
@@ -405,11 +405,11 @@ def test_mismatched_checkpoint_is_rejected(tmp_path: Path) -> None:
     state["extra.weight"] = torch.zeros(2)
     bad = tmp_path / "bad.safetensors"
     safetensors_torch.save_file(
-        state, str(bad), metadata={"format_version": "1", "config": model.config.to_json()}
+        state, str(bad), metadata={"format_version": "2", "config": model.config.to_json()}
     )
     with pytest.raises(nest_torch.CheckpointError, match="1 missing.*1 unexpected"):
         nest_torch.load(bad)
-    safetensors_torch.save_file(state, str(bad), metadata={"format_version": "2"})
+    safetensors_torch.save_file(state, str(bad), metadata={"format_version": "3"})
     with pytest.raises(nest_torch.CheckpointError, match="format_version"):
         nest_torch.load(bad)
 
@@ -507,7 +507,7 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
     for key, value in model.state_dict().items():
         assert torch.equal(value, again.state_dict()[key]), key
     meta = again.metadata  # type: ignore[attr-defined]
-    assert meta["format_version"] == "1"
+    assert meta["format_version"] == "2"
     assert meta["run.seed"] == "3" and meta["run.command"] == "pytest" and meta["run.epochs"] == "2"
     assert json.loads(meta["config"]) == model.config.to_dict()
     assert not path.with_name(path.name + ".tmp").exists()
@@ -530,25 +530,49 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert NestConfig.from_json(cfg.to_json()) == cfg
     assert NestConfig.from_json(cfg.to_json(pretty=True)) == cfg
     assert NestConfig.from_json("{}") == NestConfig()
-    # The Rust field order: the highway checkpoints record every field.
-    highway = json.loads(nest_torch.io.read_checkpoint(WEIGHTS / "highway.safetensors")[2]["config"])
-    assert list(NestConfig().to_dict()) == list(highway)
-    assert NestConfig.from_dict(highway).to_dict() == highway
-    # A field added after a checkpoint was written (`alpha_slope_floor`, after the ETH/UCY
-    # folds of the Xeon) comes last and takes its default on reading.
-    shipped = json.loads(
-        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-eth.safetensors")[2]["config"])
-    assert list(NestConfig().to_dict())[: len(shipped)] == list(shipped)
-    assert list(NestConfig().to_dict())[len(shipped):] == ["alpha_slope_floor"]
-    again = NestConfig.from_dict(shipped).to_dict()
-    assert {k: again[k] for k in shipped} == shipped and again["alpha_slope_floor"] == 0.0
-    # `anchor_sigma` is written only when set, last (the zara1 fold sets it; zara1 also has
-    # the relative readout).
-    zara1 = json.loads(
-        nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]["config"])
-    assert list(zara1) == list(NestConfig().to_dict()) + ["anchor_sigma"]
-    assert NestConfig.from_dict(zara1).to_dict() == zara1 and zara1["anchor_sigma"] == 5.0
-    assert zara1["readout"] == "target_relative"
+    assert NestConfig.from_json(NestConfig().to_json()) == NestConfig()
+    # The Rust field order and JSON of the folded variants (`nest_model::NestConfig`).
+    data = NestConfig.eth_ucy().to_dict()
+    assert data["clustering"] == {"anchored": {"sigma": 10.0}}
+    assert data["size_prior"] == {"weight": 1.0, "target": {"members": 3.0}}
+    order = list(data)
+    assert order.index("cv_prior") + 1 == order.index("clustering")
+    assert order[-2:] == ["ablation", "alpha_slope_floor"]
+    cosine = NestConfig(clustering=Clustering("prototypes", sigma=None, score="cosine",
+                                              temperature=0.25), size_prior=None)
+    back = json.loads(cosine.to_json())
+    assert back["clustering"] == {"prototypes": {"score": {"cosine": {"temperature": 0.25}}}}
+    assert back["size_prior"] is None and NestConfig.from_dict(back) == cosine
+
+
+def test_format_1_configs_fold_as_in_rust() -> None:
+    # Every shipped checkpoint is of format 1: its flat configuration folds into the presets.
+    for name, preset in [("eth_ucy-eth", NestConfig.eth_ucy()),
+                         ("highway", NestConfig.highway())]:
+        meta = nest_torch.io.read_checkpoint(WEIGHTS / f"{name}.safetensors")[2]
+        assert "clustering_score" in json.loads(meta["config"])
+        assert NestConfig.from_v1_json(meta["config"]) == preset, name
+        with pytest.raises(ConfigError, match="format 1"):
+            NestConfig.from_json(meta["config"])
+    zara1 = nest_torch.io.read_checkpoint(WEIGHTS / "eth_ucy-zara1.safetensors")[2]
+    assert NestConfig.from_v1_json(zara1["config"]).clustering == Clustering("anchored", sigma=5.0)
+    # The cases of crates/nest-model/tests/config.rs.
+    plain = NestConfig.from_v1_json("{}")
+    assert plain.clustering == Clustering("prototypes", sigma=None, score="sigmoid_dot")
+    assert plain.size_prior is None and plain.readout == "mean" and plain.beta_max == 1.0
+    cosine = NestConfig.from_v1_json('{"clustering_score": "cosine", "anchor_sigma": 5.0, '
+                                     '"size_prior_weight": 2.0, "size_prior_density": 0.4}')
+    assert cosine.clustering == Clustering("prototypes", sigma=None, score="cosine",
+                                           temperature=0.25)
+    assert cosine.size_prior == SizePrior(2.0, members=None, fraction=0.4)
+    for removed in ("input_scale", "wta_capacity", "counterfactual_weight",
+                    "counterfactual_margin", "co_member_gradient", "overlap_prior_weight"):
+        value = "[1, 1, 1, 1, 1, 1, 1, 1]" if removed == "input_scale" else "true" \
+            if removed == "co_member_gradient" else "1.0"
+        with pytest.raises(ConfigError, match="4cad1b4") as err:
+            NestConfig.from_v1_json(f'{{"{removed}": {value}}}')
+        assert err.value.field == removed
+    assert NestConfig.from_v1_json('{"co_member_gradient": false}') == plain
 
 
 def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
@@ -559,11 +583,13 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
     # zara1's own file: the ETH/UCY preset with the anchored kernel's sigma at 5 m and the
     # relative readout; no other fold has one.
     zara1 = NestConfig.from_json((WEIGHTS / "eth_ucy-zara1.json").read_text())
-    assert zara1 == dataclasses.replace(NestConfig.eth_ucy(), anchor_sigma=5.0,
+    assert zara1 == dataclasses.replace(NestConfig.eth_ucy(),
+                                        clustering=Clustering("anchored", sigma=5.0),
                                         readout="target_relative")
     for fold in ("eth", "hotel", "univ", "zara2"):
         assert not (WEIGHTS / f"eth_ucy-{fold}.json").exists(), fold
-    assert NestConfig.eth_ucy().anchor_sigma is None and NestConfig.eth_ucy().readout == "target"
+    assert NestConfig.eth_ucy().clustering == Clustering("anchored", sigma=10.0)
+    assert NestConfig.eth_ucy().readout == "target"
     for preset in [NestConfig.eth_ucy(), NestConfig.nuscenes(), NestConfig.highway(),
                    NestConfig.argoverse2()]:
         assert preset.validate() == preset
@@ -581,13 +607,18 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
         ('{"wta_epsilon": 1.0}', "wta_epsilon"),
         ('{"max_agents": 0}', "max_agents"),
         ('{"fixed_beta": 2}', "fixed_beta"),
-        ('{"size_prior_members": -1}', "size_prior_members"),
+        ('{"size_prior": {"weight": 1, "target": {"members": -1}}}', "size_prior"),
+        ('{"size_prior": {"weight": 0, "target": {"members": 3}}}', "size_prior"),
+        ('{"size_prior": {"weight": 1, "target": {"fraction": 1.5}}}', "size_prior"),
+        ('{"size_prior": {"weight": 1, "target": {"share": 0.5}}}', "json"),
+        ('{"clustering": {"anchored": {"sigma": 0}}}', "clustering"),
+        ('{"clustering": {"anchored": {"sigma": 5, "score": "cosine"}}}', "json"),
+        ('{"clustering": {"prototypes": {"score": {"cosine": {"temperature": -1}}}}}',
+         "clustering"),
+        ('{"clustering": "anchored"}', "json"),
         ('{"alpha_slope_floor": 0.3}', "alpha_slope_floor"),
-        ('{"wta_capacity": 0.5}', "wta_capacity"),
-        ('{"counterfactual_weight": 0}', "counterfactual_weight"),
-        ('{"counterfactual_margin": -0.1}', "counterfactual_margin"),
-        ('{"co_member_gradient": 1}', "json"),
-        ('{"overlap_prior_weight": -1}', "overlap_prior_weight"),
+        ('{"wta_capacity": 0.5}', "json"),
+        ('{"clustering_score": "cosine"}', "json"),
         ('{"bogus": 1}', "json"),
         ('{"readout": "max"}', "json"),
         ('{"hidden": 6.5}', "json"),
@@ -599,71 +630,25 @@ def test_config_validation(text: str, field: str) -> None:
     assert err.value.field == field
 
 
-def test_balanced_wta_matches_the_hand_worked_cases_of_the_rust_tests() -> None:
-    # The cases of crates/nest-model/tests/loss.rs, worked by hand there.
-    from nest_torch.loss import NestLoss, capped_assignment
-
-    ade = [[0.1, 0.5], [0.2, 0.9], [0.3, 0.4]]
-    assert capped_assignment(ade, [True] * 3, 1.0) == [0, 0, 1]
-    assert capped_assignment(ade, [True] * 3, 2.0) == [0, 0, 0]
-    assert capped_assignment([[0.5, 0.6], [0.1, 0.9]], [True, True], 1.0) == [1, 0]
-    ade = [[0.0, 1.0], [0.1, 0.2], [0.1, 0.3]]
-    assert capped_assignment(ade, [False, True, True], 1.0) == [0, 0, 1]
-    # Two identical samples closest to mode 1 (K = 2, c = 1): the second trains mode 0, the
-    # cross-entropy still targets mode 1.
-    loc = torch.tensor([[[[0.0, 0.0], [0.0, 0.0]], [[1.0, 0.5], [2.0, 0.0]]]] * 2)
-    scale = torch.tensor([[[[1.0, 1.0], [1.0, 1.0]], [[0.5, 1.0], [2.0, 0.25]]]] * 2)
-    logits = torch.tensor([[0.3, -0.2]] * 2)
-    future = torch.tensor([[[1.0, 0.0], [2.0, 0.0]]] * 2)
-    mask = torch.ones(2, 2)
-    parts = NestLoss(wta_capacity=1.0)(loc, scale, logits, future, mask)
-    ln2 = math.log(2.0)
-    assert parts.winner.tolist() == [1, 1] and parts.assigned.tolist() == [1, 0]
-    assert abs(parts.nll.item() - ((ln2 + 0.25) + (2 * ln2 + 1.5)) / 2) < 1e-6
-    ce_1 = math.log(math.exp(0.3) + math.exp(-0.2)) + 0.2
-    assert abs(parts.ce.item() - ce_1) < 1e-6
-    cfg = NestConfig.from_json('{"wta_capacity": 1.5}')
-    assert NestLoss.for_config(cfg).wta_capacity == 1.5
-    assert json.loads(cfg.to_json())["wta_capacity"] == 1.5
-    assert "wta_capacity" not in NestConfig().to_dict()
-
-
-def test_training_only_options_round_trip_and_are_left_out_when_unset() -> None:
-    text = ('{"counterfactual_weight": 1, "counterfactual_margin": 0.05, '
-            '"co_member_gradient": true, "overlap_prior_weight": 2}')
-    cfg = NestConfig.from_json(text)
-    back = json.loads(cfg.to_json())
-    assert back["counterfactual_weight"] == 1.0 and back["counterfactual_margin"] == 0.05
-    assert back["overlap_prior_weight"] == 2.0
-    assert back["co_member_gradient"] is True
-    plain = NestConfig().to_dict()
-    for name in ("counterfactual_weight", "counterfactual_margin", "co_member_gradient",
-                 "overlap_prior_weight"):
-        assert name not in plain
-    # Training with them is Rust's alone: the twin refuses rather than differ.
-    from nest_torch.loss import model_loss
-
-    model = nest_torch.NestModel(NestConfig(hidden=16, heads=2, co_member_gradient=True))
-    batch = nest_torch.load_batch(sorted(GOLDEN.glob("*.safetensors"))[0])
-    with pytest.raises(NotImplementedError):
-        model_loss(model, batch, sampling="train", generator=torch.Generator().manual_seed(0))
-
-
 # ----------------------------------------------------------------- options and ablations
 VARIANTS = [
     {"ablation": a} for a in nest_torch.config.ABLATIONS
 ] + [
-    {"clustering": "anchored"},
-    {"clustering": "anchored", "alpha_context": "ranked"},
-    {"clustering_score": "cosine"},
-    {"clustering_score": "centred_cosine", "alpha_context": "scene"},
-    {"clustering_score": "centred_cosine", "alpha_context": "ranked"},
+    {"clustering": Clustering("anchored", sigma=10.0)},
+    {"clustering": Clustering("anchored", sigma=5.0), "alpha_context": "ranked"},
+    {"clustering": Clustering("prototypes", sigma=None, score="sigmoid_dot")},
+    {"clustering": Clustering("prototypes", sigma=None, score="cosine", temperature=0.25)},
+    {"clustering": Clustering("prototypes", sigma=None, score="centred_cosine",
+                              temperature=0.25), "alpha_context": "scene"},
+    {"clustering": Clustering("prototypes", sigma=None, score="centred_cosine",
+                              temperature=0.25), "alpha_context": "ranked"},
     {"beta_max": 0.05},
     {"beta_max": 0.05, "beta_min": 0.01},
     {"readout": "target", "vertex_update": "residual"},
     {"decoder": "kinematic", "cv_prior": False},
-    {"wta_epsilon": 0.1, "size_prior_weight": 1.0, "size_prior_members": 3.0},
-    {"size_prior_weight": 0.5},
+    {"wta_epsilon": 0.1, "size_prior": SizePrior(1.0, members=3.0, fraction=None)},
+    {"size_prior": SizePrior(0.5, members=None, fraction=0.3)},
+    {"size_prior": None},
 ]
 
 
@@ -672,8 +657,9 @@ VARIANTS = [
 )
 def test_every_variant_runs_and_trains(changes: dict) -> None:
     torch.manual_seed(0)
-    cfg = NestConfig(hidden=16, heads=2, ffn_hidden=32, hyperedges=4, modes=3, t_h=4, t_f=5,
-                     lane_points=6).replace(**changes)
+    # On format 1's defaults (the pre-groups model), so that each variant changes one thing.
+    cfg = NestConfig.from_v1_dict(dict(hidden=16, heads=2, ffn_hidden=32, hyperedges=4, modes=3,
+                                       t_h=4, t_f=5, lane_points=6)).replace(**changes)
     model = NestModel(cfg)
     batch = fake_batch(cfg, lanes=2)
     out = model.predict(batch)
@@ -851,25 +837,25 @@ def test_ranked_alpha_input_hand_values() -> None:
 
 
 def test_anchor_sigma_sets_the_anchored_kernel_and_round_trips():
-    """``anchor_sigma`` (Rust ``NestConfig::anchor_sigma``): left out of the JSON when unset,
-    kept when set, rejected when not positive; with ``W_c = 0`` (every cosine 0) the anchored
+    """The anchored variant's ``sigma`` (Rust ``Clustering::Anchored { sigma }``): written inside
+    the variant, rejected when not positive; with ``W_c = 0`` (every cosine 0) the anchored
     ``C`` equals its formula computed here from the positions alone,
     ``C_ij = mean_{m in group j} exp(-|x_i - x_m|^2 / (2 sigma^2)) / 2`` (group ``j``: anchor
-    ``j`` and its two nearest agents), with ``sigma`` 10 m when unset."""
+    ``j`` and its two nearest agents), with ``sigma`` 10 m in the presets."""
     from nest_torch.forming import HypergraphForming
 
     cfg = NestConfig.highway()
-    assert "anchor_sigma" not in cfg.to_json()
-    set_cfg = cfg.replace(anchor_sigma=2.0)
-    assert '"anchor_sigma":2.0' in set_cfg.to_json()
+    set_cfg = cfg.replace(clustering=Clustering("anchored", sigma=2.0))
+    assert '"clustering":{"anchored":{"sigma":2.0}}' in set_cfg.to_json()
     assert NestConfig.from_json(set_cfg.to_json()) == set_cfg
     for bad in (0.0, -1.0, math.inf, math.nan):
         with pytest.raises(ConfigError) as err:
-            cfg.replace(anchor_sigma=bad)
-        assert err.value.field == "anchor_sigma"
+            cfg.replace(clustering=Clustering("anchored", sigma=bad))
+        assert err.value.field == "clustering"
     pos = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [0.0, 3.0], [6.0, 0.0]]])
     groups = [[0, 1, 2], [1, 0, 2], [2, 0, 1], [3, 1, 0]]
-    for c, sigma in ((cfg, 10.0), (set_cfg, 2.0), (cfg.replace(anchor_sigma=0.7), 0.7)):
+    small = cfg.replace(clustering=Clustering("anchored", sigma=0.7))
+    for c, sigma in ((cfg, 10.0), (set_cfg, 2.0), (small, 0.7)):
         forming = HypergraphForming(c).double()
         with torch.no_grad():
             forming.w_c.weight.zero_()
@@ -915,34 +901,3 @@ def test_relative_readout_reads_only_the_targets_co_members():
     value = w[2 * d:] @ (fa[0, 0] + g0) + bias[2 * d:]
     want = v0[0] + r.attn.out_proj.weight @ value + r.attn.out_proj.bias
     torch.testing.assert_close(got[0], want, atol=1e-10, rtol=0)
-
-
-def test_input_scale_divides_the_encoder_input_and_round_trips():
-    """``input_scale`` (Rust ``NestConfig::input_scale``): left out of the JSON when unset,
-    kept when set, rejected when not positive; the encoder with divisors ``s`` equals the
-    encoder without them on ``x / s``, in the packed and the dense path."""
-    from nest_torch.encoder import AgentEncoder
-
-    cfg = NestConfig.highway()
-    assert "input_scale" not in cfg.to_json()
-    scaled_cfg = cfg.replace(input_scale=(10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 2.0, 0.5))
-    assert NestConfig.from_json(scaled_cfg.to_json()) == scaled_cfg
-    with pytest.raises(ConfigError) as err:
-        cfg.replace(input_scale=(1.0,) * 7 + (0.0,))
-    assert err.value.field == "input_scale"
-    torch.manual_seed(0)
-    plain = AgentEncoder(cfg)
-    scaled = AgentEncoder(scaled_cfg)
-    scaled.load_state_dict(plain.state_dict())
-    b, n = 2, 3
-    agents = torch.randn(b, n, cfg.t_h, 8) * 20.0
-    mask = torch.ones(b, n, cfg.t_h)
-    mask[0, 1, :4] = 0.0
-    valid = torch.ones(b, n)
-    cls = torch.zeros(b, n, dtype=torch.long)
-    divisor = torch.tensor(scaled_cfg.input_scale, dtype=torch.float32)
-    for packed in (True, False):
-        plain.packed = scaled.packed = packed
-        a = scaled(agents, mask, valid, cls)
-        torch.testing.assert_close(a, plain(agents / divisor, mask, valid, cls), atol=1e-6, rtol=0)
-        assert (a - plain(agents, mask, valid, cls)).abs().max() > 1e-3

@@ -27,7 +27,7 @@ use nest_data::highd::HighdOptions;
 use nest_data::registry::Source;
 use nest_data::{Sample, Split};
 use nest_model::train::{EpochRecord, Observer, TrainOptions, TrainStep, Trainer};
-use nest_model::{Ablation, ClusteringMode, NestConfig, RunLock};
+use nest_model::{Ablation, Clustering, ClusteringMode, NestConfig, RunLock};
 use serde::{Deserialize, Serialize};
 
 use crate::progress::Progress;
@@ -331,11 +331,16 @@ fn build_config(args: &Args, base: Option<&NestConfig>) -> anyhow::Result<NestCo
             .with_context(|| format!("unknown ablation {letter:?} (expected A-F)"))?;
     }
     if let Some(c) = &args.clustering {
-        config.clustering = match c.as_str() {
+        let mode = match c.as_str() {
             "prototypes" => ClusteringMode::Prototypes,
             "anchored" => ClusteringMode::Anchored,
             other => bail!("unknown clustering {other:?} (expected prototypes or anchored)"),
         };
+        // The configuration's own variant keeps its parameters; another kind takes the
+        // shipped settings' parameters for it (`Clustering::of_mode`).
+        if config.clustering.mode() != mode {
+            config.clustering = Clustering::of_mode(mode);
+        }
     }
     config.validate()?;
     Ok(config)
@@ -588,7 +593,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     eprintln!(
         "training {} ({}), {} epochs, batch {}, lr {}, seed {}, device {}, {threads} threads",
         trainer.model.config().ablation.letter(),
-        match trainer.model.config().clustering {
+        match trainer.model.config().clustering.mode() {
             ClusteringMode::Prototypes => "prototypes",
             ClusteringMode::Anchored => "anchored",
         },

@@ -156,41 +156,7 @@ impl MultiHeadAttention {
         value: &Tensor,
         key_valid: Option<&Tensor>,
     ) -> Result<(Tensor, Tensor)> {
-        self.attend(query, key, value, key_valid, None)
-    }
-
-    /// [`MultiHeadAttention::forward`] whose key mask carries a gradient: `key_valid` is the
-    /// hard 0/1 mask of the forward pass and `key_weight` a tensor of the same values whose
-    /// gradient is wanted (a straight-through mask). The attention weights are
-    /// `w + (w' − detach(w'))`, `w` the masked softmax of the forward pass and
-    /// `w'_j = m_j p_j / Σ_k m_k p_k` with `m` = `key_weight` and `p` the softmax of the
-    /// detached scores over the keys where `key_real` is 1: the same value, and
-    /// `∂w'_i/∂m_j = p_j (δ_ij − w'_i) / Σ_k m_k p_k`, so a masked key learns what its
-    /// weight would have been (the attention gradient is `w`'s alone).
-    ///
-    /// # Shapes
-    /// As [`MultiHeadAttention::forward`]; `key_valid`, `key_weight`, `key_real [B, L_k]`.
-    ///
-    /// # Errors
-    /// [`ModelError::Shape`] for inputs of the wrong shape; [`ModelError::Candle`] otherwise.
-    pub fn forward_with_key_gradient(
-        &self,
-        query: &Tensor,
-        key: &Tensor,
-        value: &Tensor,
-        key_valid: &Tensor,
-        key_weight: &Tensor,
-        key_real: &Tensor,
-    ) -> Result<Tensor> {
-        Ok(self
-            .attend(
-                query,
-                key,
-                value,
-                Some(key_valid),
-                Some((key_weight, key_real)),
-            )?
-            .0)
+        self.attend(query, key, value, key_valid)
     }
 
     fn attend(
@@ -199,7 +165,6 @@ impl MultiHeadAttention {
         key: &Tensor,
         value: &Tensor,
         key_valid: Option<&Tensor>,
-        key_weight: Option<(&Tensor, &Tensor)>,
     ) -> Result<(Tensor, Tensor)> {
         let d = self.dim;
         check_shape(query, "query", "[B, L_q, d]", &[None, None, Some(d)])?;
@@ -234,26 +199,12 @@ impl MultiHeadAttention {
             Some(m) => Some(m.reshape((b, 1, 1, lk))?),
             None => None,
         };
-        // The scores before the mask, for the straight-through key weights.
-        let unmasked = key_weight.map(|_| scores.detach());
         if let Some(m) = &mask {
             scores = scores.broadcast_add(&((m - 1.0)? * MASK_PENALTY)?)?;
         }
         let mut weights = candle_nn::ops::softmax(&scores, D::Minus1)?;
         if let Some(m) = &mask {
             weights = weights.broadcast_mul(m)?;
-        }
-        if let (Some((weight, real)), Some(raw)) = (key_weight, unmasked) {
-            check_shape(weight, "key_weight", "[B, L_k]", &[Some(b), Some(lk)])?;
-            check_shape(real, "key_real", "[B, L_k]", &[Some(b), Some(lk)])?;
-            // p over every real key, masked or not.
-            let real = real.reshape((b, 1, 1, lk))?;
-            let raw = raw.broadcast_add(&((&real - 1.0)? * MASK_PENALTY)?)?;
-            let p = candle_nn::ops::softmax(&raw, D::Minus1)?.broadcast_mul(&real)?;
-            let mp = p.broadcast_mul(&weight.reshape((b, 1, 1, lk))?)?;
-            let z = mp.sum_keepdim(D::Minus1)?.clamp(1e-20, f64::INFINITY)?;
-            let w2 = mp.broadcast_div(&z)?;
-            weights = (weights + (&w2 - w2.detach())?)?;
         }
         let heads_out = weights.matmul(&v)?; // [B, H, L_q, d_h]
         let merged = heads_out.transpose(1, 2)?.reshape((b, lq, d))?;

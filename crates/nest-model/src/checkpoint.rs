@@ -1,6 +1,6 @@
 //! safetensors checkpoints of a [`VarMap`], named like PyTorch `state_dict` keys.
 //!
-//! Paper: none (the reference implementation's file format). The format, version `"1"`:
+//! Paper: none (the reference implementation's file format). The format, version `"2"`:
 //!
 //! - one safetensors file; every tensor is one model parameter, named by its module path
 //!   (the `vb.pp(..)` path, e.g. `agent_encoder.layers.0.self_attn.in_proj_weight`), equal to
@@ -8,8 +8,12 @@
 //! - tensors are stored in the dtype of the variable (f32 by default, or f64), little-endian,
 //!   row-major, with their full shape; loading also accepts f16/bf16 files (e.g. exported from
 //!   PyTorch) and converts every tensor to its variable's dtype;
-//! - the string metadata holds `"format_version": "1"` and `"config"`: the [`NestConfig`] as
+//! - the string metadata holds `"format_version": "2"` and `"config"`: the [`NestConfig`] as
 //!   JSON.
+//!
+//! Version `"1"` (every checkpoint written before issue 29, the shipped ones included) is the
+//! same file with the configuration in format 1's flat schema; it loads through
+//! [`NestConfig::from_v1_json`], tensors unchanged.
 //!
 //! Loading checks every name and shape against the model's `VarMap` and reports **all**
 //! missing, unexpected and mismatched tensors in one [`ModelError::CheckpointMismatch`]
@@ -30,8 +34,12 @@ use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use crate::config::NestConfig;
 use crate::error::{ModelError, Result};
 
-/// The format version written into (and required in) the metadata.
-pub const FORMAT_VERSION: &str = "1";
+/// The format version written into the metadata (version 2: the configuration schema of
+/// issue 29, with each variant's parameters inside it).
+pub const FORMAT_VERSION: &str = "2";
+/// The earlier format version that loading still reads: the configuration in format 1's
+/// flat schema ([`NestConfig::from_v1_json`]).
+pub const FORMAT_VERSION_1: &str = "1";
 /// Metadata key of the format version.
 pub const META_FORMAT_VERSION: &str = "format_version";
 /// Metadata key of the configuration JSON.
@@ -259,21 +267,26 @@ impl Checkpoint {
             .metadata()
             .as_ref()
             .ok_or_else(|| corrupt(path, "no metadata (format_version, config)"))?;
-        match meta.get(META_FORMAT_VERSION) {
-            Some(v) if v == FORMAT_VERSION => {}
-            Some(v) => {
-                return Err(corrupt(
-                    path,
-                    format!("format_version {v:?}, this build reads {FORMAT_VERSION:?}"),
-                ));
-            }
-            None => return Err(corrupt(path, "metadata has no format_version")),
-        }
+        let version = meta
+            .get(META_FORMAT_VERSION)
+            .ok_or_else(|| corrupt(path, "metadata has no format_version"))?;
         let config_json = meta
             .get(META_CONFIG)
             .ok_or_else(|| corrupt(path, "metadata has no config"))?;
-        let config = NestConfig::from_json(config_json)
-            .map_err(|e| corrupt(path, format!("metadata config: {e}")))?;
+        let config = match version.as_str() {
+            FORMAT_VERSION => NestConfig::from_json(config_json),
+            FORMAT_VERSION_1 => NestConfig::from_v1_json(config_json),
+            v => {
+                return Err(corrupt(
+                    path,
+                    format!(
+                        "format_version {v:?}, this build reads {FORMAT_VERSION:?} and \
+                         {FORMAT_VERSION_1:?}"
+                    ),
+                ));
+            }
+        }
+        .map_err(|e| corrupt(path, format!("metadata config: {e}")))?;
         let (tensors, metadata) = read_tensors(bytes, device, path)?;
         Ok(Checkpoint {
             config,

@@ -15,7 +15,26 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
-use nest_data::sample::AGENT_FEATURES;
+
+mod v1;
+
+/// Keys that only the format-1 schema has ([`NestConfig::from_v1_json`]): a text holding one
+/// of them is a format-1 configuration.
+const V1_ONLY: [&str; 6] = [
+    "clustering_score",
+    "clustering_temperature",
+    "anchor_sigma",
+    "size_prior_weight",
+    "size_prior_density",
+    "size_prior_members",
+];
+
+/// Whether `text` is a JSON object with a key that only format 1 has.
+fn looks_like_v1(text: &str) -> bool {
+    serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(text)
+        .map(|map| V1_ONLY.iter().any(|k| map.contains_key(*k)))
+        .unwrap_or(false)
+}
 
 /// One ablation method of the paper's table "Ablation setting of nuScenes".
 ///
@@ -109,46 +128,130 @@ impl Ablation {
     }
 }
 
-/// How the clustering-coefficient matrix `C` is computed (see [`crate::forming`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+/// The kind of the clustering-coefficient matrix `C`, without its parameters (the
+/// `--clustering` choice of `xtask train`; [`Clustering::mode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClusteringMode {
-    /// Scene-adaptive learned prototypes: `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`.
-    #[default]
+    /// Scene-adaptive learned prototypes ([`Clustering::Prototypes`]).
     Prototypes,
+    /// GroupNet-like groups anchored at the agents ([`Clustering::Anchored`]).
+    Anchored,
+}
+
+/// `σ` (metres) of the anchored `C`'s spatial kernel in every shipped checkpoint but zara1's.
+pub const ANCHOR_SIGMA: f64 = 10.0;
+
+/// `T_c` of the prototype scores that normalise their similarity: the value of the shipped
+/// settings files, which apply when a run switches back to the prototypes (`xtask train
+/// --clustering prototypes`).
+pub const CLUSTERING_TEMPERATURE: f64 = 0.07;
+
+/// How the clustering-coefficient matrix `C` is computed (see [`crate::forming`]), with the
+/// parameters that only that variant reads.
+///
+/// JSON: `{"anchored": {"sigma": 10.0}}` or `{"prototypes": {"score": ..}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Clustering {
+    /// Scene-adaptive learned prototypes: `C_ij` a score of `⟨W_q F_a,i, W_k P_j⟩`.
+    Prototypes {
+        /// How the prototype scores become `C ∈ [0, 1]`.
+        score: ClusteringScore,
+    },
     /// GroupNet-like: hyperedge `j` anchored at agent `j`, its group the anchor's top-k agents
     /// by feature-cosine × spatial-kernel affinity; `C_ij` = mean affinity to the group.
-    Anchored,
+    Anchored {
+        /// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_m‖² / (2σ²))`: the distance at
+        /// which two agents stop counting as close ([`ANCHOR_SIGMA`] in the shipped settings
+        /// but zara1's 5 m). Finite and > 0.
+        sigma: f64,
+    },
+}
+
+impl Clustering {
+    /// The kind of this variant.
+    pub fn mode(&self) -> ClusteringMode {
+        match self {
+            Clustering::Prototypes { .. } => ClusteringMode::Prototypes,
+            Clustering::Anchored { .. } => ClusteringMode::Anchored,
+        }
+    }
+
+    /// The shipped settings' variant of `mode`: anchored with `σ` = [`ANCHOR_SIGMA`], or the
+    /// prototypes scored by [`ClusteringScore::CentredCosine`] at [`CLUSTERING_TEMPERATURE`].
+    pub fn of_mode(mode: ClusteringMode) -> Self {
+        match mode {
+            ClusteringMode::Anchored => Clustering::Anchored {
+                sigma: ANCHOR_SIGMA,
+            },
+            ClusteringMode::Prototypes => Clustering::Prototypes {
+                score: ClusteringScore::CentredCosine {
+                    temperature: CLUSTERING_TEMPERATURE,
+                },
+            },
+        }
+    }
 }
 
 /// How the scores of the prototype variant of `C` are turned into `C ∈ [0, 1]` (see
 /// [`crate::forming`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+///
+/// JSON: `"sigmoid_dot"`, `{"cosine": {"temperature": 0.25}}` or
+/// `{"centred_cosine": {"temperature": 0.07}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ClusteringScore {
     /// `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`: unbounded logits, saturates at 1 once the
-    /// features grow (the shipped checkpoints' `C` is 1.000 almost everywhere).
-    #[default]
+    /// features grow (the checkpoints before issue 12 had `C` = 1.000 almost everywhere).
     SigmoidDot,
-    /// `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` with `T_c` =
-    /// [`NestConfig::clustering_temperature`]: a normalised similarity with a temperature, which
-    /// the growth of the features' norms cannot saturate (`C ∈ [σ(−1/T_c), σ(1/T_c)]`).
-    Cosine,
+    /// `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)`: a normalised similarity with a
+    /// temperature, which the growth of the features' norms cannot saturate
+    /// (`C ∈ [σ(−1/T_c), σ(1/T_c)]`).
+    Cosine {
+        /// `T_c`, finite and > 0.
+        temperature: f64,
+    },
     /// `C_ij = sigmoid(cos(W_q F_a,i − q̄, W_k P_j) / T_c)`, `q̄` the mean query over the
     /// sample's valid agents: the similarity of what sets an agent apart from its scene. A plain
     /// cosine collapses to one value for every agent once `F_a` shares a large common
-    /// direction (measured: `C` 5-95 % range 0.01 after 1,750 steps, crate README, issue 12);
-    /// centred queries sum to zero over the agents, so every hyperedge's `C` column spreads
-    /// across the scene. A sample with one agent gets `C = σ(0) = 0.5`.
-    CentredCosine,
+    /// direction (measured: `C` 5-95 % range 0.01 after 1,750 steps, docs/design); centred
+    /// queries sum to zero over the agents, so every hyperedge's `C` column spreads across the
+    /// scene. A sample with one agent gets `C = σ(0) = 0.5`.
+    CentredCosine {
+        /// `T_c`, finite and > 0.
+        temperature: f64,
+    },
+}
+
+/// The hyperedge-size prior of training ([`crate::loss::membership_prior`]): weight and target.
+///
+/// JSON: `{"weight": 1.0, "target": {"members": 3.0}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizePrior {
+    /// Weight of the prior in the loss; finite and > 0.
+    pub weight: f64,
+    /// The size each hyperedge is pulled towards.
+    pub target: SizeTarget,
+}
+
+/// The size target of the hyperedge-size prior.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum SizeTarget {
+    /// `ρ`: a fixed fraction of every sample's agents, in `[0, 1]`.
+    Fraction(f64),
+    /// `m`: about `m` agents per hyperedge, the fraction `ρ_b = min(m / n_b, 1)` of each
+    /// sample's `n_b` agents; finite and > 0 (the shipped settings: 3).
+    Members(f64),
 }
 
 /// Which vertices the interaction feature `F_i` is read from (see [`crate::pooling`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Readout {
     /// `F_i` = the mean of all valid refined vertices (the target's own groups are diluted).
-    #[default]
     Mean,
     /// `F_i` = the target's refined vertex `V_0 = M_v([V_0, Σ_{E_j ∋ 0} F_g,j])`: the scene
     /// reaches the prediction only through the target's hyperedges.
@@ -162,13 +265,12 @@ pub enum Readout {
 }
 
 /// How hypergraph pooling's hyperedge-to-vertex step updates a vertex (see [`crate::pooling`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VertexUpdate {
     /// The paper's `V_i ← M_v([V_i, Σ_{E_j ∋ i} F_g,j])` (the checkpoints shipped before issue
     /// 12). Nothing keeps its ReLU units alive: trained for 4,370 steps, a model's outputs were
     /// bit-identical with the learned, the empty and the random hypergraph (crate README).
-    #[default]
     Mlp,
     /// `V_i ← LN(V_i + M_v([V_i, Σ_{E_j ∋ i} F_g,j]))`, post-norm residual as in a transformer
     /// layer (`layers.{h}.norm.*`, `torch.nn.LayerNorm`): the vertex keeps its own feature,
@@ -177,13 +279,12 @@ pub enum VertexUpdate {
 }
 
 /// What the neuromodulator `Π_α` sees of `C` (see [`crate::forming`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlphaContext {
     /// `α_i = σ(Π_α(C_i))` on agent `i`'s row alone (`pi_alpha.0.weight [d, s]`; the
     /// checkpoints shipped before this option). With a centred `C` every sample's rows look
     /// alike, and the learned `α` is one constant per model (sample-mean s.d. 0.001-0.005).
-    #[default]
     Row,
     /// `α_i = σ(Π_α([C_i, C̄, sd(C), ln n]))`: the row and, per hyperedge, the mean and
     /// standard deviation of `C` over the sample's `n` valid agents, and `ln n`, the log of the
@@ -205,11 +306,10 @@ pub enum AlphaContext {
 }
 
 /// What the generators' location outputs mean (see [`crate::model::decode_locations`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Decoder {
     /// Free offsets per step (metres in the target frame).
-    #[default]
     Offsets,
     /// Accelerations per step (m/s², target frame), integrated twice from the target's
     /// current velocity: `μ_t = Σ_{u ≤ t} Σ_{w ≤ u} a_w Δt²` (plus the constant-velocity prior
@@ -268,114 +368,48 @@ pub struct NestConfig {
     /// physics prior is a design decision (no parameters; an untrained model then predicts
     /// constant velocity). Default `true`.
     pub cv_prior: bool,
-    /// How the clustering-coefficient matrix `C` is computed (the paper does not say; see
-    /// [`crate::forming`] and the comparison in the crate README). Default
-    /// [`ClusteringMode::Prototypes`].
-    pub clustering: ClusteringMode,
-    /// How the prototype scores become `C` (ignored by [`ClusteringMode::Anchored`]).
-    /// Default [`ClusteringScore::SigmoidDot`] (the shipped checkpoints).
-    pub clustering_score: ClusteringScore,
-    /// `T_c` of [`ClusteringScore::Cosine`]. Default 0.25 (`C ∈ [0.018, 0.982]`).
-    pub clustering_temperature: f64,
+    /// How the clustering-coefficient matrix `C` is computed, with its variant's parameters
+    /// (the paper does not say; see [`crate::forming`] and docs/design). Default anchored at
+    /// the agents with `σ` = [`ANCHOR_SIGMA`].
+    pub clustering: Clustering,
     /// `T` of the straight-through relaxation `σ((C − α)/T)` of the definite memberships
     /// ([`crate::forming`]). Default 0.1.
     pub ste_temperature: f64,
-    /// `β_max`: `β = β_max · σ(Π_β(F_a))`, bounding the shortcut probability to the
-    /// Newman-Watts regime. Default 1 (unbounded sigmoid, the shipped checkpoints).
+    /// `β_max`: `β = β_min + (β_max − β_min) · σ(Π_β(F_a))`, bounding the shortcut probability
+    /// to the Newman-Watts regime. Default 0.05.
     pub beta_max: f64,
-    /// `β_min`: with a value > 0, `β = β_min + (β_max − β_min) · σ(·)`, a floor that keeps the
-    /// Newman-Watts shortcuts (trained without it, `Π_β` drives `β` towards 0: 0.008 after one
-    /// epoch, 0.001 after three on zara2). Default 0 (no floor, the checkpoints shipped before
-    /// it). Must be below `β_max`.
+    /// `β_min`: the floor of `β`, which keeps the Newman-Watts shortcuts (trained without it,
+    /// `Π_β` drives `β` towards 0: 0.008 after one epoch, 0.001 after three on zara2).
+    /// Default 0.01. Must lie in `[0, β_max)`.
     pub beta_min: f64,
-    /// Which vertices `F_i` is read from. Default [`Readout::Mean`].
+    /// Which vertices `F_i` is read from. Default [`Readout::Target`].
     pub readout: Readout,
-    /// The hyperedge-to-vertex update. Default [`VertexUpdate::Mlp`] (the shipped checkpoints).
+    /// The hyperedge-to-vertex update. Default [`VertexUpdate::Residual`].
     pub vertex_update: VertexUpdate,
-    /// What `Π_α` sees of `C`. Default [`AlphaContext::Row`] (the checkpoints shipped before it).
+    /// What `Π_α` sees of `C`. Default [`AlphaContext::Ranked`].
     pub alpha_context: AlphaContext,
-    /// What the generators' location outputs mean. Default [`Decoder::Offsets`].
+    /// What the generators' location outputs mean. Default [`Decoder::Kinematic`].
     pub decoder: Decoder,
     /// `ε` of the relaxed winner-takes-all (Rupprecht et al., ICCV 2017): the winner's NLL
-    /// has weight `1 − ε`, every other mode's `ε / (K − 1)`. Default 0 (hard WTA). A
-    /// training-only setting, kept here so that a checkpoint records how it was trained.
+    /// has weight `1 − ε`, every other mode's `ε / (K − 1)`. Default 0.1; 0 is the hard WTA.
+    /// A training-only setting, kept here so that a checkpoint records how it was trained.
     pub wta_epsilon: f64,
-    /// Weight of the hyperedge-size prior `(m_j − ρ)²` on the soft memberships
-    /// ([`crate::loss::membership_prior`]). Default 0 (off). Training only.
-    pub size_prior_weight: f64,
-    /// `ρ`: the target fraction of a sample's agents in each hyperedge for the size prior.
-    /// Default 0.3.
-    pub size_prior_density: f64,
-    /// `m`: when set, the size prior's target is `m` agents per hyperedge, the fraction
-    /// `ρ_b = min(m / n_b, 1)` of each sample's `n_b` agents, instead of the fixed
-    /// [`NestConfig::size_prior_density`]. Default `None`. Training only.
-    pub size_prior_members: Option<f64>,
-    /// Which ablation method of the paper this model is.
+    /// The hyperedge-size prior of training ([`crate::loss::membership_prior`]), `None`: off.
+    /// Default weight 1 with 3 members per hyperedge. Training only.
+    pub size_prior: Option<SizePrior>,
+    /// Which ablation method of the paper this model is. Default [`Ablation::Full`].
     pub ablation: Ablation,
     /// `κ`: the least slope of `α = σ(z)` in the backward pass, `∂α/∂z = max(α (1 − α), κ)`
     /// ([`crate::forming::alpha_with_slope_floor`]); the forward value is `σ(z)` whatever `κ`.
     /// Without it a threshold driven towards 0 stays there (at `α` ≈ 1e-4 the slope is 1e-4,
-    /// so no loss term can lift it: highway, `crates/nest-model/README.md`). Default 0 (the
-    /// plain sigmoid). Training only; must lie in `[0, 0.25]`.
+    /// so no loss term can lift it: highway, docs/design). Default 0 (the plain sigmoid; the
+    /// highway preset uses 0.05). Training only; must lie in `[0, 0.25]`.
     pub alpha_slope_floor: f64,
-    /// Fixed per-feature divisors of the encoder's input `[x, y, vx, vy, ax, ay, sin h, cos h]`
-    /// (the agent encoder sees `f / s` before `input_proj`; the constant-velocity prior and
-    /// everything else see the raw features). Highway features are tens of metres and metres
-    /// per second, so without it `input_proj`'s output dwarfs the embeddings and the
-    /// encoder's post-norm `LayerNorm` sees mostly the direction of `f` (issue 12's seventh
-    /// session, `crates/nest-model/README.md`). Default `None` (no scaling, the same numbers as
-    /// before the field existed; not written to the JSON). Every value finite and > 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub input_scale: Option<[f64; AGENT_FEATURES]>,
-    /// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_m‖² / (2σ²))` of the anchored `C`
-    /// ([`ClusteringMode::Anchored`]): the distance at which two agents stop counting as
-    /// close. `None` (default, not written to the JSON): [`crate::forming::ANCHOR_SIGMA`],
-    /// 10 m, the value of every checkpoint trained before the field existed. Finite and > 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub anchor_sigma: Option<f64>,
-    /// `c`: with a value, the mode whose Laplace NLL a sample trains is assigned under a
-    /// capacity of `⌈c · n / K⌉` samples per mode among the `n` samples (with a valid future)
-    /// of each forward pass, instead of each sample's own best mode
-    /// ([`crate::loss::capped_assignment`]): a mode that is best for more samples than its
-    /// share trains only on those it fits best, and the rest go to their next best mode with
-    /// room, so no generator is left without data (a balanced winner-takes-all). The
-    /// cross-entropy of the mode probabilities still targets each sample's own best mode.
-    /// `None` (default, not written to the JSON): plain winner-takes-all, the value of every
-    /// checkpoint trained before the field existed. Training only; finite and ≥ 1 (so that
-    /// `K` modes have room for every sample).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub wta_capacity: Option<f64>,
-    /// `λ_cf`: with a value, training adds `λ_cf ·` [`crate::loss::counterfactual_hinge`], the
-    /// hinge `max(0, NLL_learned − NLL_random + m)` per sample between the prediction with the
-    /// formed hypergraph and with a counterfactual one whose hyperedges keep their sizes and
-    /// redraw their members at random ([`crate::diagnostics::counterfactual`], the
-    /// `--hypergraph random` of evaluation), as the counterfactual attention learning of Rao
-    /// et al. (ICCV 2021): the formed groups must predict better than random groups of the
-    /// same sizes. `None` (default, not written to the JSON): no counterfactual branch, the
-    /// value of every checkpoint trained before the field existed. Training only; finite and
-    /// > 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub counterfactual_weight: Option<f64>,
-    /// `m` (nats) of the counterfactual hinge; `None` (default, not written to the JSON):
-    /// [`crate::loss::COUNTERFACTUAL_MARGIN`]. Finite and ≥ 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub counterfactual_margin: Option<f64>,
-    /// With [`Readout::TargetRelative`]: the relative readout's co-member mask carries a
-    /// straight-through gradient to the memberships (`co_j = 1 − Π_e (1 − E_0e E_je)` over the
-    /// dense `E_hard + E_soft − detach(E_soft)`, [`crate::readout::soft_co_members`]), so that
-    /// forming learns whom the target should read; the forward pass is unchanged. `false`
-    /// (default, not written to the JSON): the mask is a constant, as in every checkpoint
-    /// trained before the field existed.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
-    pub co_member_gradient: bool,
-    /// `λ_o`: with a value, training adds `λ_o ·` [`crate::loss::overlap_prior`], the mean
-    /// over the samples' pairs of hyperedges of the fraction of agents the two share, so that
-    /// groups do not repeat one another. `None` (default, not written to the JSON): off, as
-    /// in every checkpoint trained before the field existed. Training only; finite and > 0.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub overlap_prior_weight: Option<f64>,
 }
 
+/// The settings every shipped checkpoint shares (issue 12's groups), at the default sizes;
+/// the presets add each dataset's lengths, `K` and, for highway, `ε`, `κ` and the readout.
+/// Why each setting, with its measured effect: docs/design, "Groups that form".
 impl Default for NestConfig {
     fn default() -> Self {
         NestConfig {
@@ -396,68 +430,28 @@ impl Default for NestConfig {
             fixed_beta: 0.1,
             max_agents: None,
             cv_prior: true,
-            clustering: ClusteringMode::Prototypes,
-            clustering_score: ClusteringScore::SigmoidDot,
-            clustering_temperature: 0.25,
-            ste_temperature: 0.1,
-            beta_max: 1.0,
-            beta_min: 0.0,
-            readout: Readout::Mean,
-            vertex_update: VertexUpdate::Mlp,
-            alpha_context: AlphaContext::Row,
-            decoder: Decoder::Offsets,
-            wta_epsilon: 0.0,
-            size_prior_weight: 0.0,
-            size_prior_density: 0.3,
-            size_prior_members: None,
-            ablation: Ablation::Full,
-            alpha_slope_floor: 0.0,
-            input_scale: None,
-            anchor_sigma: None,
-            wta_capacity: None,
-            counterfactual_weight: None,
-            counterfactual_margin: None,
-            co_member_gradient: false,
-            overlap_prior_weight: None,
-        }
-    }
-}
-
-impl NestConfig {
-    /// `σ` of the anchored `C`: [`NestConfig::anchor_sigma`], or
-    /// [`crate::forming::ANCHOR_SIGMA`] when it is unset.
-    pub fn anchor_sigma_m(&self) -> f64 {
-        self.anchor_sigma.unwrap_or(crate::forming::ANCHOR_SIGMA)
-    }
-
-    /// The settings of issue 12 shared by every preset, on top of [`NestConfig::default`] (whose
-    /// values are those of the checkpoints shipped before them, so that an old configuration
-    /// file reads as it was written): `C` anchored at the agents ([`ClusteringMode::Anchored`];
-    /// the centred cosine with temperature 0.07 applies when a file switches back to the
-    /// prototypes), `Π_α` with the ranked context ([`AlphaContext::Ranked`]), the
-    /// straight-through threshold at `T` = 0.1, `β` in `[0.01, 0.05]` (the Newman-Watts
-    /// regime), the readout from the target's vertex and hyperedges, the residual vertex update,
-    /// the kinematic decoder, and the size prior (weight 1, groups of 3 members). Why each, with
-    /// its measured effect: `crates/nest-model/README.md`, "Groups that form".
-    fn groups(self) -> Self {
-        NestConfig {
-            clustering: ClusteringMode::Anchored,
-            alpha_context: AlphaContext::Ranked,
-            clustering_score: ClusteringScore::CentredCosine,
-            clustering_temperature: 0.07,
+            clustering: Clustering::Anchored {
+                sigma: ANCHOR_SIGMA,
+            },
             ste_temperature: 0.1,
             beta_max: 0.05,
             beta_min: 0.01,
             readout: Readout::Target,
             vertex_update: VertexUpdate::Residual,
+            alpha_context: AlphaContext::Ranked,
             decoder: Decoder::Kinematic,
-            size_prior_weight: 1.0,
-            size_prior_density: 0.3,
-            size_prior_members: Some(3.0),
-            ..self
+            wta_epsilon: 0.1,
+            size_prior: Some(SizePrior {
+                weight: 1.0,
+                target: SizeTarget::Members(3.0),
+            }),
+            ablation: Ablation::Full,
+            alpha_slope_floor: 0.0,
         }
     }
+}
 
+impl NestConfig {
     /// ETH/UCY pedestrians: best-of-20 (`K = 20`), 8 observed and 12 predicted steps at 2.5 Hz.
     /// The recordings have no HD maps, so the lane branch is skipped by the data (`lanes` is
     /// `None`) while the configuration stays the full model. Each sample keeps the target and
@@ -465,33 +459,22 @@ impl NestConfig {
     /// unchanged, only far neighbours are left out, and counted in `dropped_agents`).
     ///
     /// The settings of the shipped ETH/UCY folds (`weights/eth_ucy-groups.json`, equal to this
-    /// preset): the shared ones of issue 12, `C` anchored at the agents
-    /// ([`ClusteringMode::Anchored`]), `Π_α` with the ranked context
-    /// ([`AlphaContext::Ranked`]) and the relaxed winner-takes-all with `ε` 0.1.
+    /// preset; zara1's `weights/eth_ucy-zara1.json` differs in `σ` and the readout).
     pub fn eth_ucy() -> Self {
         NestConfig {
             modes: 20,
             max_agents: Some(16),
             t_h: 8,
             t_f: 12,
-            wta_epsilon: 0.1,
-            ..NestConfig::default().groups()
+            ..NestConfig::default()
         }
     }
 
     /// nuScenes prediction: ten modes (the paper's figure), 4 past keyframes + current
-    /// (`t_h = 5`) and 6 s at 2 Hz (`t_f = 12`).
-    ///
-    /// The ETH/UCY preset's settings (no shipped nuScenes model was trained with them; `ε` 0.1
-    /// gives each losing mode the weight `ε / (K − 1)` ≈ 0.01, as on highway).
+    /// (`t_h = 5`) and 6 s at 2 Hz (`t_f = 12`): the default sizes. No shipped nuScenes model
+    /// was trained with it.
     pub fn nuscenes() -> Self {
-        NestConfig {
-            modes: 10,
-            t_h: 5,
-            t_f: 12,
-            wta_epsilon: 0.1,
-            ..NestConfig::default().groups()
-        }
+        NestConfig::default()
     }
 
     /// highD / MoCAD highway protocol: 3 s history and 5 s future at 5 Hz (`t_h = 16`,
@@ -499,13 +482,11 @@ impl NestConfig {
     /// target and its 15 nearest vehicles (`max_agents = 16`).
     ///
     /// The settings of the shipped highway models (`weights/highway-groups.json`, equal to this
-    /// preset): those of the ETH/UCY preset (anchored `C`, ranked `Π_α` context) with `ε` 0.05
-    /// for `K = 6`, the slope floor `κ` 0.05 on `α`
-    /// ([`NestConfig::alpha_slope_floor`]), without which `α` saturated at 0 on two of three
-    /// training seeds (crates/nest-model/README.md, "Fifth session"), and the relative readout
-    /// ([`Readout::TargetRelative`]), with which the hyperedges carry the highway interaction
-    /// (crates/nest-model/README.md, "Eighth session: a readout that knows where each co-member
-    /// is"). `weights/highway-target.json` is the same with the earlier [`Readout::Target`].
+    /// preset): the default settings with `ε` 0.05 for `K = 6`, the slope floor `κ` 0.05 on
+    /// `α` ([`NestConfig::alpha_slope_floor`]), without which `α` saturated at 0 on two of
+    /// three training seeds, and the relative readout ([`Readout::TargetRelative`]), with
+    /// which the hyperedges carry the highway interaction (docs/design).
+    /// `weights/highway-target.json` is the same with [`Readout::Target`].
     pub fn highway() -> Self {
         NestConfig {
             modes: 6,
@@ -515,7 +496,7 @@ impl NestConfig {
             wta_epsilon: 0.05,
             alpha_slope_floor: 0.05,
             readout: Readout::TargetRelative,
-            ..NestConfig::default().groups()
+            ..NestConfig::default()
         }
     }
 
@@ -523,7 +504,7 @@ impl NestConfig {
     /// future at 10 Hz (`t_h = 50`, `t_f = 60`), lanes from the scenario's map. The target
     /// and its 31 nearest agents (`max_agents = 32`).
     ///
-    /// The ETH/UCY preset's settings with the highway preset's `ε` 0.05 for `K = 6` (no shipped
+    /// The default settings with the highway preset's `ε` 0.05 for `K = 6` (no shipped
     /// Argoverse 2 model was trained with them).
     pub fn argoverse2() -> Self {
         NestConfig {
@@ -532,7 +513,7 @@ impl NestConfig {
             t_h: 50,
             t_f: 60,
             wta_epsilon: 0.05,
-            ..NestConfig::default().groups()
+            ..NestConfig::default()
         }
     }
 
@@ -573,15 +554,27 @@ impl NestConfig {
         self.hidden / self.heads.max(1)
     }
 
-    /// Parses a configuration from JSON and validates it.
+    /// Parses a configuration from JSON (this build's schema, checkpoint format 2) and
+    /// validates it.
     ///
     /// # Errors
-    /// [`ModelError::Config`] with field `json` when the text is not a configuration, or the
-    /// field that [`NestConfig::validate`] rejects.
+    /// [`ModelError::Config`] with field `json` when the text is not a configuration (a file
+    /// of the format-1 schema, with `clustering_score` or `size_prior_weight`, is named as such:
+    /// read it with [`NestConfig::from_v1_json`]), or the field that [`NestConfig::validate`]
+    /// rejects.
     pub fn from_json(text: &str) -> Result<Self> {
-        let cfg: NestConfig = serde_json::from_str(text).map_err(|e| ModelError::Config {
-            field: "json",
-            reason: e.to_string(),
+        let cfg: NestConfig = serde_json::from_str(text).map_err(|e| {
+            let mut reason = e.to_string();
+            if looks_like_v1(text) {
+                reason.push_str(
+                    " (this is a configuration of checkpoint format 1, before issue 29: \
+                     read it with NestConfig::from_v1_json)",
+                );
+            }
+            ModelError::Config {
+                field: "json",
+                reason,
+            }
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -652,24 +645,9 @@ impl NestConfig {
                 format!("must lie in [0, 1], got {}", self.fixed_alpha),
             );
         }
-        let (tc, ste, eps) = (
-            self.clustering_temperature,
-            self.ste_temperature,
-            self.wta_epsilon,
-        );
-        let (bm, w, rho) = (
-            self.beta_max,
-            self.size_prior_weight,
-            self.size_prior_density,
-        );
+        let (ste, eps, bm) = (self.ste_temperature, self.wta_epsilon, self.beta_max);
         let kappa = self.alpha_slope_floor;
-        let ranges: [(&'static str, f64, bool, &str); 7] = [
-            (
-                "clustering_temperature",
-                tc,
-                tc.is_finite() && tc > 0.0,
-                "finite and > 0",
-            ),
+        let ranges: [(&'static str, f64, bool, &str); 4] = [
             (
                 "ste_temperature",
                 ste,
@@ -678,18 +656,6 @@ impl NestConfig {
             ),
             ("beta_max", bm, bm > 0.0 && bm <= 1.0, "in (0, 1]"),
             ("wta_epsilon", eps, (0.0..1.0).contains(&eps), "in [0, 1)"),
-            (
-                "size_prior_weight",
-                w,
-                w.is_finite() && w >= 0.0,
-                "finite and >= 0",
-            ),
-            (
-                "size_prior_density",
-                rho,
-                (0.0..=1.0).contains(&rho),
-                "in [0, 1]",
-            ),
             (
                 "alpha_slope_floor",
                 kappa,
@@ -702,50 +668,50 @@ impl NestConfig {
                 return fail(field, format!("must be {range}, got {value}"));
             }
         }
-        if let Some(scale) = &self.input_scale
-            && let Some(bad) = scale.iter().find(|v| !(v.is_finite() && **v > 0.0))
-        {
-            return fail(
-                "input_scale",
-                format!("every divisor must be finite and > 0, got {bad}"),
-            );
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        match self.clustering {
+            Clustering::Anchored { sigma } if !positive(sigma) => {
+                return fail(
+                    "clustering",
+                    format!("the anchored kernel's sigma must be finite and > 0, got {sigma}"),
+                );
+            }
+            Clustering::Prototypes {
+                score:
+                    ClusteringScore::Cosine { temperature }
+                    | ClusteringScore::CentredCosine { temperature },
+            } if !positive(temperature) => {
+                return fail(
+                    "clustering",
+                    format!(
+                        "the cosine score's temperature must be finite and > 0, got {temperature}"
+                    ),
+                );
+            }
+            _ => {}
         }
-        if let Some(sigma) = self.anchor_sigma
-            && !(sigma.is_finite() && sigma > 0.0)
-        {
-            return fail(
-                "anchor_sigma",
-                format!("must be finite and > 0, got {sigma}"),
-            );
-        }
-        if let Some(c) = self.wta_capacity
-            && !(c.is_finite() && c >= 1.0)
-        {
-            return fail("wta_capacity", format!("must be finite and >= 1, got {c}"));
-        }
-        if let Some(w) = self.counterfactual_weight
-            && !(w.is_finite() && w > 0.0)
-        {
-            return fail(
-                "counterfactual_weight",
-                format!("must be finite and > 0, got {w}"),
-            );
-        }
-        if let Some(w) = self.overlap_prior_weight
-            && !(w.is_finite() && w > 0.0)
-        {
-            return fail(
-                "overlap_prior_weight",
-                format!("must be finite and > 0, got {w}"),
-            );
-        }
-        if let Some(m) = self.counterfactual_margin
-            && !(m.is_finite() && m >= 0.0)
-        {
-            return fail(
-                "counterfactual_margin",
-                format!("must be finite and >= 0, got {m}"),
-            );
+        if let Some(prior) = self.size_prior {
+            if !positive(prior.weight) {
+                return fail(
+                    "size_prior",
+                    format!("the weight must be finite and > 0, got {}", prior.weight),
+                );
+            }
+            match prior.target {
+                SizeTarget::Fraction(rho) if !(0.0..=1.0).contains(&rho) => {
+                    return fail(
+                        "size_prior",
+                        format!("the target fraction must be in [0, 1], got {rho}"),
+                    );
+                }
+                SizeTarget::Members(m) if !positive(m) => {
+                    return fail(
+                        "size_prior",
+                        format!("the target members must be finite and > 0, got {m}"),
+                    );
+                }
+                _ => {}
+            }
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
             return fail(
@@ -755,14 +721,6 @@ impl NestConfig {
                     self.beta_max, self.beta_min
                 ),
             );
-        }
-        if let Some(m) = self.size_prior_members {
-            if !(m.is_finite() && m > 0.0) {
-                return fail(
-                    "size_prior_members",
-                    format!("must be finite and > 0, got {m}"),
-                );
-            }
         }
         if !(0.0..=1.0).contains(&self.fixed_beta) {
             return fail(

@@ -3,8 +3,7 @@
 //! Paper: *Hypergraph Forming* ("the agent features `F_a` are obtained through a
 //! transformer-based encoder"). Architecture (a design decision; the paper gives none):
 //!
-//! 1. per step, `input_proj` (`Linear(8, d)`) of `[x, y, vx, vy, ax, ay, sin h, cos h]` (divided
-//!    per feature by [`NestConfig::input_scale`] when set), plus a
+//! 1. per step, `input_proj` (`Linear(8, d)`) of `[x, y, vx, vy, ax, ay, sin h, cos h]`, plus a
 //!    learned positional embedding `pos_embedding [t_h, d]` and an agent-class embedding
 //!    `class_embedding [4, d]` (the classes of `nest_data::AgentClass`);
 //! 2. `encoder_layers` layers shaped like `torch.nn.TransformerEncoderLayer(d, heads,
@@ -91,8 +90,6 @@ pub struct AgentEncoder {
     layers: Vec<TransformerEncoderLayer>,
     hidden: usize,
     t_h: usize,
-    /// [`NestConfig::input_scale`] as a `[1, 1, F]` tensor of the variables' dtype and device.
-    input_scale: Option<Tensor>,
 }
 
 impl AgentEncoder {
@@ -118,14 +115,6 @@ impl AgentEncoder {
             layers,
             hidden: d,
             t_h: cfg.t_h,
-            input_scale: cfg
-                .input_scale
-                .map(|scale| {
-                    let scale: Vec<f32> = scale.iter().map(|&v| v as f32).collect();
-                    Tensor::from_vec(scale, (1, 1, AGENT_FEATURES), vb.device())?
-                        .to_dtype(vb.dtype())
-                })
-                .transpose()?,
         })
     }
 
@@ -208,10 +197,7 @@ impl AgentEncoder {
         let x = agents
             .reshape((s, th, AGENT_FEATURES))?
             .index_select(&rows, 0)?; // [M, T, F]
-        let mut x = keep.where_cond(&x, &x.zeros_like()?)?;
-        if let Some(scale) = &self.input_scale {
-            x = x.broadcast_div(&scale.to_dtype(dtype)?)?; // [M, T, F] / [1, 1, F]
-        }
+        let x = keep.where_cond(&x, &x.zeros_like()?)?;
 
         // Position and class embeddings looked up per token (`[M·T]` ids): their backward is
         // an index-add into the small tables instead of a strided reduction over `[M, T, d]`.

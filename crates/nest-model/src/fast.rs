@@ -49,7 +49,7 @@ use nest_hypergraph::EtaKey;
 use rayon::prelude::*;
 
 use crate::config::{
-    AlphaContext, ClusteringMode, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
+    AlphaContext, Clustering, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
 };
 use crate::error::{ModelError, Result};
 use crate::forming::{ALPHA_RANKS, ALPHA_SD_EPS};
@@ -439,8 +439,6 @@ struct EncoderLayer {
 #[derive(Debug, Clone)]
 struct Encoder {
     input_proj: Dense,
-    /// [`NestConfig::input_scale`] as f32 divisors (the candle encoder's `x / s`).
-    input_scale: Option<[f32; crate::encoder::AGENT_FEATURES]>,
     pos: Vec<f32>,
     class: Vec<f32>,
     layers: Vec<EncoderLayer>,
@@ -661,7 +659,6 @@ impl FastNest {
         let classes = nest_data::AgentClass::ALL.len();
         let encoder = Encoder {
             input_proj: w.dense("agent_encoder.input_proj", feats, d, true)?,
-            input_scale: config.input_scale.map(|s| s.map(|v| v as f32)),
             pos: w.vec("agent_encoder.pos_embedding.weight", &[config.t_h, d])?,
             class: w.vec("agent_encoder.class_embedding.weight", &[classes, d])?,
             layers: (0..config.encoder_layers)
@@ -679,7 +676,7 @@ impl FastNest {
         };
         let interaction = if config.ablation.uses_hypergraph() {
             let clustering = match config.clustering {
-                ClusteringMode::Prototypes => {
+                Clustering::Prototypes { score } => {
                     let prototypes = w.vec("forming.prototypes", &[s, d])?;
                     let proto_attn = w.attention("forming.proto_attn", d, heads)?;
                     let proto_q = proto_attn.q.forward(&prototypes, s);
@@ -689,13 +686,19 @@ impl FastNest {
                         proto_q,
                         w_q: w.dense("forming.w_q", d, d, true)?,
                         w_k: w.dense("forming.w_k", d, d, true)?,
-                        score: config.clustering_score,
-                        inv_temperature: (1.0 / config.clustering_temperature) as f32,
+                        score,
+                        inv_temperature: match score {
+                            ClusteringScore::Cosine { temperature }
+                            | ClusteringScore::CentredCosine { temperature } => {
+                                (1.0 / temperature) as f32
+                            }
+                            ClusteringScore::SigmoidDot => 1.0,
+                        },
                     }))
                 }
-                ClusteringMode::Anchored => FastClustering::Anchored {
+                Clustering::Anchored { sigma } => FastClustering::Anchored {
                     w_c: w.dense("forming.w_c", d, d, true)?,
-                    sigma: config.anchor_sigma_m(),
+                    sigma,
                 },
             };
             let alpha_in = crate::forming::alpha_inputs(config.alpha_context, s);
@@ -911,10 +914,7 @@ impl FastNest {
                 for t in 0..th {
                     if view.mask[r * th + t] > 0.5 {
                         let step = &view.agents[(r * th + t) * f..(r * th + t + 1) * f];
-                        match &enc.input_scale {
-                            Some(scale) => x.extend(step.iter().zip(scale).map(|(v, s)| v / s)),
-                            None => x.extend_from_slice(step),
-                        }
+                        x.extend_from_slice(step);
                         steps.push(t);
                         classes.push(view.class[r] as usize);
                     }
@@ -1308,14 +1308,14 @@ impl FastNest {
         };
         let inv_sqrt_d = (1.0 / (d as f64).sqrt()) as f32;
         let mut keys_n = keys.clone();
-        if p.score != ClusteringScore::SigmoidDot {
+        if !matches!(p.score, ClusteringScore::SigmoidDot) {
             for row in keys_n.chunks_exact_mut(d) {
                 unit(row);
             }
         }
         for slot in 0..bc {
             let (o, len) = (starts[slot], starts[slot + 1] - starts[slot]);
-            if p.score == ClusteringScore::CentredCosine && len > 0 {
+            if matches!(p.score, ClusteringScore::CentredCosine { .. }) && len > 0 {
                 let mut mean = vec![0f32; d];
                 for r in o..o + len {
                     for (m, v) in mean.iter_mut().zip(&q[r * d..(r + 1) * d]) {
@@ -1333,7 +1333,7 @@ impl FastNest {
             }
             for r in o..o + len {
                 let qr = &mut q[r * d..(r + 1) * d];
-                if p.score != ClusteringScore::SigmoidDot {
+                if !matches!(p.score, ClusteringScore::SigmoidDot) {
                     unit(qr);
                 }
                 for j in 0..s {

@@ -5,24 +5,24 @@
 //! `E_ij = [C̃_ij = 1 ∨ (C̃_ij = 0 ∧ η ≤ β)]`, Eq. 7 `E = Ω(V, α, β)`) and *Neuromodulator*
 //! (`α = Π_α(C)`, `β = Π_β(F_a)`, both two-layer MLPs followed by a sigmoid).
 //!
-//! **`C` (not specified by the paper)** — two variants, chosen with [`ClusteringMode`]:
-//! - [`ClusteringMode::Prototypes`] (default): `s` learned prototypes `prototypes [s, d]` attend
+//! **`C` (not specified by the paper)** — two variants, chosen with [`Clustering`]:
+//! - [`Clustering::Prototypes`]: `s` learned prototypes `prototypes [s, d]` attend
 //!   over the scene's valid agents (`proto_attn`, Q = prototypes, K = V = `F_a`), with a
 //!   residual, giving scene-adaptive prototypes `P`; with [`ClusteringScore::SigmoidDot`]
-//!   (default) `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`, with [`ClusteringScore::Cosine`]
-//!   `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` ([`NestConfig::clustering_temperature`]),
+//!   `C_ij = sigmoid(⟨W_q F_a,i, W_k P_j⟩ / √d)`, with [`ClusteringScore::Cosine`]
+//!   `C_ij = sigmoid(cos(W_q F_a,i, W_k P_j) / T_c)` (the variant's `temperature`),
 //!   a normalised similarity with a temperature that the growth of the features' norms cannot
 //!   saturate, and with [`ClusteringScore::CentredCosine`] the same cosine of the centred
 //!   query `W_q F_a,i − q̄` (`q̄` the mean over the sample's valid agents), which cannot
 //!   collapse to one value for the whole scene.
-//! - [`ClusteringMode::Anchored`] (GroupNet-like): hyperedge `j` is anchored at the `j`-th valid
-//!   agent for `j < min(s, n_valid)` (agents are sorted by distance to the target, agent 0 is the
-//!   target). The affinity of agents `i`, `m` is
-//!   `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` with
-//!   `σ` = [`NestConfig::anchor_sigma`] metres ([`ANCHOR_SIGMA`] when unset) and `x` the
-//!   current position; the group of anchor `a` is its
-//!   [`ANCHOR_TOP_K`] valid agents of highest affinity (ties by index); `C_ij` is the mean
-//!   affinity of `i` to the group's members. Hyperedges without an anchor have `C = 0`.
+//! - [`Clustering::Anchored`] (GroupNet-like, the shipped checkpoints'): hyperedge `j` is
+//!   anchored at the `j`-th valid agent for `j < min(s, n_valid)` (agents are sorted by
+//!   distance to the target, agent 0 is the target). The affinity of agents `i`, `m` is
+//!   `A_im = (1 + cos(W_c F_a,i, W_c F_a,m)) / 2 · exp(−‖x_i − x_m‖² / (2 σ²))` with `σ` the
+//!   variant's `sigma` (metres; [`crate::config::ANCHOR_SIGMA`] in the presets) and `x` the
+//!   current position; the group of anchor `a` is its [`ANCHOR_TOP_K`] valid agents of
+//!   highest affinity (ties by index); `C_ij` is the mean affinity of `i` to the group's
+//!   members. Hyperedges without an anchor have `C = 0`.
 //!
 //! Padded agents get `C = 0` and never join a hyperedge.
 //!
@@ -85,16 +85,13 @@ use crate::norm::check_shape;
 pub const STE_TEMPERATURE: f64 = 0.1;
 /// `T_b`: temperature of the relaxed Bernoulli `σ((logit β − logit η)/T_b)` of the shortcuts.
 pub const SHORTCUT_TEMPERATURE: f64 = 0.5;
-/// Group size `k` of [`ClusteringMode::Anchored`]: the anchor's `k` most similar valid agents
+/// Group size `k` of [`Clustering::Anchored`]: the anchor's `k` most similar valid agents
 /// (the anchor itself included).
 pub const ANCHOR_TOP_K: usize = 3;
-/// `σ` (metres) of the spatial kernel `exp(−‖x_i − x_a‖² / (2σ²))` of
-/// [`ClusteringMode::Anchored`] when [`NestConfig::anchor_sigma`] is unset.
-pub const ANCHOR_SIGMA: f64 = 10.0;
 /// `β` and `η` are clamped to `[ε, 1 − ε]` before their logits are taken (soft part only).
 const LOGIT_EPS: f32 = 1e-6;
 
-pub use crate::config::{ClusteringMode, ClusteringScore};
+pub use crate::config::{Clustering, ClusteringMode, ClusteringScore};
 
 /// Where the random numbers (`η` here, Gumbel noise in pooling) come from.
 #[derive(Debug)]
@@ -142,19 +139,19 @@ impl Mlp2 {
     }
 }
 
+/// The parameters of the configured [`Clustering`] variant.
 #[derive(Debug, Clone)]
-enum Clustering {
+enum ClusteringWeights {
     Prototypes {
         prototypes: Tensor,
         proto_attn: MultiHeadAttention,
         w_q: Linear,
         w_k: Linear,
         score: ClusteringScore,
-        temperature: f64,
     },
     Anchored {
         w_c: Linear,
-        /// `σ` of the spatial kernel ([`NestConfig::anchor_sigma_m`]).
+        /// `σ` of the spatial kernel (metres).
         sigma: f64,
     },
 }
@@ -186,8 +183,7 @@ pub struct Hypergraph {
     pub membership: Tensor,
     /// `E_soft [B, N, s]`, the relaxation of every (vertex, hyperedge) pair (with gradient;
     /// 0 for padded agents): `σ((C − α)/T)`, plus the shortcuts' relaxed Bernoulli with the
-    /// small-world network. The STE `weights` are its values at the entries; the relative
-    /// readout's co-member gradient ([`crate::readout::soft_co_members`]) uses it everywhere.
+    /// small-world network. The STE `weights` are its values at the entries.
     pub soft: Tensor,
     /// `B`.
     pub batch: usize,
@@ -235,7 +231,7 @@ impl Hypergraph {
 pub struct HypergraphForming {
     /// Boxed: the prototype variant's tensors would make every model enum holding a
     /// `HypergraphForming` large.
-    clustering: Box<Clustering>,
+    clustering: Box<ClusteringWeights>,
     pi_alpha: Option<Mlp2>,
     pi_beta: Option<Mlp2>,
     hidden: usize,
@@ -324,25 +320,18 @@ pub fn alpha_input(context: AlphaContext, c: &Tensor, valid: &Tensor) -> Result<
 
 impl HypergraphForming {
     /// Builds the module with the configuration's [`NestConfig::clustering`] variant.
-    ///
-    /// # Errors
-    /// As [`HypergraphForming::with_mode`].
-    pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
-        Self::with_mode(cfg, cfg.clustering, vb)
-    }
-
-    /// Builds the module. Parameters: `prototypes [s, d]`, `proto_attn.*`, `w_q.*`, `w_k.*`
-    /// (Prototypes) or `w_c.*` (Anchored); `pi_alpha.{0,2}.*`, `pi_beta.{0,2}.*` when the
-    /// ablation uses the neuromodulator.
+    /// Parameters: `prototypes [s, d]`, `proto_attn.*`, `w_q.*`, `w_k.*` (prototypes) or
+    /// `w_c.*` (anchored); `pi_alpha.{0,2}.*`, `pi_beta.{0,2}.*` when the ablation uses the
+    /// neuromodulator.
     ///
     /// # Errors
     /// [`ModelError::Config`] for an invalid configuration; [`ModelError::Candle`] when the
     /// variables cannot be created or loaded.
-    pub fn with_mode(cfg: &NestConfig, mode: ClusteringMode, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &NestConfig, vb: VarBuilder) -> Result<Self> {
         cfg.validate()?;
         let (d, s) = (cfg.hidden, cfg.hyperedges);
-        let clustering = match mode {
-            ClusteringMode::Prototypes => Clustering::Prototypes {
+        let clustering = match cfg.clustering {
+            Clustering::Prototypes { score } => ClusteringWeights::Prototypes {
                 prototypes: vb.get_with_hints(
                     (s, d),
                     "prototypes",
@@ -354,12 +343,11 @@ impl HypergraphForming {
                 proto_attn: MultiHeadAttention::new(d, cfg.heads, vb.pp("proto_attn"))?,
                 w_q: crate::linear::linear(d, d, vb.pp("w_q"))?,
                 w_k: crate::linear::linear(d, d, vb.pp("w_k"))?,
-                score: cfg.clustering_score,
-                temperature: cfg.clustering_temperature,
+                score,
             },
-            ClusteringMode::Anchored => Clustering::Anchored {
+            Clustering::Anchored { sigma } => ClusteringWeights::Anchored {
                 w_c: crate::linear::linear(d, d, vb.pp("w_c"))?,
-                sigma: cfg.anchor_sigma_m(),
+                sigma,
             },
         };
         let neuromodulator = cfg.ablation.uses_neuromodulator();
@@ -397,8 +385,8 @@ impl HypergraphForming {
     /// The clustering mode.
     pub fn mode(&self) -> ClusteringMode {
         match *self.clustering {
-            Clustering::Prototypes { .. } => ClusteringMode::Prototypes,
-            Clustering::Anchored { .. } => ClusteringMode::Anchored,
+            ClusteringWeights::Prototypes { .. } => ClusteringMode::Prototypes,
+            ClusteringWeights::Anchored { .. } => ClusteringMode::Anchored,
         }
     }
 
@@ -620,13 +608,12 @@ impl HypergraphForming {
     ) -> Result<Tensor> {
         let (d, s) = (self.hidden, self.s);
         match self.clustering.as_ref() {
-            Clustering::Prototypes {
+            ClusteringWeights::Prototypes {
                 prototypes,
                 proto_attn,
                 w_q,
                 w_k,
                 score,
-                temperature,
             } => {
                 let p = prototypes
                     .to_dtype(fa.dtype())?
@@ -641,11 +628,11 @@ impl HypergraphForming {
                         let scores = (q.matmul(&k.t()?.contiguous()?)? / (d as f64).sqrt())?;
                         Ok(candle_nn::ops::sigmoid(&scores)?)
                     }
-                    ClusteringScore::Cosine => {
+                    ClusteringScore::Cosine { temperature } => {
                         let cos = unit_rows(&q)?.matmul(&unit_rows(&k)?.t()?.contiguous()?)?;
                         Ok(candle_nn::ops::sigmoid(&(cos / *temperature)?)?)
                     }
-                    ClusteringScore::CentredCosine => {
+                    ClusteringScore::CentredCosine { temperature } => {
                         // q̄ over the valid agents of each sample; padded rows end at 0.
                         let vm = valid.to_dtype(q.dtype())?.unsqueeze(2)?; // [B, N, 1]
                         let count = vm.sum_keepdim(1)?.clamp(1.0, f64::INFINITY)?; // [B, 1, 1]
@@ -660,7 +647,7 @@ impl HypergraphForming {
                     }
                 }
             }
-            Clustering::Anchored { w_c, sigma } => {
+            ClusteringWeights::Anchored { w_c, sigma } => {
                 let zn = unit_rows(&w_c.forward(fa)?)?;
                 let cos = zn.matmul(&zn.t()?.contiguous()?)?; // [B, N, N]
                 let pos = positions.to_dtype(fa.dtype())?;

@@ -58,23 +58,21 @@ pub mod train;
 pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
 pub use config::{
-    Ablation, AlphaContext, ClusteringScore, Decoder, NestConfig, Readout, VertexUpdate,
+    ANCHOR_SIGMA, Ablation, AlphaContext, Clustering, ClusteringMode, ClusteringScore, Decoder,
+    NestConfig, Readout, SizePrior, SizeTarget, VertexUpdate,
 };
 pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};
 pub use error::{ModelError, Result};
 pub use fast::{FastHypergraph, FastNest, FastOutput};
 pub use forming::{
-    ALPHA_RANKS, ALPHA_SD_EPS, ClusteringMode, Hypergraph, HypergraphForming, Sampling,
-    alpha_input, alpha_inputs, alpha_with_slope_floor, bounded_beta, floored_beta,
+    ALPHA_RANKS, ALPHA_SD_EPS, Hypergraph, HypergraphForming, Sampling, alpha_input, alpha_inputs,
+    alpha_with_slope_floor, bounded_beta, floored_beta,
 };
 pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
-pub use loss::{
-    COUNTERFACTUAL_MARGIN, LossNorm, LossParts, NestLoss, capped_assignment, counterfactual_hinge,
-    membership_prior, membership_prior_members, membership_prior_normed, overlap_prior,
-};
+pub use loss::{LossNorm, LossParts, NestLoss, membership_prior};
 pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};

@@ -18,21 +18,10 @@
 //! never wins is still pulled towards the data instead of staying at its random initial
 //! output (`K = 1`: the winner's alone).
 //!
-//! Balanced winner-takes-all ([`NestLoss::wta_capacity`] `c`, [`capped_assignment`]): the mode
-//! whose NLL a sample trains (`k*` of step 2, the relaxed weights included) is assigned with a
-//! capacity of `⌈c · n / K⌉` samples per mode among the `n` samples of the forward pass that
-//! have a valid future step, going through the (sample, mode) pairs in increasing `ADE` and
-//! giving each sample the first mode with room. A mode that is best for more samples than its
-//! share keeps the samples it fits best and the rest train their next best mode with room, so
-//! every generator is trained on data, as the capacity of a mixture of experts' router (Shazeer
-//! et al., ICLR 2017; Fedus et al., JMLR 2022), not only the few it already wins. The
-//! cross-entropy of step 3 and `min_ade` keep each sample's own best mode, so `P` still
-//! predicts which mode is closest. The assignment is per forward pass: in the sharded training
-//! step, per shard.
-//!
 //! Batch values are the means over samples that have at least one valid future step (samples
-//! without any contribute nothing); `total = NLL + ce_weight · CE` (+ `size_prior_weight ·`
-//! [`membership_prior`], added by [`crate::NestModel::loss`], which has the hypergraph).
+//! without any contribute nothing); `total = NLL + ce_weight · CE` (+ the size prior's
+//! `weight ·` [`membership_prior`], added by [`crate::NestModel::loss`], which has the
+//! hypergraph).
 //!
 //! **Hyperedge-size prior** ([`membership_prior`]): for each sample `b` with `n_b ≥ 2` valid
 //! agents and each hyperedge `j`, the expected fraction of the sample's agents in the
@@ -44,9 +33,8 @@
 //! of those samples of `max(0, 1 − Σ_j p_bij)²`: every agent should belong to at least one
 //! group, the target included (whose groups are all the interaction the model sees with
 //! [`crate::Readout::Target`]). The prior is the sum of the two terms. With
-//! [`NestConfig::size_prior_members`] `= m` the target fraction is per sample,
-//! `ρ_b = min(m / n_b, 1)` ([`membership_prior_members`]): a group of about `m` agents whatever
-//! the crowd.
+//! [`SizeTarget::Members`] `m` the target fraction is per sample, `ρ_b = min(m / n_b, 1)`: a
+//! group of about `m` agents whatever the crowd (GroupNet's fixed group sizes, as a prior).
 //!
 //! # Shapes
 //! `loc`, `scale [B, K, t_f, 2]`, `logits [B, K]`, `future [B, t_f, 2]`, `future_mask [B, t_f]`
@@ -54,7 +42,7 @@
 
 use candle_core::{D, DType, Tensor};
 
-use crate::config::NestConfig;
+use crate::config::{NestConfig, SizePrior, SizeTarget};
 use crate::error::Result;
 use crate::norm::check_shape;
 use crate::predictor::Prediction;
@@ -70,20 +58,11 @@ pub struct LossParts {
     pub ce: Tensor,
     /// `[B]` u32 index of each sample's winning mode (lowest `ADE`; the cross-entropy's target).
     pub winner: Tensor,
-    /// `[B]` u32 index of the mode whose NLL each sample trains: `winner`, or with
-    /// [`NestLoss::wta_capacity`] the mode [`capped_assignment`] gives it.
-    pub assigned: Tensor,
     /// `[B]` ADE of each sample's winning mode (0 for a sample without valid steps).
     pub min_ade: Tensor,
-    /// `[B]` Laplace NLL each sample trains (with gradient; the unreduced `nll`, 0 for a
-    /// sample without valid steps), for [`counterfactual_hinge`].
-    pub nll_sample: Tensor,
     /// Scalar hyperedge-size prior [`membership_prior`] (unweighted; 0 when it is off or the
     /// model has no hypergraph).
     pub prior: Tensor,
-    /// Scalar [`counterfactual_hinge`] (unweighted; 0 when it is off, in evaluation, or the
-    /// model has no hypergraph).
-    pub counterfactual: Tensor,
 }
 
 /// Winner-takes-all Laplace NLL + mode cross-entropy (see the module docs).
@@ -93,16 +72,9 @@ pub struct NestLoss {
     pub ce_weight: f64,
     /// `ε` of the relaxed winner-takes-all, in `[0, 1)`. Default 0 (hard WTA).
     pub wta_epsilon: f64,
-    /// Weight of [`membership_prior`]. Default 0 (off).
-    pub size_prior_weight: f64,
-    /// `ρ` of [`membership_prior`]. Default 0.3.
-    pub size_prior_density: f64,
-    /// When set, [`membership_prior_members`] with this many members replaces the fraction
-    /// `ρ`. Default `None`.
-    pub size_prior_members: Option<f64>,
-    /// `c` of the balanced winner-takes-all ([`capped_assignment`]); `None` (default): each
-    /// sample trains its own best mode. Values below 1 act as 1.
-    pub wta_capacity: Option<f64>,
+    /// The hyperedge-size prior ([`membership_prior`]), added by [`crate::NestModel::loss`].
+    /// Default `None` (off).
+    pub size_prior: Option<SizePrior>,
 }
 
 impl Default for NestLoss {
@@ -110,26 +82,19 @@ impl Default for NestLoss {
         NestLoss {
             ce_weight: 1.0,
             wta_epsilon: 0.0,
-            size_prior_weight: 0.0,
-            size_prior_density: 0.3,
-            size_prior_members: None,
-            wta_capacity: None,
+            size_prior: None,
         }
     }
 }
 
 impl NestLoss {
     /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
-    /// [`NestConfig::size_prior_weight`], [`NestConfig::size_prior_density`],
-    /// [`NestConfig::size_prior_members`], [`NestConfig::wta_capacity`], `ce_weight` 1.
+    /// [`NestConfig::size_prior`], `ce_weight` 1.
     pub fn for_config(cfg: &NestConfig) -> Self {
         NestLoss {
             ce_weight: 1.0,
             wta_epsilon: cfg.wta_epsilon,
-            size_prior_weight: cfg.size_prior_weight,
-            size_prior_density: cfg.size_prior_density,
-            size_prior_members: cfg.size_prior_members,
-            wta_capacity: cfg.wta_capacity,
+            size_prior: cfg.size_prior,
         }
     }
 
@@ -204,24 +169,6 @@ impl NestLoss {
         let modes = Tensor::arange(0u32, k as u32, future.device())?.reshape((1, k))?;
         let one_hot = modes.broadcast_eq(&winner)?.to_dtype(future.dtype())?; // [B, K]
         let min_ade = (&ade * &one_hot)?.sum(1)?;
-        // The mode each sample's NLL trains: its winner, or the capped assignment.
-        let (assigned, train_hot) = match self.wta_capacity {
-            Some(c) if k > 1 => {
-                let rows = ade.to_dtype(DType::F32)?.to_vec2::<f32>()?;
-                let valid: Vec<bool> = has
-                    .to_dtype(DType::F32)?
-                    .to_vec1::<f32>()?
-                    .iter()
-                    .map(|&h| h > 0.5)
-                    .collect();
-                let picks = capped_assignment(&rows, &valid, c);
-                let assigned = Tensor::from_vec(picks, (b, 1), future.device())?; // [B, 1]
-                let hot = modes.broadcast_eq(&assigned)?.to_dtype(future.dtype())?; // [B, K]
-                (assigned, hot)
-            }
-            _ => (winner.clone(), one_hot.clone()),
-        };
-
         // 2. Laplace NLL per mode, then the winner's.
         let scale = &prediction.scale;
         let per_coord = ((scale * 2.0)?.log()? + diff.abs()?.div(scale)?)?; // [B, K, T, 2]
@@ -229,11 +176,11 @@ impl NestLoss {
         let nll_modes = per_step.sum(2)?.broadcast_div(&denom)?; // [B, K]
         let nll_b = if self.wta_epsilon > 0.0 && k > 1 {
             let eps = self.wta_epsilon;
-            let others = train_hot.affine(-1.0, 1.0)?; // [B, K]
-            let w = ((&train_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
+            let others = one_hot.affine(-1.0, 1.0)?; // [B, K]
+            let w = ((&one_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
             (nll_modes * w)?.sum(1)?
         } else {
-            (nll_modes * &train_hot)?.sum(1)? // [B]
+            (nll_modes * &one_hot)?.sum(1)? // [B]
         };
 
         // 3. Cross-entropy towards the winner.
@@ -262,151 +209,18 @@ impl NestLoss {
             nll,
             ce,
             winner: winner.squeeze(1)?.to_dtype(DType::U32)?,
-            assigned: assigned.squeeze(1)?.to_dtype(DType::U32)?,
             min_ade,
-            nll_sample: (nll_b * &has)?,
             prior: Tensor::zeros((), future.dtype(), future.device())?,
-            counterfactual: Tensor::zeros((), future.dtype(), future.device())?,
         })
     }
 }
 
-/// The overlap prior ([`NestConfig::overlap_prior_weight`]): for each sample `b` with
-/// `n_b ≥ 2` valid agents and each pair of hyperedges `j < k`, the fraction of the sample's
-/// agents in both, `o_bjk = (1/n_b) Σ_i p_bij p_bik`, of the definite memberships `p` (as
-/// [`membership_prior`]'s); the prior is the mean of `o_bjk` over those samples and pairs
-/// (`S · s(s − 1)/2` of them, `S` the samples, or `norm.cells · (s − 1)/2` for a shard of a
-/// larger batch). Computed per agent as `Σ_{j<k} p_ij p_ik = ((Σ_j p_ij)² − Σ_j p_ij²) / 2`.
-///
-/// # Shapes
-/// `membership [B, N, s]`, `agent_valid [B, N]` → a scalar.
-///
-/// # Errors
-/// [`crate::ModelError::Shape`] when the shapes disagree; [`crate::ModelError::Candle`]
-/// otherwise.
-pub fn overlap_prior(
-    membership: &Tensor,
-    agent_valid: &Tensor,
-    norm: Option<&LossNorm>,
-) -> Result<Tensor> {
-    let Masked {
-        p,
-        count,
-        eligible,
-        s,
-        ..
-    } = masked(membership, agent_valid)?;
-    let pairs = ((p.sum(2)?.sqr()? - p.sqr()?.sum(2)?)? * 0.5)?; // [B, N]
-    let per_sample = pairs
-        .sum_keepdim(1)?
-        .broadcast_div(&count.clamp(1.0, f64::MAX)?)?
-        .mul(&eligible)?; // [B, 1]
-    let per_pair = (s * s.saturating_sub(1)) as f64 / 2.0;
-    let cells = match norm {
-        Some(norm) => norm.cells / s.max(1) as f64 * per_pair,
-        None => {
-            f64::from(
-                eligible
-                    .to_dtype(DType::F32)?
-                    .sum_all()?
-                    .to_scalar::<f32>()?,
-            ) * per_pair
-        }
-    };
-    Ok(per_sample.sum_all()?.affine(1.0 / cells.max(1.0), 0.0)?)
-}
-
-/// `m` of [`counterfactual_hinge`] when [`NestConfig::counterfactual_margin`] is unset: 0.02
-/// nats, about a 1 % smaller error (two Laplace coordinates whose `|y − μ| / b` is of order
-/// one each).
-pub const COUNTERFACTUAL_MARGIN: f64 = 0.02;
-
-/// The counterfactual hinge ([`NestConfig::counterfactual_weight`]):
-/// `L_cf = (1/S) Σ_b w_b · max(0, NLL_b(E) − NLL_b(Ẽ) + m)`, with `NLL_b(E)` the Laplace NLL
-/// that sample `b` trains under the formed hypergraph `E` and `NLL_b(Ẽ)` the same under a
-/// counterfactual `Ẽ` (random members, same sizes), `w_b ∈ {0, 1}` the samples that count
-/// (a valid future and at least two agents: with one agent `Ẽ = E`) and `S` = `samples`, the
-/// NLL's denominator (the samples with a valid future of the batch, of the whole batch for a
-/// shard, so the shards' terms add up to the batch's). The gradient flows through both NLLs
-/// while the hinge is active: the formed groups are pushed to predict better, and the
-/// prediction to depend on whom they hold (the effect loss of counterfactual attention
-/// learning, Rao et al., ICCV 2021, with a margin in place of a classifier).
-///
-/// # Shapes
-/// `learned`, `random`, `counts [B]` (same dtype) → a scalar.
-///
-/// # Errors
-/// [`crate::ModelError::Shape`] when the shapes disagree; [`crate::ModelError::Candle`]
-/// otherwise.
-pub fn counterfactual_hinge(
-    learned: &Tensor,
-    random: &Tensor,
-    counts: &Tensor,
-    margin: f64,
-    samples: f64,
-) -> Result<Tensor> {
-    let b = learned.dims1()?;
-    check_shape(random, "random", "[B]", &[Some(b)])?;
-    check_shape(counts, "counts", "[B]", &[Some(b)])?;
-    let hinge = ((learned - random)? + margin)?
-        .relu()?
-        .mul(counts)?
-        .sum_all()?;
-    Ok(hinge.affine(1.0 / samples.max(1.0), 0.0)?)
-}
-
-/// The balanced winner-takes-all assignment ([`NestLoss::wta_capacity`]): each sample with
-/// `valid[b]` gets a mode, no mode more than `cap = max(1, ⌈c · n / K⌉)` of the `n` valid
-/// samples, by going through the pairs `(b, k)` in increasing `ade[b][k]` (ties: lower `b`,
-/// then lower `k`; NaN last) and giving `b` the mode `k` when `b` has none yet and `k` has room.
-/// With `c ≥ 1`, `K · cap ≥ n`, so every valid sample is assigned. A sample without a valid
-/// future (which the loss leaves out) gets its own best mode and takes no room.
-///
-/// # Shapes
-/// `ade [B][K]`, `valid [B]` → `[B]` mode indices.
-pub fn capped_assignment(ade: &[Vec<f32>], valid: &[bool], c: f64) -> Vec<u32> {
-    let best = |row: &[f32]| {
-        let mut arg = 0usize;
-        for (k, v) in row.iter().enumerate() {
-            if v.total_cmp(&row[arg]).is_lt() {
-                arg = k;
-            }
-        }
-        arg as u32
-    };
-    let k = ade.iter().map(Vec::len).max().unwrap_or(0);
-    let mut picks: Vec<Option<u32>> = vec![None; ade.len()];
-    let n = ade
-        .iter()
-        .zip(valid)
-        .filter(|(row, v)| **v && !row.is_empty())
-        .count();
-    if k > 0 && n > 0 {
-        let cap = ((c.max(1.0) * n as f64 / k as f64).ceil() as usize).max(1);
-        let mut pairs: Vec<(f32, usize, usize)> = ade
-            .iter()
-            .enumerate()
-            .filter(|(b, _)| valid.get(*b).copied().unwrap_or(false))
-            .flat_map(|(b, row)| row.iter().enumerate().map(move |(m, &v)| (v, b, m)))
-            .collect();
-        pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-        let mut load = vec![0usize; k];
-        for (_, b, m) in pairs {
-            if picks[b].is_none() && load[m] < cap {
-                picks[b] = Some(m as u32);
-                load[m] += 1;
-            }
-        }
-    }
-    ade.iter()
-        .zip(picks)
-        .map(|(row, pick)| pick.unwrap_or_else(|| best(row)))
-        .collect()
-}
-
 /// The hyperedge-size prior: the mean over samples with at least two valid agents and over
-/// hyperedges of `(m_bj − ρ)²`, `m_bj = Σ_i p_bij / n_b`, plus the mean over those samples'
-/// valid agents of `max(0, 1 − Σ_j p_bij)²` (see the module docs).
+/// hyperedges of `(m_bj − ρ_b)²`, `m_bj = Σ_i p_bij / n_b` and `ρ_b` the `target`'s fraction
+/// of sample `b`'s agents, plus the mean over those samples' valid agents of
+/// `max(0, 1 − Σ_j p_bij)²` (see the module docs). With `norm`, the two means are over
+/// `norm`'s cells and agents instead of this batch's own (a shard's share of a larger batch,
+/// see [`NestLoss::forward_normed`]).
 ///
 /// # Shapes
 /// `membership [B, N, s]` (soft memberships, 0 on padded rows), `agent_valid [B, N]` (f32,
@@ -414,48 +228,45 @@ pub fn capped_assignment(ade: &[Vec<f32>], valid: &[bool], c: f64) -> Vec<u32> {
 ///
 /// # Errors
 /// [`crate::ModelError::Shape`] when shapes disagree; [`crate::ModelError::Candle`] otherwise.
-pub fn membership_prior(membership: &Tensor, agent_valid: &Tensor, density: f64) -> Result<Tensor> {
-    prior(membership, agent_valid, SizeTarget::Fraction(density), None)
-}
-
-/// [`membership_prior`] with a target *number* of members per hyperedge instead of a fraction:
-/// `ρ_b = min(members / n_b, 1)` for a sample of `n_b` valid agents, so a group stays a few
-/// agents in a crowd (GroupNet's fixed group sizes, as a prior). The coverage term is the same.
-///
-/// # Shapes
-/// As [`membership_prior`].
-///
-/// # Errors
-/// As [`membership_prior`].
-pub fn membership_prior_members(
+pub fn membership_prior(
     membership: &Tensor,
     agent_valid: &Tensor,
-    members: f64,
+    target: SizeTarget,
+    norm: Option<&LossNorm>,
 ) -> Result<Tensor> {
-    prior(membership, agent_valid, SizeTarget::Members(members), None)
-}
-
-/// [`membership_prior`] (`members: None`) or [`membership_prior_members`] with the means
-/// over `norm`'s cells and agents instead of this batch's own (see
-/// [`NestLoss::forward_normed`]).
-///
-/// # Shapes
-/// As [`membership_prior`].
-///
-/// # Errors
-/// As [`membership_prior`].
-pub fn membership_prior_normed(
-    membership: &Tensor,
-    agent_valid: &Tensor,
-    density: f64,
-    members: Option<f64>,
-    norm: &LossNorm,
-) -> Result<Tensor> {
-    let target = match members {
-        Some(m) => SizeTarget::Members(m),
-        None => SizeTarget::Fraction(density),
+    let (b, n, s) = membership.dims3()?;
+    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
+    let valid = agent_valid.to_dtype(membership.dtype())?;
+    let count = valid.sum_keepdim(1)?; // [B, 1]
+    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?; // [B, 1]
+    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?; // [B, N, s], 0 on padded rows
+    let count1 = count.clamp(1.0, f64::MAX)?;
+    let m = p.sum(1)?.broadcast_div(&count1)?; // [B, s]
+    let rho = match target {
+        SizeTarget::Fraction(rho) => count1.ones_like()?.affine(rho, 0.0)?, // [B, 1]
+        SizeTarget::Members(k) => count1.recip()?.affine(k, 0.0)?.clamp(0.0, 1.0)?,
     };
-    prior(membership, agent_valid, target, Some(norm))
+    let sq = m.broadcast_sub(&rho)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
+    let agents = valid.broadcast_mul(&eligible)?; // [B, N]
+    let uncovered = p.sum(2)?.affine(-1.0, 1.0)?.relu()?.sqr()?.mul(&agents)?; // [B, N]
+    let (size, coverage) = match norm {
+        None => {
+            let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
+            (
+                sq.sum_all()?.div(&cells)?,
+                uncovered
+                    .sum_all()?
+                    .div(&agents.sum_all()?.clamp(1.0, f64::MAX)?)?,
+            )
+        }
+        Some(norm) => (
+            sq.sum_all()?.affine(1.0 / norm.cells.max(1.0), 0.0)?,
+            uncovered
+                .sum_all()?
+                .affine(1.0 / norm.agents.max(1.0), 0.0)?,
+        ),
+    };
+    Ok((size + coverage)?)
 }
 
 /// The denominators of a batch's loss: the samples with at least one annotated future step
@@ -514,83 +325,4 @@ impl std::ops::Add for LossNorm {
             agents: self.agents + other.agents,
         }
     }
-}
-
-/// The size target of the prior: a fraction `ρ` of every sample's agents, or `m` agents.
-#[derive(Debug, Clone, Copy)]
-enum SizeTarget {
-    Fraction(f64),
-    Members(f64),
-}
-
-/// The memberships of the valid agents and the counts both priors share.
-struct Masked {
-    /// `p [B, N, s]`, 0 on padded rows.
-    p: Tensor,
-    /// `agent_valid [B, N]` in `p`'s dtype.
-    valid: Tensor,
-    /// Valid agents per sample `[B, 1]`.
-    count: Tensor,
-    /// 1 for the samples with at least two valid agents `[B, 1]`.
-    eligible: Tensor,
-    /// Hyperedges `s`.
-    s: usize,
-}
-
-fn masked(membership: &Tensor, agent_valid: &Tensor) -> Result<Masked> {
-    let (b, n, s) = membership.dims3()?;
-    check_shape(agent_valid, "agent_valid", "[B, N]", &[Some(b), Some(n)])?;
-    let valid = agent_valid.to_dtype(membership.dtype())?;
-    let count = valid.sum_keepdim(1)?;
-    let eligible = count.ge(2.0)?.to_dtype(membership.dtype())?;
-    let p = membership.broadcast_mul(&valid.unsqueeze(2)?)?;
-    Ok(Masked {
-        p,
-        valid,
-        count,
-        eligible,
-        s,
-    })
-}
-
-fn prior(
-    membership: &Tensor,
-    agent_valid: &Tensor,
-    target: SizeTarget,
-    norm: Option<&LossNorm>,
-) -> Result<Tensor> {
-    let Masked {
-        p,
-        valid,
-        count,
-        eligible,
-        s,
-    } = masked(membership, agent_valid)?;
-    let count1 = count.clamp(1.0, f64::MAX)?;
-    let m = p.sum(1)?.broadcast_div(&count1)?; // [B, s]
-    let rho = match target {
-        SizeTarget::Fraction(rho) => count1.ones_like()?.affine(rho, 0.0)?, // [B, 1]
-        SizeTarget::Members(k) => count1.recip()?.affine(k, 0.0)?.clamp(0.0, 1.0)?,
-    };
-    let sq = m.broadcast_sub(&rho)?.sqr()?.broadcast_mul(&eligible)?; // [B, s]
-    let agents = valid.broadcast_mul(&eligible)?; // [B, N]
-    let uncovered = p.sum(2)?.affine(-1.0, 1.0)?.relu()?.sqr()?.mul(&agents)?; // [B, N]
-    let (size, coverage) = match norm {
-        None => {
-            let cells = (eligible.sum_all()? * s as f64)?.clamp(1.0, f64::MAX)?;
-            (
-                sq.sum_all()?.div(&cells)?,
-                uncovered
-                    .sum_all()?
-                    .div(&agents.sum_all()?.clamp(1.0, f64::MAX)?)?,
-            )
-        }
-        Some(norm) => (
-            sq.sum_all()?.affine(1.0 / norm.cells.max(1.0), 0.0)?,
-            uncovered
-                .sum_all()?
-                .affine(1.0 / norm.agents.max(1.0), 0.0)?,
-        ),
-    };
-    Ok((size + coverage)?)
 }

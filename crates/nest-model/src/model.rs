@@ -44,7 +44,6 @@
 use candle_core::Tensor;
 use candle_nn::{Module, VarBuilder};
 use nest_data::Batch;
-use rand::SeedableRng;
 
 use crate::attention::MultiHeadAttention;
 use crate::config::{Ablation, Decoder, NestConfig};
@@ -345,16 +344,9 @@ impl NestModel {
         Ok((context, prediction))
     }
 
-    /// The forward pass and the loss against `batch.future`, plus
-    /// `criterion.size_prior_weight ·` [`crate::loss::membership_prior`] (or
-    /// [`crate::loss::membership_prior_members`]) of the hypergraph's
-    /// soft memberships when that weight is positive (and the model has a hypergraph). Two
-    /// terms come from the model's own configuration, not from `criterion`: with
-    /// [`NestConfig::overlap_prior_weight`] `λ_o ·` [`crate::loss::overlap_prior`] of the
-    /// same memberships, and, under [`Sampling::Train`] only, with
-    /// [`NestConfig::counterfactual_weight`] `λ_cf ·` [`crate::loss::counterfactual_hinge`]
-    /// against a second pass over the `random` counterfactual of the formed hypergraph
-    /// (`LossParts::counterfactual`).
+    /// The forward pass and the loss against `batch.future`, plus `weight ·`
+    /// [`crate::loss::membership_prior`] of the hypergraph's soft memberships when
+    /// `criterion.size_prior` is set (and the model has a hypergraph).
     ///
     /// # Errors
     /// As [`NestModel::forward`] and [`NestLoss::forward`].
@@ -379,99 +371,22 @@ impl NestModel {
         criterion: &NestLoss,
         norm: Option<&crate::loss::LossNorm>,
     ) -> Result<(ModelOutput, LossParts)> {
-        // The counterfactual branch draws its own generator after the forward pass, and only
-        // when it is on, so that a configuration without it trains on the same stream.
-        let cf_on = self.config.counterfactual_weight.is_some()
-            && matches!(self.interaction, Interaction::Hypergraph { .. });
-        let (output, cf_rng) = match sampling {
-            Sampling::Train(rng) if cf_on => {
-                let output = self.forward(batch, Sampling::Train(&mut *rng))?;
-                let cf = rand_chacha::ChaCha8Rng::seed_from_u64(rand::RngCore::next_u64(rng));
-                (output, Some(cf))
-            }
-            sampling => (self.forward(batch, sampling)?, None),
-        };
+        let output = self.forward(batch, sampling)?;
         let mut parts = criterion.forward_normed(
             &output.prediction,
             &batch.future,
             &batch.future_mask,
             norm,
         )?;
-        if let (Some(mut rng), Some(graph), Some(weight)) = (
-            cf_rng,
-            &output.hypergraph,
-            self.config.counterfactual_weight,
-        ) {
-            let seed = rand::RngCore::next_u64(&mut rng);
-            let random = counterfactual(
-                graph.clone(),
-                HypergraphMode::Random { seed },
+        if let (Some(size), Some(graph)) = (criterion.size_prior, &output.hypergraph) {
+            let prior = crate::loss::membership_prior(
+                &graph.membership,
                 &batch.agent_valid,
-                &batch.sample_ids,
+                size.target,
+                norm,
             )?;
-            let fi = self.pool_over(&output.agent_features, batch, &random, Some(&mut rng))?;
-            let (_, prediction) = self.decode(&output.agent_features, &fi, batch)?;
-            let cf_parts =
-                criterion.forward_normed(&prediction, &batch.future, &batch.future_mask, norm)?;
-            let several = batch
-                .agent_valid
-                .sum(1)?
-                .ge(2.0)?
-                .to_dtype(parts.nll_sample.dtype())?;
-            let has = batch
-                .future_mask
-                .sum(1)?
-                .gt(0.0)?
-                .to_dtype(parts.nll_sample.dtype())?;
-            let samples = match norm {
-                Some(norm) => norm.samples,
-                None => f64::from(
-                    has.to_dtype(candle_core::DType::F32)?
-                        .sum_all()?
-                        .to_scalar::<f32>()?,
-                ),
-            };
-            let hinge = crate::loss::counterfactual_hinge(
-                &parts.nll_sample,
-                &cf_parts.nll_sample,
-                &(several * has)?,
-                self.config
-                    .counterfactual_margin
-                    .unwrap_or(crate::loss::COUNTERFACTUAL_MARGIN),
-                samples,
-            )?;
-            parts.total = (&parts.total + (&hinge * weight)?)?;
-            parts.counterfactual = hinge;
-        }
-        if criterion.size_prior_weight > 0.0 {
-            if let Some(graph) = &output.hypergraph {
-                let prior = match (norm, criterion.size_prior_members) {
-                    (Some(norm), members) => crate::loss::membership_prior_normed(
-                        &graph.membership,
-                        &batch.agent_valid,
-                        criterion.size_prior_density,
-                        members,
-                        norm,
-                    )?,
-                    (None, Some(m)) => crate::loss::membership_prior_members(
-                        &graph.membership,
-                        &batch.agent_valid,
-                        m,
-                    )?,
-                    (None, None) => crate::loss::membership_prior(
-                        &graph.membership,
-                        &batch.agent_valid,
-                        criterion.size_prior_density,
-                    )?,
-                };
-                parts.total = (&parts.total + (&prior * criterion.size_prior_weight)?)?;
-                parts.prior = prior;
-            }
-        }
-        if let (Some(weight), Some(graph)) = (self.config.overlap_prior_weight, &output.hypergraph)
-        {
-            let overlap = crate::loss::overlap_prior(&graph.membership, &batch.agent_valid, norm)?;
-            parts.total = (&parts.total + (&overlap * weight)?)?;
+            parts.total = (&parts.total + (&prior * size.weight)?)?;
+            parts.prior = prior;
         }
         Ok((output, parts))
     }

@@ -44,7 +44,6 @@ pub struct RelativeReadout {
     attn: MultiHeadAttention,
     geometry: Mlp2,
     hidden: usize,
-    co_member_gradient: bool,
 }
 
 impl RelativeReadout {
@@ -60,7 +59,6 @@ impl RelativeReadout {
             attn: MultiHeadAttention::new(cfg.hidden, cfg.heads, vb.pp("attn"))?,
             geometry: Mlp2::new(4, cfg.hidden, cfg.hidden, vb.pp("geometry"))?,
             hidden: cfg.hidden,
-            co_member_gradient: cfg.co_member_gradient,
         })
     }
 
@@ -105,15 +103,7 @@ impl RelativeReadout {
         let keys = (fa + g)?;
         let co = Tensor::from_vec(co_members(graph), (b, n), device)?.to_dtype(dtype)?;
         let q = v0.unsqueeze(1)?;
-        let read = if self.co_member_gradient {
-            let co_st = soft_co_members(graph)?.to_dtype(dtype)?;
-            let real = batch.agent_valid.to_dtype(dtype)?;
-            self.attn
-                .forward_with_key_gradient(&q, &keys, &keys, &co, &co_st, &real)?
-                .squeeze(1)?
-        } else {
-            self.attn.forward(&q, &keys, &keys, Some(&co))?.squeeze(1)?
-        };
+        let read = self.attn.forward(&q, &keys, &keys, Some(&co))?.squeeze(1)?;
         Ok((v0 + read)?)
     }
 }
@@ -138,45 +128,4 @@ pub fn co_members(graph: &Hypergraph) -> Vec<f32> {
         }
     }
     co
-}
-
-/// The co-member mask of [`co_members`] with a straight-through gradient
-/// ([`NestConfig::co_member_gradient`]): `co_j = 1 − Π_e (1 − E_0e E_je)` for `j > 0` and
-/// `co_0 = 1`, over the dense `E = E_hard + E_soft − detach(E_soft)` (`E_hard` from the
-/// incidence, shortcuts included; `E_soft` = [`Hypergraph::soft`]). Its values are exactly
-/// those of [`co_members`]; its gradient reaches `C`, `α` and `β` of the target and of every
-/// agent, also for pairs that share no hyperedge (`∂co_j/∂E_je = E_0e Π_{e' ≠ e} (1 − E_0e' E_je')`:
-/// joining one of the target's hyperedges).
-///
-/// # Shapes
-/// A [`Hypergraph`] of `B` samples, `N` agents, `s` hyperedges → `[B, N]` (the dtype of
-/// `E_soft`).
-///
-/// # Errors
-/// [`crate::ModelError::Candle`] on a tensor failure.
-pub fn soft_co_members(graph: &Hypergraph) -> Result<Tensor> {
-    let (b, n, s) = (graph.batch, graph.agents, graph.hyperedges);
-    let soft = &graph.soft;
-    let mut hard = vec![0f32; b * n * s];
-    for bi in 0..b {
-        for (v, e) in graph.sample_entries(bi).unwrap_or_default() {
-            hard[(bi * n + v) * s + e] = 1.0;
-        }
-    }
-    let hard = Tensor::from_vec(hard, (b, n, s), soft.device())?.to_dtype(soft.dtype())?;
-    let e = (hard + (soft - soft.detach())?)?; // [B, N, s]
-    let target = e.narrow(1, 0, 1)?; // [B, 1, s]
-    let apart = e.broadcast_mul(&target)?.affine(-1.0, 1.0)?; // 1 − E_0e E_je
-    let mut none = apart.narrow(2, 0, 1)?;
-    for j in 1..s {
-        none = (none * apart.narrow(2, j, 1)?)?;
-    }
-    let co = none.squeeze(2)?.affine(-1.0, 1.0)?; // [B, N]
-    let mut first = vec![0f32; n];
-    if let Some(f) = first.first_mut() {
-        *f = 1.0;
-    }
-    let first = Tensor::from_vec(first, (1, n), soft.device())?.to_dtype(soft.dtype())?;
-    let rest = first.affine(-1.0, 1.0)?;
-    Ok(co.broadcast_mul(&rest)?.broadcast_add(&first)?)
 }

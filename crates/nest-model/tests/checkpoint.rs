@@ -23,7 +23,7 @@ fn cfg() -> NestConfig {
         modes: 2,
         t_h: 4,
         t_f: 3,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
@@ -87,7 +87,7 @@ fn save_then_load_gives_identical_outputs_and_metadata() {
     assert_eq!(names.len(), saved.data().lock().unwrap().len());
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
     let meta = header.metadata().as_ref().unwrap();
-    assert_eq!(meta["format_version"], "1");
+    assert_eq!(meta["format_version"], "2");
     assert_eq!(NestConfig::from_json(&meta["config"]).unwrap(), c);
     let ckpt = Checkpoint::read(&path, &Device::Cpu).unwrap();
     assert_eq!(
@@ -218,10 +218,18 @@ fn wrong_format_version_or_config_metadata_is_rejected() {
         ),
         (
             Some(HashMap::from([
-                ("format_version".to_string(), "2".to_string()),
+                ("format_version".to_string(), "3".to_string()),
                 ("config".to_string(), config.clone()),
             ])),
-            "format_version \"2\"",
+            "format_version \"3\"",
+        ),
+        (
+            // A format-2 configuration under format 1's version is not read as format 1.
+            Some(HashMap::from([
+                ("format_version".to_string(), "1".to_string()),
+                ("config".to_string(), config.clone()),
+            ])),
+            "format-1",
         ),
         (
             Some(HashMap::from([(
@@ -229,6 +237,13 @@ fn wrong_format_version_or_config_metadata_is_rejected() {
                 "1".to_string(),
             )])),
             "no config",
+        ),
+        (
+            Some(HashMap::from([
+                ("format_version".to_string(), "2".to_string()),
+                ("config".to_string(), r#"{"hidden": 3}"#.to_string()),
+            ])),
+            "hidden",
         ),
         (
             Some(HashMap::from([

@@ -1,10 +1,13 @@
-//! `NestConfig`: JSON round trip, defaults, presets, validation naming the field, and the
-//! ablation switches of the paper's table.
+//! `NestConfig`: JSON round trip, defaults, presets, validation naming the field, format 1
+//! (the checkpoints before issue 29) folded into this schema with its removed options refused,
+//! and the ablation switches of the paper's table.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use nest_data::SampleSpec;
-use nest_model::{Ablation, ModelError, NestConfig};
+use nest_model::{
+    Ablation, Clustering, ClusteringScore, ModelError, NestConfig, SizePrior, SizeTarget,
+};
 
 #[test]
 fn json_round_trip_is_identity() {
@@ -19,8 +22,21 @@ fn json_round_trip_is_identity() {
             ..NestConfig::highway()
         },
         NestConfig {
-            input_scale: Some([10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0]),
+            clustering: Clustering::Prototypes {
+                score: ClusteringScore::CentredCosine { temperature: 0.07 },
+            },
+            size_prior: Some(SizePrior {
+                weight: 0.5,
+                target: SizeTarget::Fraction(0.3),
+            }),
             ..NestConfig::highway()
+        },
+        NestConfig {
+            clustering: Clustering::Prototypes {
+                score: ClusteringScore::SigmoidDot,
+            },
+            size_prior: None,
+            ..NestConfig::eth_ucy()
         },
     ] {
         let json = cfg.to_json().unwrap();
@@ -35,14 +51,136 @@ fn missing_fields_take_their_defaults() {
     assert_eq!(cfg.ablation, Ablation::SingleMode);
     assert_eq!(cfg.hidden, NestConfig::default().hidden);
     assert_eq!(NestConfig::from_json("{}").unwrap(), NestConfig::default());
-    // An unset `input_scale` is not written, so older readers (and the files of checkpoints
-    // made before the field) see the same JSON.
-    assert!(
-        !NestConfig::highway()
-            .to_json()
-            .unwrap()
-            .contains("input_scale")
+}
+
+/// The JSON of the folded fields, as the settings files in `weights/` write it.
+#[test]
+fn folded_fields_have_the_documented_json() {
+    let json = serde_json::to_value(NestConfig::eth_ucy()).unwrap();
+    assert_eq!(
+        json["clustering"],
+        serde_json::json!({"anchored": {"sigma": 10.0}})
     );
+    assert_eq!(
+        json["size_prior"],
+        serde_json::json!({"weight": 1.0, "target": {"members": 3.0}})
+    );
+    let cosine = NestConfig {
+        clustering: Clustering::Prototypes {
+            score: ClusteringScore::Cosine { temperature: 0.25 },
+        },
+        size_prior: None,
+        ..NestConfig::default()
+    };
+    let json = serde_json::to_value(&cosine).unwrap();
+    assert_eq!(
+        json["clustering"],
+        serde_json::json!({"prototypes": {"score": {"cosine": {"temperature": 0.25}}}})
+    );
+    assert!(json["size_prior"].is_null());
+    // A parameter of another variant is refused, not ignored.
+    for text in [
+        r#"{"clustering": {"anchored": {"sigma": 5.0, "score": "sigmoid_dot"}}}"#,
+        r#"{"clustering": {"prototypes": {"score": "sigmoid_dot", "sigma": 5.0}}}"#,
+        r#"{"clustering": {"prototypes": {"score": {"sigmoid_dot": {"temperature": 1.0}}}}}"#,
+        r#"{"size_prior": {"weight": 1.0, "target": {"members": 3.0, "fraction": 0.3}}}"#,
+    ] {
+        match NestConfig::from_json(text) {
+            Err(ModelError::Config { field: "json", .. }) => {}
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+}
+
+/// Format 1 folds into this schema by hand-worked cases: each variant's own parameters are
+/// kept, those of the other variant and `size_prior_density` under `size_prior_members` are
+/// dropped, an absent field takes format 1's default, and a zero size-prior weight is no prior.
+#[test]
+fn format_1_folds_into_the_variants() {
+    let v1 = |text: &str| NestConfig::from_v1_json(text).unwrap();
+    let anchored = v1(
+        r#"{"clustering": "anchored", "clustering_score": "centred_cosine",
+        "clustering_temperature": 0.07, "anchor_sigma": 5.0, "size_prior_weight": 1.0,
+        "size_prior_density": 0.3, "size_prior_members": 3.0}"#,
+    );
+    assert_eq!(anchored.clustering, Clustering::Anchored { sigma: 5.0 });
+    assert_eq!(
+        anchored.size_prior,
+        Some(SizePrior {
+            weight: 1.0,
+            target: SizeTarget::Members(3.0)
+        })
+    );
+    assert_eq!(
+        v1(r#"{"clustering": "anchored"}"#).clustering,
+        Clustering::Anchored { sigma: 10.0 }
+    );
+    let cosine = v1(r#"{"clustering_score": "cosine", "anchor_sigma": 5.0,
+        "size_prior_weight": 2.0, "size_prior_density": 0.4}"#);
+    assert_eq!(
+        cosine.clustering,
+        Clustering::Prototypes {
+            score: ClusteringScore::Cosine { temperature: 0.25 }
+        }
+    );
+    assert_eq!(
+        cosine.size_prior,
+        Some(SizePrior {
+            weight: 2.0,
+            target: SizeTarget::Fraction(0.4)
+        })
+    );
+    let plain = v1("{}");
+    assert_eq!(
+        plain.clustering,
+        Clustering::Prototypes {
+            score: ClusteringScore::SigmoidDot
+        }
+    );
+    assert_eq!(plain.size_prior, None);
+    assert_eq!(v1(r#"{"size_prior_members": 3.0}"#).size_prior, None);
+    // A format-1 text folds to what this schema writes back, and reads again unchanged.
+    let again = NestConfig::from_json(&anchored.to_json().unwrap()).unwrap();
+    assert_eq!(again, anchored);
+}
+
+/// The experiment options that issue 29 removed are refused by name when a format-1 file sets
+/// them; their unset values (`null`, a `false` `co_member_gradient`) read as before.
+#[test]
+fn format_1_refuses_the_removed_options_by_name() {
+    for (text, field) in [
+        (
+            r#"{"input_scale": [1, 1, 1, 1, 1, 1, 1, 1]}"#,
+            "input_scale",
+        ),
+        (r#"{"wta_capacity": 1.5}"#, "wta_capacity"),
+        (r#"{"counterfactual_weight": 1.0}"#, "counterfactual_weight"),
+        (
+            r#"{"counterfactual_margin": 0.02}"#,
+            "counterfactual_margin",
+        ),
+        (r#"{"co_member_gradient": true}"#, "co_member_gradient"),
+        (r#"{"overlap_prior_weight": 1.0}"#, "overlap_prior_weight"),
+    ] {
+        match NestConfig::from_v1_json(text) {
+            Err(ModelError::Config { field: f, reason }) => {
+                assert_eq!(f, field, "{text}");
+                assert!(reason.contains("4cad1b4"), "{reason}");
+            }
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+    for text in [
+        r#"{"co_member_gradient": false}"#,
+        r#"{"wta_capacity": null, "overlap_prior_weight": null}"#,
+    ] {
+        assert_eq!(
+            NestConfig::from_v1_json(text).unwrap(),
+            NestConfig::from_v1_json("{}").unwrap()
+        );
+    }
+    // This schema does not know them at all.
+    assert!(NestConfig::from_json(r#"{"wta_capacity": 1.5}"#).is_err());
 }
 
 #[test]
@@ -217,17 +355,20 @@ fn validate_names_the_offending_field() {
         ),
         (
             NestConfig {
-                input_scale: Some([10.0, 10.0, 10.0, 10.0, 1.0, 0.0, 1.0, 1.0]),
+                clustering: Clustering::Anchored { sigma: f64::NAN },
                 ..base.clone()
             },
-            "input_scale",
+            "clustering",
         ),
         (
             NestConfig {
-                input_scale: Some([10.0, f64::NAN, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0]),
+                size_prior: Some(SizePrior {
+                    weight: 0.0,
+                    target: SizeTarget::Members(3.0),
+                }),
                 ..base.clone()
             },
-            "input_scale",
+            "size_prior",
         ),
     ];
     for (cfg, expected) in cases {

@@ -20,7 +20,7 @@ fn cfg() -> NestConfig {
         encoder_layers: 2,
         ffn_hidden: 24,
         t_h: 6,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
@@ -209,36 +209,4 @@ fn masked_steps_are_not_attended_to() {
     let agent = |t: &Tensor, a: usize| t.narrow(1, a, 1).unwrap();
     assert!(max_abs_diff(&agent(&out, 1), &agent(&base, 1)) < 1e-6);
     assert!(max_abs_diff(&agent(&out, 0), &agent(&base, 0)) > 1e-3);
-}
-
-/// `input_scale = s` is the encoder without it applied to the features divided by `s`: the
-/// same variables give the same `F_a` (to f32 rounding of the division), and a non-unit `s`
-/// changes the output.
-#[test]
-fn input_scale_divides_the_features_before_input_proj() {
-    let scale = [10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 2.0, 0.5];
-    let varmap = VarMap::new();
-    let plain = AgentEncoder::new(&cfg(), vb(&varmap)).unwrap();
-    let scaled_cfg = NestConfig {
-        input_scale: Some(scale),
-        ..cfg()
-    };
-    let scaled = AgentEncoder::new(&scaled_cfg, vb(&varmap)).unwrap();
-    let mut rng = Rng::new(9);
-    let x = random_agents(&mut rng, 2, 4, 6, 1);
-    let divisor = Tensor::from_vec(
-        scale.iter().map(|&v| v as f32).collect::<Vec<_>>(),
-        (1, 1, 1, 8),
-        &Device::Cpu,
-    )
-    .unwrap();
-    let divided = AgentInputs {
-        agents: x.agents.broadcast_div(&divisor).unwrap(),
-        mask: x.mask.clone(),
-        valid: x.valid.clone(),
-        class: x.class.clone(),
-    };
-    let a = run(&scaled, &x);
-    assert!(max_abs_diff(&a, &run(&plain, &divided)) < 1e-6);
-    assert!(max_abs_diff(&a, &run(&plain, &x)) > 1e-3);
 }

@@ -25,13 +25,13 @@ fn cfg() -> NestConfig {
         hidden: 16,
         heads: 2,
         hyperedges: 4,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
 fn build(cfg: &NestConfig, mode: ClusteringMode) -> (VarMap, HypergraphForming) {
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(cfg, mode, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(&common::with_clustering(cfg, mode), vb(&varmap)).unwrap();
     (varmap, f)
 }
 
@@ -334,14 +334,14 @@ fn forward_batch_reads_positions_validity_and_ids_from_the_batch() {
 /// The anchored `C` against its formula, computed here from the positions alone: with
 /// `W_c = 0` every cosine is 0, so `A_im = exp(−‖x_i − x_m‖² / (2σ²)) / 2`, anchor `j`'s group
 /// is itself and its two nearest agents, and `C_ij` is the mean of `A_im` over that group.
-/// `σ` is `anchor_sigma` when set and 10 m when not.
+/// `σ` is the anchored variant's `sigma` (10 m in the presets).
 #[test]
-fn anchored_c_follows_the_kernel_of_anchor_sigma() {
+fn anchored_c_follows_the_kernel_of_its_sigma() {
     let pos = [(0.0f32, 0.0f32), (1.0, 0.0), (0.0, 3.0), (6.0, 0.0)];
     let n = pos.len();
-    for (sigma, want_sigma) in [(None, 10.0f64), (Some(2.0), 2.0), (Some(0.7), 0.7)] {
+    for (sigma, want_sigma) in [(nest_model::ANCHOR_SIGMA, 10.0f64), (2.0, 2.0), (0.7, 0.7)] {
         let cfg = NestConfig {
-            anchor_sigma: sigma,
+            clustering: nest_model::Clustering::Anchored { sigma },
             ..cfg()
         };
         let (mut vm, f) = build(&cfg, ClusteringMode::Anchored);
@@ -393,21 +393,24 @@ fn anchored_c_follows_the_kernel_of_anchor_sigma() {
 }
 
 #[test]
-fn anchor_sigma_must_be_positive_and_is_left_out_of_the_json_when_unset() {
+fn the_anchored_sigma_must_be_positive_and_round_trips_through_the_json() {
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         let cfg = NestConfig {
-            anchor_sigma: Some(bad),
+            clustering: nest_model::Clustering::Anchored { sigma: bad },
             ..cfg()
         };
         let err = cfg.validate().unwrap_err().to_string();
-        assert!(err.contains("anchor_sigma"), "{err}");
+        assert!(err.contains("clustering") && err.contains("sigma"), "{err}");
     }
-    let json = serde_json::to_string(&cfg()).unwrap();
-    assert!(!json.contains("anchor_sigma"), "{json}");
     let set = NestConfig {
-        anchor_sigma: Some(2.0),
+        clustering: nest_model::Clustering::Anchored { sigma: 2.0 },
         ..cfg()
     };
-    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&set).unwrap()).unwrap();
-    assert_eq!(back.anchor_sigma, Some(2.0));
+    let json = serde_json::to_string(&set).unwrap();
+    assert!(
+        json.contains(r#""clustering":{"anchored":{"sigma":2.0}}"#),
+        "{json}"
+    );
+    let back: NestConfig = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.clustering, set.clustering);
 }

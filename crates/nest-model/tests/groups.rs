@@ -3,8 +3,7 @@
 //! (a fraction, or a number of members), `β = β_max σ(z)` and the floored `β` with their logits,
 //! `Π_α`'s scene input, the kinematic decoder, the cosine `C` (bounded whatever the
 //! features' scale), the definite memberships of [`Hypergraph::membership`], the target
-//! readout, the prior inside [`NestModel::loss`], and defaults that keep the shipped
-//! behaviour.
+//! readout, the prior inside [`NestModel::loss`], and format 1's defaults read as written.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -14,10 +13,10 @@ use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use common::{Scenes, flat, scene_batch, vb};
 use nest_model::{
-    ALPHA_RANKS, ALPHA_SD_EPS, AlphaContext, ClusteringMode, ClusteringScore, HypergraphForming,
-    HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling, VertexUpdate,
-    alpha_input, alpha_inputs, alpha_with_slope_floor, bounded_beta, decode_locations,
-    floored_beta, membership_prior, membership_prior_members,
+    ALPHA_RANKS, ALPHA_SD_EPS, AlphaContext, Clustering, ClusteringMode, ClusteringScore,
+    HypergraphForming, HypergraphPooling, ModelError, NestConfig, NestLoss, Readout, Sampling,
+    SizeTarget, VertexUpdate, alpha_input, alpha_inputs, alpha_with_slope_floor, bounded_beta,
+    decode_locations, floored_beta, membership_prior,
 };
 
 fn scalar(t: &Tensor) -> f64 {
@@ -44,7 +43,8 @@ fn size_and_coverage_prior_match_the_hand_computation() {
     .unwrap();
     let valid = Tensor::new(&[[1f32, 1., 1.], [1., 1., 0.], [1., 0., 0.]], &dev).unwrap();
     let rho = 0.3;
-    let got = scalar(&membership_prior(&membership, &valid, rho).unwrap());
+    let got =
+        scalar(&membership_prior(&membership, &valid, SizeTarget::Fraction(rho), None).unwrap());
     // Sizes: sample 0 m = (2.25/3, 1.25/3), sample 1 m = (0, 1); mean over 4 cells.
     let size = ((0.75f64 - rho).powi(2)
         + (1.25f64 / 3.0 - rho).powi(2)
@@ -57,18 +57,23 @@ fn size_and_coverage_prior_match_the_hand_computation() {
     // No eligible sample: 0.
     let lonely = Tensor::new(&[[1f32, 0., 0.]], &dev).unwrap();
     let m1 = Tensor::new(&[[[1f32, 1.], [0., 0.], [0., 0.]]], &dev).unwrap();
-    assert_eq!(scalar(&membership_prior(&m1, &lonely, rho).unwrap()), 0.0);
+    assert_eq!(
+        scalar(&membership_prior(&m1, &lonely, SizeTarget::Fraction(rho), None).unwrap()),
+        0.0
+    );
 
     // A target of m = 1.5 members: ρ_0 = 1.5 / 3 = 0.5 for the three-agent sample and
     // ρ_1 = min(1.5 / 2, 1) = 0.75 for the two-agent one; m = 4 caps both at 1.
-    let got = scalar(&membership_prior_members(&membership, &valid, 1.5).unwrap());
+    let got =
+        scalar(&membership_prior(&membership, &valid, SizeTarget::Members(1.5), None).unwrap());
     let size = ((0.75f64 - 0.5).powi(2)
         + (1.25f64 / 3.0 - 0.5).powi(2)
         + 0.75f64.powi(2)
         + (1.0f64 - 0.75).powi(2))
         / 4.0;
     close(got, size + coverage, 1e-6);
-    let got = scalar(&membership_prior_members(&membership, &valid, 4.0).unwrap());
+    let got =
+        scalar(&membership_prior(&membership, &valid, SizeTarget::Members(4.0), None).unwrap());
     let size = ((0.75f64 - 1.0).powi(2) + (1.25f64 / 3.0 - 1.0).powi(2) + 1.0 + 0.0) / 4.0;
     close(got, size + coverage, 1e-6);
 }
@@ -135,7 +140,11 @@ fn floored_beta_stays_in_the_newman_watts_band_with_its_logit() {
         ..group_cfg()
     };
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(
+        &common::with_clustering(&cfg, ClusteringMode::Prototypes),
+        vb(&varmap),
+    )
+    .unwrap();
     for scale in [1.0f32, 1000.0] {
         let s = scenes(scale);
         let g = f
@@ -188,11 +197,12 @@ fn group_cfg() -> NestConfig {
         heads: 2,
         hyperedges: 4,
         modes: 3,
-        clustering_score: ClusteringScore::Cosine,
-        clustering_temperature: 0.25,
+        clustering: Clustering::Prototypes {
+            score: ClusteringScore::Cosine { temperature: 0.25 },
+        },
         beta_max: 0.05,
         readout: Readout::Target,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
@@ -206,7 +216,11 @@ fn scenes(scale: f32) -> Scenes {
 fn cosine_c_cannot_saturate_and_beta_stays_below_beta_max() {
     let cfg = group_cfg();
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(
+        &common::with_clustering(&cfg, ClusteringMode::Prototypes),
+        vb(&varmap),
+    )
+    .unwrap();
     let (lo, hi) = (
         1.0 / (1.0 + (1.0f64 / 0.25).exp()),
         1.0 / (1.0 + (-1.0f64 / 0.25).exp()),
@@ -251,12 +265,16 @@ fn cosine_c_cannot_saturate_and_beta_stays_below_beta_max() {
 /// (`ρ` 0.3) for each parameter in `names`.
 fn prior_gradients(cfg: &NestConfig, names: &[&str]) -> (VarMap, Vec<f32>) {
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(
+        &common::with_clustering(cfg, ClusteringMode::Prototypes),
+        vb(&varmap),
+    )
+    .unwrap();
     let s = scenes(1.0);
     let g = f
         .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 1 })
         .unwrap();
-    let prior = membership_prior(&g.membership, &s.valid, 0.3).unwrap();
+    let prior = membership_prior(&g.membership, &s.valid, SizeTarget::Fraction(0.3), None).unwrap();
     let grads = prior.backward().unwrap();
     let sums = {
         let vars = varmap.data().lock().unwrap();
@@ -309,12 +327,17 @@ fn centred_cosine_c_is_symmetric_for_two_agents_and_one_half_for_one() {
     // C_1j = σ(−x) = 1 − C_0j for every hyperedge j; a lone agent's centred query is 0, so
     // C = σ(0) = 0.5. Padding (large garbage) must not enter the mean.
     let cfg = NestConfig {
-        clustering_score: ClusteringScore::CentredCosine,
-        clustering_temperature: 0.1,
+        clustering: Clustering::Prototypes {
+            score: ClusteringScore::CentredCosine { temperature: 0.1 },
+        },
         ..group_cfg()
     };
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(&cfg, ClusteringMode::Prototypes, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(
+        &common::with_clustering(&cfg, ClusteringMode::Prototypes),
+        vb(&varmap),
+    )
+    .unwrap();
     let s = scene_batch(&[(2, 3, 4, "pair"), (1, 4, 5, "lone")], 0, 16);
     let g = f
         .forward(&s.fa, &s.valid, &s.pos, &s.ids, Sampling::Eval { seed: 2 })
@@ -437,7 +460,9 @@ fn scene_alpha_input_is_the_row_with_the_valid_agents_mean_and_sd() {
 fn assert_pi_alpha_built(context: AlphaContext, width: impl Fn(usize) -> usize) {
     let cfg = NestConfig {
         alpha_context: context,
-        clustering_score: ClusteringScore::CentredCosine,
+        clustering: Clustering::Prototypes {
+            score: ClusteringScore::CentredCosine { temperature: 0.25 },
+        },
         ..group_cfg()
     };
     let (varmap, sums) = prior_gradients(&cfg, &["pi_alpha.0.weight"]);
@@ -497,19 +522,25 @@ fn ranked_alpha_input_adds_the_largest_values_of_each_column() {
     assert_pi_alpha_built(AlphaContext::Ranked, |s| (3 + ALPHA_RANKS) * s + 1);
 }
 
+/// A format-1 file that leaves a field out reads it as format 1's default (the model before
+/// issue 12), and this schema's folded fields are validated.
 #[test]
-fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
-    let old = NestConfig::from_json(r#"{"modes": 20, "t_h": 8}"#).unwrap();
-    assert_eq!(old.clustering_score, ClusteringScore::SigmoidDot);
+fn format_1_defaults_read_as_written_and_folded_fields_are_validated() {
+    let old = NestConfig::from_v1_json(r#"{"modes": 20, "t_h": 8}"#).unwrap();
+    assert_eq!(
+        old.clustering,
+        Clustering::Prototypes {
+            score: ClusteringScore::SigmoidDot
+        }
+    );
     assert_eq!(old.readout, Readout::Mean);
     assert_eq!(old.vertex_update, VertexUpdate::Mlp);
     assert_eq!(old.alpha_context, AlphaContext::Row);
-    assert_eq!(old.size_prior_members, None);
+    assert_eq!(old.size_prior, None);
     assert_eq!(old.beta_min, 0.0);
     assert_eq!(old.decoder, nest_model::Decoder::Offsets);
     assert_eq!((old.beta_max, old.ste_temperature), (1.0, 0.1));
     assert_eq!(old.wta_epsilon, 0.0);
-    assert_eq!(old.size_prior_weight, 0.0);
     assert_eq!(NestLoss::for_config(&old), NestLoss::default());
     for (json, field) in [
         (r#"{"beta_max": 0.0}"#, "beta_max"),
@@ -517,16 +548,44 @@ fn defaults_keep_the_shipped_behaviour_and_new_fields_are_validated() {
         (r#"{"wta_epsilon": 1.0}"#, "wta_epsilon"),
         (r#"{"ste_temperature": 0.0}"#, "ste_temperature"),
         (
-            r#"{"clustering_temperature": -1.0}"#,
-            "clustering_temperature",
+            r#"{"clustering": {"anchored": {"sigma": 0.0}}}"#,
+            "clustering",
         ),
-        (r#"{"size_prior_weight": -0.1}"#, "size_prior_weight"),
-        (r#"{"size_prior_density": 1.5}"#, "size_prior_density"),
-        (r#"{"size_prior_members": 0.0}"#, "size_prior_members"),
+        (
+            r#"{"clustering": {"prototypes": {"score": {"cosine": {"temperature": -1.0}}}}}"#,
+            "clustering",
+        ),
+        (
+            r#"{"size_prior": {"weight": -0.1, "target": {"members": 3.0}}}"#,
+            "size_prior",
+        ),
+        (
+            r#"{"size_prior": {"weight": 1.0, "target": {"fraction": 1.5}}}"#,
+            "size_prior",
+        ),
+        (
+            r#"{"size_prior": {"weight": 1.0, "target": {"members": 0.0}}}"#,
+            "size_prior",
+        ),
         (r#"{"beta_min": 0.05, "beta_max": 0.05}"#, "beta_min"),
         (r#"{"beta_min": -0.01}"#, "beta_min"),
     ] {
         match NestConfig::from_json(json) {
+            Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field, "{json}"),
+            other => panic!("{json}: {other:?}"),
+        }
+    }
+    // Format 1's own checks of the parameters that folding drops.
+    for (json, field) in [
+        (r#"{"clustering_temperature": -1.0}"#, "clustering"),
+        (r#"{"size_prior_weight": -0.1}"#, "size_prior"),
+        (r#"{"size_prior_density": 1.5}"#, "size_prior"),
+        (
+            r#"{"size_prior_weight": 1.0, "size_prior_members": 0.0}"#,
+            "size_prior",
+        ),
+    ] {
+        match NestConfig::from_v1_json(json) {
             Err(ModelError::Config { field: f, .. }) => assert_eq!(f, field, "{json}"),
             other => panic!("{json}: {other:?}"),
         }

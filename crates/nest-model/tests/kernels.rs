@@ -185,7 +185,7 @@ fn the_sharded_step_computes_the_reference_steps_loss_and_gradient() {
     let vars = map.all_vars();
     let criterion = NestLoss::for_config(&cfg);
     assert!(
-        criterion.size_prior_weight > 0.0,
+        criterion.size_prior.is_some(),
         "the prior's normalisation is covered"
     );
     let batch = samples(&cfg, 21);

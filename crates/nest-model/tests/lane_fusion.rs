@@ -15,7 +15,7 @@ fn cfg() -> NestConfig {
         hidden: 16,
         heads: 4,
         lane_layers: 3,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 

@@ -16,7 +16,10 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use common::{Rng, assert_every_var_has_grad, max_abs_diff, param_count, random_scalar, vb};
 use nest_data::{AgentClass, AgentHistory, Batch, Frame2, LaneSample, Sample, Split};
 use nest_eval::Predictor;
-use nest_model::{Ablation, NestConfig, NestLoss, NestModel, Prediction, Sampling, checkpoint};
+use nest_model::{
+    Ablation, NestConfig, NestLoss, NestModel, Prediction, Sampling, SizePrior, SizeTarget,
+    checkpoint,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -36,7 +39,7 @@ fn small_cfg(ablation: Ablation) -> NestConfig {
         t_f: 12,
         lane_points: 5,
         ablation,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
@@ -439,7 +442,7 @@ fn full_model_overfits_then_checkpoint_and_predictor_agree() {
         t_h: 8,
         t_f: 12,
         lane_points: 5,
-        ..NestConfig::default()
+        ..common::v1_default()
     };
     let train = vec![
         straight_sample("p", 1.0, [3.0, -2.0], 0.4, 1, true, &cfg),
@@ -571,24 +574,35 @@ fn full_model_overfits_then_checkpoint_and_predictor_agree() {
 #[test]
 fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
     let cfg = NestConfig {
-        clustering_score: nest_model::ClusteringScore::Cosine,
+        clustering: nest_model::Clustering::Prototypes {
+            score: nest_model::ClusteringScore::Cosine { temperature: 0.25 },
+        },
         beta_max: 0.05,
         readout: nest_model::Readout::Target,
         decoder: nest_model::Decoder::Kinematic,
         wta_epsilon: 0.05,
-        size_prior_weight: 2.0,
+        size_prior: Some(SizePrior {
+            weight: 2.0,
+            target: SizeTarget::Fraction(0.3),
+        }),
         ..small_cfg(Ablation::Full)
     };
     let varmap = VarMap::new();
     let model = NestModel::new(&cfg, vb(&varmap)).unwrap();
     let batch = collate(&samples(&cfg, true));
     let criterion = NestLoss::for_config(&cfg);
-    assert_eq!(criterion.size_prior_weight, 2.0);
+    assert_eq!(criterion.size_prior, cfg.size_prior);
     let (out, parts) = model
         .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
         .unwrap();
     let graph = out.hypergraph.as_ref().unwrap();
-    let prior = nest_model::membership_prior(&graph.membership, &batch.agent_valid, 0.3).unwrap();
+    let prior = nest_model::membership_prior(
+        &graph.membership,
+        &batch.agent_valid,
+        SizeTarget::Fraction(0.3),
+        None,
+    )
+    .unwrap();
     let s = |t: &Tensor| t.to_scalar::<f32>().unwrap();
     assert_eq!(s(&parts.prior), s(&prior));
     let want = s(&parts.nll) + s(&parts.ce) + 2.0 * s(&prior);
@@ -597,17 +611,25 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
         "{} {want}",
         s(&parts.total)
     );
-    // With a target number of members the loss uses membership_prior_members.
+    // With a target number of members the loss uses that target.
     let members = NestLoss {
-        size_prior_members: Some(2.0),
+        size_prior: Some(SizePrior {
+            weight: 2.0,
+            target: SizeTarget::Members(2.0),
+        }),
         ..criterion
     };
     let (out_m, parts_m) = model
         .loss(&batch, Sampling::Eval { seed: 7 }, &members)
         .unwrap();
     let graph_m = out_m.hypergraph.as_ref().unwrap();
-    let prior_m =
-        nest_model::membership_prior_members(&graph_m.membership, &batch.agent_valid, 2.0).unwrap();
+    let prior_m = nest_model::membership_prior(
+        &graph_m.membership,
+        &batch.agent_valid,
+        SizeTarget::Members(2.0),
+        None,
+    )
+    .unwrap();
     assert_eq!(s(&parts_m.prior), s(&prior_m));
     assert_ne!(s(&prior_m), s(&prior));
     // Without the weight the prior is not computed (0) and the total is NLL + CE.
@@ -637,204 +659,4 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
         let s = common::sum_abs(g);
         assert!(s.is_finite() && s > 0.0, "{name}: |g| = {s}");
     }
-}
-
-/// Seeded weights: the properties below hold for these weights, not for every draw.
-fn seeded(varmap: &VarMap) -> candle_nn::VarBuilder<'static> {
-    nest_model::seeded_var_builder(varmap, 17, candle_core::DType::F32, &Device::Cpu)
-}
-
-/// The anchored `C` with the relative readout, the setting of the issue-12 training options.
-fn anchored_relative_cfg() -> NestConfig {
-    NestConfig {
-        clustering: nest_model::ClusteringMode::Anchored,
-        readout: nest_model::Readout::TargetRelative,
-        beta_max: 0.05,
-        ..small_cfg(Ablation::Full)
-    }
-}
-
-/// Scenes of 10 and 8 walkers 1.5 m apart, large enough for overlapping groups.
-fn crowd(cfg: &NestConfig) -> Batch {
-    collate(&[
-        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 9, false, cfg),
-        straight_sample("b", 1.4, [0.0, 0.0], 1.2, 7, false, cfg),
-    ])
-}
-
-/// `counterfactual_weight`: in training the total gains `λ_cf · L_cf` (the hinge of the formed
-/// against a random hypergraph of the same sizes), the rest of the loss is that of the same
-/// configuration without it (the branch draws its generator after the forward pass); a
-/// sample with a single agent (where random members are the formed ones) adds nothing, and
-/// evaluation has no counterfactual branch.
-#[test]
-fn the_counterfactual_hinge_adds_to_the_training_loss_only() {
-    let base = anchored_relative_cfg();
-    let cfg = NestConfig {
-        counterfactual_weight: Some(2.0),
-        counterfactual_margin: Some(50.0),
-        ..base.clone()
-    };
-    let varmap = VarMap::new();
-    let model = NestModel::new(&cfg, seeded(&varmap)).unwrap();
-    let plain = NestModel::new(&base, seeded(&varmap)).unwrap();
-    let criterion = NestLoss::for_config(&cfg);
-    let s = |t: &Tensor| f64::from(t.to_scalar::<f32>().unwrap());
-    let train = |m: &NestModel, batch: &Batch| {
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        m.loss(batch, Sampling::Train(&mut rng), &criterion)
-            .unwrap()
-            .1
-    };
-    let batch = collate(&samples(&cfg, false));
-    let on = train(&model, &batch);
-    let off = train(&plain, &batch);
-    assert_eq!(s(&on.nll), s(&off.nll));
-    assert_eq!(s(&on.ce), s(&off.ce));
-    assert_eq!(s(&off.counterfactual), 0.0);
-    let cf = s(&on.counterfactual);
-    // Every sample has neighbours and the margin (50 nats) keeps each hinge active, so
-    // L_cf = 50 + mean(NLL(E) − NLL(Ẽ)), and the NLLs are of order one.
-    assert!((cf - 50.0).abs() < 5.0, "{cf}");
-    assert!((s(&on.total) - s(&off.total) - 2.0 * cf).abs() < 1e-3);
-    // The hinge's gradient reaches the pooling and the readout through the random branch.
-    let grads = on.counterfactual.backward().unwrap();
-    let vars = varmap.data().lock().unwrap();
-    let g = grads.get(vars.get("relative.attn.in_proj_weight").unwrap());
-    assert!(g.is_some_and(|g| common::sum_abs(g) > 0.0));
-    drop(vars);
-    // A batch of lone targets: random members are the formed ones, nothing counts.
-    let lone = vec![
-        straight_sample("a", 1.0, [3.0, -2.0], 0.4, 0, false, &cfg),
-        straight_sample("b", 1.6, [-10.0, 5.0], -2.0, 0, false, &cfg),
-    ];
-    assert_eq!(s(&train(&model, &collate(&lone)).counterfactual), 0.0);
-    // Evaluation: no counterfactual branch.
-    let (_, eval) = model
-        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
-        .unwrap();
-    assert_eq!(s(&eval.counterfactual), 0.0);
-}
-
-#[test]
-fn counterfactual_settings_are_validated_and_left_out_of_the_json_when_unset() {
-    for (w, m, field) in [
-        (Some(0.0), None, "counterfactual_weight"),
-        (Some(f64::NAN), None, "counterfactual_weight"),
-        (Some(1.0), Some(-0.1), "counterfactual_margin"),
-        (Some(1.0), Some(f64::INFINITY), "counterfactual_margin"),
-    ] {
-        let cfg = NestConfig {
-            counterfactual_weight: w,
-            counterfactual_margin: m,
-            ..NestConfig::default()
-        };
-        let err = cfg.validate().unwrap_err().to_string();
-        assert!(err.contains(field), "{err}");
-    }
-    let json = serde_json::to_string(&NestConfig::default()).unwrap();
-    assert!(!json.contains("counterfactual"), "{json}");
-    let set = NestConfig {
-        counterfactual_weight: Some(0.5),
-        counterfactual_margin: Some(0.0),
-        ..NestConfig::default()
-    };
-    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&set).unwrap()).unwrap();
-    assert_eq!(back.counterfactual_weight, Some(0.5));
-    assert_eq!(back.counterfactual_margin, Some(0.0));
-}
-
-/// `co_member_gradient`: the same forward pass (evaluation and training outputs equal bit for
-/// bit), another backward pass (the
-/// relative readout's mask reaches forming), and absent from the JSON when off.
-#[test]
-fn the_co_member_gradient_changes_only_the_backward_pass() {
-    let base = anchored_relative_cfg();
-    let cfg = NestConfig {
-        co_member_gradient: true,
-        ..base.clone()
-    };
-    assert!(!serde_json::to_string(&base).unwrap().contains("co_member"));
-    let back: NestConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
-    assert!(back.co_member_gradient);
-    let varmap = VarMap::new();
-    let on = NestModel::new(&cfg, seeded(&varmap)).unwrap();
-    let off = NestModel::new(&base, seeded(&varmap)).unwrap();
-    // Not every agent of the crowd shares a hyperedge with the target, so some masked keys
-    // can learn to join.
-    let batch = crowd(&cfg);
-    assert!(
-        nest_model::readout::co_members(
-            on.forward(&batch, Sampling::Eval { seed: 7 })
-                .unwrap()
-                .hypergraph
-                .as_ref()
-                .unwrap()
-        )[..10]
-            .contains(&0.0),
-        "the target of the unpadded sample should not read every agent"
-    );
-    assert_eq!(pred_diff(&eval(&on, &batch), &eval(&off, &batch)), 0.0);
-    let criterion = NestLoss::for_config(&cfg);
-    let train = |m: &NestModel| {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        m.loss(&batch, Sampling::Train(&mut rng), &criterion)
-            .unwrap()
-            .1
-    };
-    let (a, b) = (train(&on), train(&off));
-    let s = |t: &Tensor| t.to_scalar::<f32>().unwrap();
-    assert_eq!(s(&a.total), s(&b.total));
-    let (ga, gb) = (a.total.backward().unwrap(), b.total.backward().unwrap());
-    let vars = varmap.data().lock().unwrap();
-    let w = vars
-        .get("forming.w_c.weight")
-        .expect("anchored C's projection");
-    let diff = common::max_abs_diff(ga.get(w).unwrap(), gb.get(w).unwrap());
-    assert!(diff > 0.0, "the readout's mask must add a gradient to C");
-    // Parameters after forming see the same gradient: the attention's own gradient is w's.
-    let p = vars.get("predictor.generators.0.head.weight").unwrap();
-    assert!(common::max_abs_diff(ga.get(p).unwrap(), gb.get(p).unwrap()) < 1e-6);
-}
-
-/// `overlap_prior_weight`: the loss gains `λ_o · overlap_prior` of the formed memberships; the
-/// weight is validated and left out of the JSON when unset.
-#[test]
-fn the_overlap_prior_is_added_with_its_weight() {
-    let base = NestConfig {
-        clustering: nest_model::ClusteringMode::Anchored,
-        beta_max: 0.05,
-        ..small_cfg(Ablation::Full)
-    };
-    let cfg = NestConfig {
-        overlap_prior_weight: Some(2.0),
-        ..base.clone()
-    };
-    for bad in [0.0, -1.0, f64::NAN] {
-        let err = NestConfig {
-            overlap_prior_weight: Some(bad),
-            ..base.clone()
-        }
-        .validate()
-        .unwrap_err()
-        .to_string();
-        assert!(err.contains("overlap_prior_weight"), "{err}");
-    }
-    assert!(!serde_json::to_string(&base).unwrap().contains("overlap"));
-    let varmap = VarMap::new();
-    let on = NestModel::new(&cfg, seeded(&varmap)).unwrap();
-    let off = NestModel::new(&base, seeded(&varmap)).unwrap();
-    let batch = crowd(&cfg);
-    let criterion = NestLoss::for_config(&cfg);
-    let (out, a) = on
-        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
-        .unwrap();
-    let (_, b) = off
-        .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
-        .unwrap();
-    let graph = out.hypergraph.as_ref().unwrap();
-    let overlap = nest_model::overlap_prior(&graph.membership, &batch.agent_valid, None).unwrap();
-    let s = |t: &Tensor| f64::from(t.to_scalar::<f32>().unwrap());
-    assert!(s(&overlap) > 0.0, "groups of 10 and 8 walkers overlap");
-    assert!((s(&a.total) - s(&b.total) - 2.0 * s(&overlap)).abs() < 1e-5);
 }

@@ -76,7 +76,7 @@ fn encoder_predictor_loss_overfits_four_straight_lines() {
         modes: 3,
         t_h: 8,
         t_f: 12,
-        ..NestConfig::default()
+        ..common::v1_default()
     };
     let varmap = VarMap::new();
     let encoder = AgentEncoder::new(&cfg, vb(&varmap).pp("agent_encoder")).unwrap();

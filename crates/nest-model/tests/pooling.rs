@@ -33,7 +33,7 @@ fn cfg() -> NestConfig {
         heads: 2,
         hyperedges: 4,
         modes: 5,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 
@@ -47,7 +47,8 @@ struct Model {
 fn model(cfg: &NestConfig, mode: ClusteringMode) -> Model {
     let forming_vars = VarMap::new();
     let pooling_vars = VarMap::new();
-    let forming = HypergraphForming::with_mode(cfg, mode, vb(&forming_vars)).unwrap();
+    let forming =
+        HypergraphForming::new(&common::with_clustering(cfg, mode), vb(&forming_vars)).unwrap();
     let pooling = HypergraphPooling::new(cfg, vb(&pooling_vars)).unwrap();
     Model {
         forming_vars,
@@ -253,7 +254,7 @@ fn empty_scene_gives_zero_interaction() {
 /// Sizes and timings for the report (`cargo test --release --test pooling -- --nocapture`).
 #[test]
 fn measured_numbers_for_a_twelve_agent_scene() {
-    let cfg = NestConfig::default(); // d = 64, s = 8, H = 2, K = 10
+    let cfg = common::v1_default(); // d = 64, s = 8, H = 2, K = 10
     for mode in MODES {
         let m = model(&cfg, mode);
         let specs: Vec<(usize, u64, String)> = (0..32)

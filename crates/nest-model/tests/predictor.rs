@@ -16,7 +16,7 @@ fn cfg() -> NestConfig {
         modes: 3,
         t_f: 5,
         min_scale: 0.05,
-        ..NestConfig::default()
+        ..common::v1_default()
     }
 }
 

@@ -58,7 +58,11 @@ fn graph(
     ids: &[String],
 ) -> Hypergraph {
     let varmap = VarMap::new();
-    let f = HypergraphForming::with_mode(cfg, ClusteringMode::Anchored, vb(&varmap)).unwrap();
+    let f = HypergraphForming::new(
+        &common::with_clustering(cfg, ClusteringMode::Anchored),
+        vb(&varmap),
+    )
+    .unwrap();
     f.forward(fa, valid, pos, ids, Sampling::Eval { seed: 3 })
         .unwrap()
 }
@@ -206,61 +210,4 @@ fn a_target_alone_reads_its_own_row() {
             got[c]
         );
     }
-}
-
-/// `soft_co_members`: the values of `co_members` exactly, and the gradient of `Σ_j co_j`
-/// with respect to `E_soft` worked from the incidence by hand:
-/// `∂/∂E_je = E_0e Π_{e' ≠ e} (1 − E_0e' E_je')` for `j > 0`,
-/// `∂/∂E_0e = Σ_{j > 0} E_je Π_{e' ≠ e} (1 − E_0e' E_je')`.
-#[test]
-fn soft_co_members_keep_the_values_and_carry_the_hand_gradient() {
-    let cfg = cfg();
-    let s = scene_batch(
-        &[(7, 1, 1, "a"), (5, 3, 2, "b"), (1, 7, 3, "c")],
-        0,
-        cfg.hidden,
-    );
-    let g = graph(&cfg, &s.fa, &s.valid, &s.pos, &s.ids);
-    // E_soft as a variable, to read its gradient (candle keeps only the variables').
-    let e_soft = candle_core::Var::from_tensor(&g.soft.detach()).unwrap();
-    let g = Hypergraph {
-        soft: e_soft.as_tensor().clone(),
-        ..g
-    };
-    let soft = nest_model::readout::soft_co_members(&g).unwrap();
-    assert_eq!(flat(&soft), co_members(&g));
-    let grads = soft.sum_all().unwrap().backward().unwrap();
-    let got = flat(
-        grads
-            .get(e_soft.as_tensor())
-            .expect("E_soft gets a gradient"),
-    );
-    let (b, n, m) = (g.batch, g.agents, g.hyperedges);
-    let mut checked = 0;
-    for bi in 0..b {
-        let entries = g.sample_entries(bi).unwrap();
-        let e = |i: usize, j: usize| f32::from(u8::from(entries.contains(&(i, j))));
-        let others = |j: usize, skip: usize| -> f32 {
-            (0..m)
-                .filter(|&x| x != skip)
-                .map(|x| 1.0 - e(0, x) * e(j, x))
-                .product()
-        };
-        for i in 0..n {
-            for h in 0..m {
-                let want = if i == 0 {
-                    (1..n).map(|j| e(j, h) * others(j, h)).sum::<f32>()
-                } else {
-                    e(0, h) * others(i, h)
-                };
-                let at = got[(bi * n + i) * m + h];
-                assert!(
-                    (at - want).abs() < 1e-6,
-                    "sample {bi} agent {i} edge {h}: {at} vs {want}"
-                );
-                checked += usize::from(want != 0.0);
-            }
-        }
-    }
-    assert!(checked > 0, "some pairs should carry a gradient");
 }

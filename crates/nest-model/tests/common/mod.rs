@@ -213,3 +213,37 @@ pub fn scene_batch(specs: &[(usize, usize, u64, &str)], n_min: usize, d: usize) 
         ids,
     }
 }
+
+/// The configuration defaults of checkpoint format 1 (the model before issue 12: prototype `C`
+/// scored by the sigmoid of the dot product, `Π_α` on `C`'s row, unbounded `β`, the mean
+/// readout, the MLP vertex update, the offsets decoder, no size prior), which the tests of the
+/// single layers were written against: `NestConfig::from_v1_json("{}")`.
+pub fn v1_default() -> nest_model::NestConfig {
+    nest_model::NestConfig::from_v1_json("{}").unwrap()
+}
+
+/// `cfg` with `C` of kind `mode`: its own variant when it is of that kind, else format 1's
+/// parameters for it (the anchored kernel at `ANCHOR_SIGMA`, the prototypes scored by the
+/// sigmoid of the dot product).
+pub fn with_clustering(
+    cfg: &nest_model::NestConfig,
+    mode: nest_model::ClusteringMode,
+) -> nest_model::NestConfig {
+    use nest_model::{Clustering, ClusteringMode, ClusteringScore};
+    let clustering = if cfg.clustering.mode() == mode {
+        cfg.clustering
+    } else {
+        match mode {
+            ClusteringMode::Anchored => Clustering::Anchored {
+                sigma: nest_model::ANCHOR_SIGMA,
+            },
+            ClusteringMode::Prototypes => Clustering::Prototypes {
+                score: ClusteringScore::SigmoidDot,
+            },
+        }
+    };
+    nest_model::NestConfig {
+        clustering,
+        ..cfg.clone()
+    }
+}
