@@ -18,7 +18,7 @@
 # RAYON_NUM_THREADS=1, which, by the same rule, gives the same files). Only the small clustering
 # comparison of step 1 pins the reference step (one candle graph per batch), with which it was
 # run: the sharded step computes the same gradient up to rounding but does not reproduce that
-# run bit for bit (crates/nest-model/README.md, "Training speed").
+# run bit for bit (docs/design/speed.md, "Training speed").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The settings of .cargo/config.toml [env], which a binary started directly does not read:
@@ -46,12 +46,12 @@ fi
 #    Pi_alpha with the scene's C statistics and each column's 4 largest values, beta in
 #    [0.01, 0.05], residual vertex update, target readout, kinematic decoder, relaxed WTA with
 #    epsilon 0.1, a size prior of 3 members per hyperedge), 8 epochs over every training
-#    sample (chosen on the validation splits, crates/nest-model/README.md). The sharded step:
+#    sample (chosen on the validation splits, docs/design/groups-that-form.md). The sharded step:
 #    1.2 min (univ) to about 5 min per fold on the 2 cores.
 #    zara1 alone takes weights/eth_ucy-zara1.json: the same settings with the anchored kernel's
 #    sigma at 5 m instead of 10 m and the relative readout (readout: target_relative, the
 #    highway model's), chosen on zara1's validation split in issue 12's tenth and eleventh
-#    sessions (crates/nest-model/README.md, "Tenth session", "Eleventh session"). zara1 was
+#    sessions (docs/design/anchor-sigma-and-per-fold-choices.md, "Tenth session", "Eleventh session"). zara1 was
 #    trained then on an AMD EPYC (8-11 min); the four other folds are the Intel Xeon's
 #    (weights/README.md).
 fold_config() { if [[ -f weights/eth_ucy-$1.json ]]; then echo weights/eth_ucy-$1.json; else echo weights/eth_ucy-groups.json; fi; }

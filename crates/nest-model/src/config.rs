@@ -270,7 +270,8 @@ pub enum Readout {
 pub enum VertexUpdate {
     /// The paper's `V_i ← M_v([V_i, Σ_{E_j ∋ i} F_g,j])` (the checkpoints shipped before issue
     /// 12). Nothing keeps its ReLU units alive: trained for 4,370 steps, a model's outputs were
-    /// bit-identical with the learned, the empty and the random hypergraph (crate README).
+    /// bit-identical with the learned, the empty and the random hypergraph
+    /// (docs/design/groups-that-form.md, "Second session").
     Mlp,
     /// `V_i ← LN(V_i + M_v([V_i, Σ_{E_j ∋ i} F_g,j]))`, post-norm residual as in a transformer
     /// layer (`layers.{h}.norm.*`, `torch.nn.LayerNorm`): the vertex keeps its own feature,

@@ -12,8 +12,8 @@
 //!   included), 0 elsewhere: the hypergraph decides whom the target reads, the attention
 //!   (`relative.attn.*`, `torch.nn.MultiheadAttention(d, heads)`) which of them matters.
 //!
-//! Design decision (the paper's readout is silent on it; issue 12, eighth session of
-//! `crates/nest-model/README.md`): the hyperedge messages of [`crate::pooling`] are λ-weighted
+//! Design decision (the paper's readout is silent on it; issue 12, eighth session,
+//! docs/design/highway-interaction.md): the hyperedge messages of [`crate::pooling`] are λ-weighted
 //! means of their members, so which member a message came from is lost (a leader 20 m ahead
 //! and a car 40 m behind enter alike). Without hyperedges, `co` holds the target alone and the
 //! readout sees no neighbour.
