@@ -28,7 +28,7 @@ from .batch import Batch
 from .config import NestConfig, SizePrior
 from .model import NestModel, NestOutput
 
-__all__ = ["LossParts", "NestLoss", "capped_assignment", "membership_prior", "model_loss"]
+__all__ = ["LossParts", "NestLoss", "membership_prior", "model_loss"]
 
 
 @dataclass
