@@ -29,9 +29,9 @@ use nest_eval::predictor::predict_dataset_with;
 use nest_model::{HypergraphMode, NestModel};
 use serde_json::json;
 
+use crate::dataset_args::DatasetArgs;
 use crate::eval::{CheckpointData, load_model, summarise};
 use crate::progress::Progress;
-use crate::train::DatasetArgs;
 
 /// Arguments of `cargo xtask diagnose`.
 #[derive(clap::Args)]

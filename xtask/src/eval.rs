@@ -27,8 +27,8 @@ use nest_model::checkpoint::Checkpoint;
 use nest_model::{FastNest, HypergraphMode, NestModel};
 use serde_json::{Value, json};
 
+use crate::dataset_args::{DatasetArgs, keep_target_only};
 use crate::progress::Progress;
-use crate::train::DatasetArgs;
 
 /// A published method: name, source, and (ADE, FDE) for eth, hotel, univ, zara1, zara2 and
 /// the average.
@@ -183,11 +183,6 @@ pub struct Args {
     /// counterfactual whose expected effect may be smaller than its spread.
     #[arg(long, default_value_t = 1)]
     draws: u64,
-}
-
-/// Leaves every sample with only its target agent ([`Sample::keep_target_only`]).
-pub(crate) fn keep_target_only(samples: &mut [Sample]) {
-    samples.iter_mut().for_each(Sample::keep_target_only);
 }
 
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).

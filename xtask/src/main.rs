@@ -12,6 +12,7 @@
 mod baseline;
 mod bench;
 mod data;
+mod dataset_args;
 mod diagnose;
 mod eval;
 mod hypergraph;

@@ -37,8 +37,9 @@ use nest_eval::scene::{FigureFormat, SceneFigure, SceneOptions, write_figure};
 use nest_eval::{Mode, Predicted, Predictor};
 use nest_model::NestModel;
 
+use crate::dataset_args::DatasetArgs;
 use crate::eval::load_model_on;
-use crate::train::{DatasetArgs, device};
+use crate::train::device;
 
 /// Arguments of `cargo xtask predict`.
 #[derive(clap::Args)]

@@ -22,96 +22,13 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use candle_core::Device;
-use nest_data::eth_ucy::Fold;
-use nest_data::highd::HighdOptions;
-use nest_data::registry::Source;
 use nest_data::{Sample, Split};
 use nest_model::train::{EpochRecord, Observer, TrainOptions, TrainStep, Trainer};
 use nest_model::{Ablation, ClusteringMode, NestConfig, RunLock};
 use serde::{Deserialize, Serialize};
 
+use crate::dataset_args::{DatasetArgs, keep_target_only};
 use crate::progress::Progress;
-
-/// Which dataset to read (the splits are chosen by the task).
-#[derive(clap::Args, Clone)]
-pub struct DatasetArgs {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
-    #[arg(long)]
-    pub dataset: String,
-    /// Data directory (default for eth_ucy: the bundled copy).
-    #[arg(long)]
-    pub path: Option<PathBuf>,
-    /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
-    #[arg(long)]
-    pub fold: Option<String>,
-    /// highD: steps between consecutive current frames of a vehicle.
-    #[arg(long, default_value_t = 1)]
-    pub stride: usize,
-}
-
-impl DatasetArgs {
-    /// The nest-data source of one split.
-    pub fn source(&self, split: Split) -> anyhow::Result<Source> {
-        Ok(Source {
-            dataset: self.dataset.clone(),
-            path: self.path.clone(),
-            fold: self.fold.as_deref().map(str::parse::<Fold>).transpose()?,
-            split,
-            highd: HighdOptions {
-                stride: self.stride,
-                recordings: None,
-            },
-            av2: Default::default(),
-            nuscenes: Default::default(),
-            ngsim: Default::default(),
-        })
-    }
-
-    /// `eth_ucy-zara1`, `highd`, ...
-    pub fn run_name(&self) -> String {
-        match &self.fold {
-            Some(f) => format!("{}-{f}", self.dataset),
-            None => self.dataset.clone(),
-        }
-    }
-
-    /// Every sample of one split as `config`'s model reads it, built in parallel.
-    pub fn samples(&self, split: Split, config: &NestConfig) -> anyhow::Result<Vec<Sample>> {
-        let source = self.source(split)?;
-        let spec = config.sample_spec(&source.default_spec()?)?;
-        let (samples, _) = source
-            .samples(&spec, None)
-            .with_context(|| format!("reading the {split} split of {}", self.dataset))?;
-        if samples.is_empty() {
-            bail!(
-                "no samples in the {split} split of {} ({})",
-                self.run_name(),
-                describe_files(&source)
-            );
-        }
-        Ok(samples)
-    }
-}
-
-/// The files of a source for a message: the first three and how many in all.
-fn describe_files(source: &Source) -> String {
-    match source.source_files() {
-        Ok(files) if files.is_empty() => "no files".into(),
-        Ok(files) => {
-            let shown: Vec<String> = files
-                .iter()
-                .take(3)
-                .map(|f| f.display().to_string())
-                .collect();
-            if files.len() > shown.len() {
-                format!("{}, ... ({} files)", shown.join(", "), files.len())
-            } else {
-                shown.join(", ")
-            }
-        }
-        Err(e) => e.to_string(),
-    }
-}
 
 /// The options of `cargo xtask train` that define a run besides the [`TrainOptions`] and the
 /// model configuration: what data the weights were trained on. Stored in `options.json`
@@ -573,8 +490,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut train = subset(all_train, train_limit);
     let mut val = val;
     if target_only {
-        crate::eval::keep_target_only(&mut train);
-        crate::eval::keep_target_only(&mut val);
+        keep_target_only(&mut train);
+        keep_target_only(&mut val);
         eprintln!("--target-only: every training and validation sample keeps only its target");
     }
     eprintln!(
@@ -619,7 +536,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use nest_data::eth_ucy::fold_files;
+    use nest_data::eth_ucy::{Fold, fold_files};
     use nest_model::checkpoint::Checkpoint;
 
     fn temp(name: &str) -> PathBuf {

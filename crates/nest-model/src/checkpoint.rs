@@ -219,7 +219,7 @@ fn check_finite(t: &Tensor, name: &str, path: &str) -> Result<()> {
 /// # Errors
 /// As [`to_bytes`], and [`ModelError::Checkpoint`] when the file cannot be written.
 pub fn save(varmap: &VarMap, config: &NestConfig, path: impl AsRef<Path>) -> Result<()> {
-    crate::train::write_atomic(path.as_ref(), &to_bytes(varmap, config)?)
+    crate::fsio::write_atomic(path.as_ref(), &to_bytes(varmap, config)?)
 }
 
 /// A parsed checkpoint: its configuration and tensors (on a chosen device).

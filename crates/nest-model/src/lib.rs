@@ -21,6 +21,7 @@
 //! | [`loss`] | WTA Laplace NLL + CE | scalars |
 //! | [`model`] | the whole network, ablations A–F | [`nest_data::Batch`] → [`Prediction`] (+ [`nest_eval::Predictor`]) |
 //! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
+//! | [`fsio`] | atomic writes of checkpoints and run files | bytes → file |
 //! | [`linear`] | every `Linear` | `[.., in] → [.., out]` |
 //! | [`kernels`] | fused CPU kernels of the sharded training step | layer norm, dense, self-attention, each one node with its backward |
 //! | [`fast`] | the inference fast path | [`nest_data::Batch`] → [`FastOutput`] |
@@ -41,6 +42,7 @@ pub mod encoder;
 mod error;
 pub mod fast;
 pub mod forming;
+pub mod fsio;
 pub mod fusion;
 pub mod init;
 pub mod kernels;

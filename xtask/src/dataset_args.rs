@@ -1,0 +1,101 @@
+//! The dataset arguments shared by the tasks that read a dataset (`train`, `eval`,
+//! `diagnose`, `predict`): [`DatasetArgs`] (`--dataset`, `--path`, `--fold`, `--stride`)
+//! and how they become samples, and the `--target-only` reduction ([`keep_target_only`]).
+//!
+//! A low module: it imports no other task module, so the tasks share it without importing
+//! each other.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use nest_data::eth_ucy::Fold;
+use nest_data::highd::HighdOptions;
+use nest_data::registry::Source;
+use nest_data::{Sample, Split};
+use nest_model::NestConfig;
+
+/// Which dataset to read (the splits are chosen by the task).
+#[derive(clap::Args, Clone)]
+pub struct DatasetArgs {
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
+    #[arg(long)]
+    pub dataset: String,
+    /// Data directory (default for eth_ucy: the bundled copy).
+    #[arg(long)]
+    pub path: Option<PathBuf>,
+    /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
+    #[arg(long)]
+    pub fold: Option<String>,
+    /// highD: steps between consecutive current frames of a vehicle.
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+}
+
+impl DatasetArgs {
+    /// The nest-data source of one split.
+    pub fn source(&self, split: Split) -> anyhow::Result<Source> {
+        Ok(Source {
+            dataset: self.dataset.clone(),
+            path: self.path.clone(),
+            fold: self.fold.as_deref().map(str::parse::<Fold>).transpose()?,
+            split,
+            highd: HighdOptions {
+                stride: self.stride,
+                recordings: None,
+            },
+            av2: Default::default(),
+            nuscenes: Default::default(),
+            ngsim: Default::default(),
+        })
+    }
+
+    /// `eth_ucy-zara1`, `highd`, ...
+    pub fn run_name(&self) -> String {
+        match &self.fold {
+            Some(f) => format!("{}-{f}", self.dataset),
+            None => self.dataset.clone(),
+        }
+    }
+
+    /// Every sample of one split as `config`'s model reads it, built in parallel.
+    pub fn samples(&self, split: Split, config: &NestConfig) -> anyhow::Result<Vec<Sample>> {
+        let source = self.source(split)?;
+        let spec = config.sample_spec(&source.default_spec()?)?;
+        let (samples, _) = source
+            .samples(&spec, None)
+            .with_context(|| format!("reading the {split} split of {}", self.dataset))?;
+        if samples.is_empty() {
+            bail!(
+                "no samples in the {split} split of {} ({})",
+                self.run_name(),
+                describe_files(&source)
+            );
+        }
+        Ok(samples)
+    }
+}
+
+/// The files of a source for a message: the first three and how many in all.
+fn describe_files(source: &Source) -> String {
+    match source.source_files() {
+        Ok(files) if files.is_empty() => "no files".into(),
+        Ok(files) => {
+            let shown: Vec<String> = files
+                .iter()
+                .take(3)
+                .map(|f| f.display().to_string())
+                .collect();
+            if files.len() > shown.len() {
+                format!("{}, ... ({} files)", shown.join(", "), files.len())
+            } else {
+                shown.join(", ")
+            }
+        }
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Leaves every sample with only its target agent ([`Sample::keep_target_only`]).
+pub fn keep_target_only(samples: &mut [Sample]) {
+    samples.iter_mut().for_each(Sample::keep_target_only);
+}
