@@ -48,7 +48,9 @@
 //! training step: [`TrainStep`], [`batch_gradients`], reference and sharded) → `options`
 //! ([`TrainOptions`]) → `run` (the run folder [`RunDir`], [`EpochRecord`], [`TrainState`],
 //! [`TrainSummary`]) → `trainer` (the loop: [`Trainer`], [`Observer`], [`validate`],
-//! [`epoch_rng`]). Every item is re-exported here: the paths are `nest_model::train::X`.
+//! [`epoch_rng`]). Every item is re-exported here: the paths are `nest_model::train::X`
+//! ([`write_atomic`] too, which lives in [`crate::fsio`] so that [`crate::checkpoint`] need not
+//! import training).
 
 mod optim;
 mod options;
