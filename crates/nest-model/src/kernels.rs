@@ -7,7 +7,7 @@
 //! nodes forward and about 30 full-size tensors backward, a dense layer with bias 4 nodes
 //! (matrix product, transpose, the rank-1 bias product of [`crate::linear::add_row`], the
 //! sum). On the small activations of a training batch that per-node cost, not the
-//! arithmetic, is most of a step (crates/nest-model/README.md, *Training speed*). The
+//! arithmetic, is most of a step (docs/design/speed.md, *Training speed*). The
 //! kernels here are one node each, as [`candle_core::CustomOp3`] / [`candle_core::CustomOp2`]
 //! with a hand-written backward:
 //!

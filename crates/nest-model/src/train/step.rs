@@ -37,7 +37,7 @@ pub enum TrainStep {
     Reference,
     /// The batch split into [`TrainOptions::shards`](super::TrainOptions::shards) contiguous shards, one graph each with
     /// the fused kernels of [`crate::kernels`], each on its own thread; the gradients summed
-    /// in shard order (crates/nest-model/README.md, *Training speed*).
+    /// in shard order (docs/design/speed.md, *Training speed*).
     #[default]
     Sharded,
 }
