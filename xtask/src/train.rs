@@ -561,7 +561,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     // Leak check: no validation sample may also be a training sample. (The test split is not
     // read: building it would double the memory of a large dataset; a path that merges the
     // splits, the usual cause of a leak, merges validation and training alike.)
-    let shared = nest_data::split::shared_samples(&all_train, &val);
+    let shared = nest_data::sample::shared_samples(&all_train, &val);
     if let Some(first) = shared.first() {
         bail!(
             "{} validation samples are also training samples (first: {first}): the splits of {} \

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::batch::Batch;
-use crate::error::{DataError, Result};
+use crate::error::{DataError, Result, out_of_range};
 use crate::sample::Sample;
 
 /// A random-access collection of samples.
@@ -38,15 +38,6 @@ impl Dataset for Vec<Sample> {
             .get(i)
             .cloned()
             .ok_or_else(|| out_of_range(i, self.as_slice().len()))
-    }
-}
-
-/// The error for a sample index past the end.
-pub(crate) fn out_of_range(i: usize, len: usize) -> DataError {
-    DataError::InvalidConfig {
-        what: "dataset",
-        field: "index",
-        reason: format!("sample {i} out of range for {len} samples"),
     }
 }
 

@@ -77,5 +77,14 @@ pub enum DataError {
     },
 }
 
+/// The error for a sample index past the end.
+pub(crate) fn out_of_range(i: usize, len: usize) -> DataError {
+    DataError::InvalidConfig {
+        what: "dataset",
+        field: "index",
+        reason: format!("sample {i} out of range for {len} samples"),
+    }
+}
+
 /// `Result` with [`DataError`].
 pub type Result<T, E = DataError> = std::result::Result<T, E>;

@@ -35,8 +35,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, out_of_range};
-use crate::error::{DataError, Result};
+use crate::dataset::Dataset;
+use crate::error::{DataError, Result, out_of_range};
 use crate::sample::{Sample, SceneIndex};
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;

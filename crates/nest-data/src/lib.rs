@@ -36,6 +36,7 @@ pub mod spec;
 pub mod split;
 pub mod synthetic;
 pub mod track;
+mod windows;
 
 pub use batch::Batch;
 pub use cache::SampleCache;

@@ -195,43 +195,17 @@ impl Sample {
     }
 }
 
-/// The samples of an adapter: indexed scenes and the targets `(scene, track, current frame)`,
-/// with `step` frames between consecutive steps of the spec. The one place where a target
-/// entry becomes its window of frames `c + (k − (T_h − 1))·step`, `k = 0..T_h + T_f`, shared
-/// by the highD, NGSIM and Argoverse 2 adapters.
-#[derive(Debug, Clone)]
-pub(crate) struct Windows {
-    pub(crate) scenes: Vec<SceneIndex>,
-    pub(crate) entries: Vec<(usize, usize, i64)>,
-    pub(crate) step: i64,
-    pub(crate) spec: SampleSpec,
-}
-
-impl Windows {
-    /// Sample `i` (entry order).
-    ///
-    /// # Errors
-    /// [`DataError::InvalidConfig`] for an index out of range; as [`SceneIndex::build`].
-    pub(crate) fn get(&self, i: usize) -> Result<Sample> {
-        let &(si, ti, c) = self
-            .entries
-            .get(i)
-            .ok_or_else(|| crate::dataset::out_of_range(i, self.entries.len()))?;
-        let th = self.spec.history as i64;
-        let frames: Vec<i64> = (0..th + self.spec.future as i64)
-            .map(|k| c + (k - (th - 1)) * self.step)
-            .collect();
-        let scene = self
-            .scenes
-            .get(si)
-            .ok_or_else(|| crate::dataset::out_of_range(si, self.scenes.len()))?;
-        scene.build(ti, &frames, &self.spec)
-    }
-
-    /// The scenes.
-    pub(crate) fn scenes(&self) -> impl Iterator<Item = &Scene> {
-        self.scenes.iter().map(|s| &s.scene)
-    }
+/// The ids of `b`'s samples that also occur in `a` (in `b`'s order): empty for splits that do
+/// not leak. Two splits of one dataset must never share a sample (`<scene>/<frame>/<target>`).
+///
+/// # Shapes
+/// `a [N_a]`, `b [N_b]` samples → at most `N_b` ids; `O(N_a + N_b)`.
+pub fn shared_samples<'b>(a: &[Sample], b: &'b [Sample]) -> Vec<&'b str> {
+    let ids: std::collections::HashSet<&str> = a.iter().map(|s| s.id.as_str()).collect();
+    b.iter()
+        .map(|s| s.id.as_str())
+        .filter(|id| ids.contains(id))
+        .collect()
 }
 
 /// A scene with a frame → annotations index, for building many samples from it.

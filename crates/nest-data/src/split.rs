@@ -1,5 +1,6 @@
 //! Dataset splits. Splits are always by recording, scene or file, never by random window, so
-//! no window of a test recording ever shares frames with a training window.
+//! no window of a test recording ever shares frames with a training window. The leak check of
+//! two splits' samples is [`crate::sample::shared_samples`].
 
 use serde::{Deserialize, Serialize};
 
@@ -52,17 +53,4 @@ impl std::str::FromStr for Split {
             }),
         }
     }
-}
-
-/// The ids of `b`'s samples that also occur in `a` (in `b`'s order): empty for splits that do
-/// not leak. Two splits of one dataset must never share a sample (`<scene>/<frame>/<target>`).
-///
-/// # Shapes
-/// `a [N_a]`, `b [N_b]` samples → at most `N_b` ids; `O(N_a + N_b)`.
-pub fn shared_samples<'b>(a: &[crate::Sample], b: &'b [crate::Sample]) -> Vec<&'b str> {
-    let ids: std::collections::HashSet<&str> = a.iter().map(|s| s.id.as_str()).collect();
-    b.iter()
-        .map(|s| s.id.as_str())
-        .filter(|id| ids.contains(id))
-        .collect()
 }

@@ -33,12 +33,12 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
-use crate::sample::{Sample, SceneIndex, Windows};
+use crate::sample::SceneIndex;
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
+use crate::windows::{Windows, dataset_of_windows};
 
 pub use format::TrackCategory;
 pub use map::{Av2Map, parse_map, read_map};
@@ -270,12 +270,7 @@ impl Av2 {
             });
         }
         let mut out = Av2 {
-            windows: Windows {
-                scenes: Vec::with_capacity(paths.len()),
-                entries: Vec::new(),
-                step: 1,
-                spec: spec.clone(),
-            },
+            windows: Windows::new(1, spec),
             stats: Av2Stats::default(),
             summaries: Vec::with_capacity(paths.len()),
         };
@@ -368,12 +363,4 @@ impl Av2 {
     }
 }
 
-impl Dataset for Av2 {
-    fn len(&self) -> usize {
-        self.windows.entries.len()
-    }
-
-    fn get(&self, i: usize) -> Result<Sample> {
-        self.windows.get(i)
-    }
-}
+dataset_of_windows!(Av2);

@@ -100,11 +100,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-pub use config::GeneratorConfig;
+pub use config::{FRAME_RATE, GeneratorConfig};
 pub use idm::{IdmParams, MIN_GAP, ballistic_update};
 pub use mobil::{LaneChangeAccelerations, MobilParams, Side};
 pub use output::{Class, RecordingSummary, Track, TrackMeta, TrackRow};
-pub use sim::FRAME_RATE;
 
 use crate::{DataError, Result};
 

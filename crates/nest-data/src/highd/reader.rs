@@ -38,14 +38,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::highd::format;
-use crate::sample::{Sample, SceneIndex, Windows};
 use crate::scene::{MapLane, Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
 use crate::track::{AgentClass, MAX_COORDINATE_M, Track, check_coordinate};
+use crate::windows::{Windows, dataset_of_windows};
 
 /// Below this |xVelocity| (m/s) a track row does not tell the driving direction.
 pub const DIRECTION_MIN_SPEED: f64 = 0.5;
@@ -787,10 +786,8 @@ impl Highd {
                 ),
             ));
         }
-        let mut scenes = Vec::new();
-        let mut entries = Vec::new();
+        let mut windows = Windows::new(0, spec);
         let mut stats = HighdStats::default();
-        let mut step = 0;
         let (mut speed_rows, mut thw_weight) = (0.0, 0.0);
         for &id in &ids {
             let rec = read_recording(dir, id, split)?;
@@ -804,7 +801,7 @@ impl Highd {
                     ),
                 ));
             }
-            step = ratio.round() as i64;
+            windows.step = ratio.round() as i64;
             stats.recordings.push(id);
             stats.files += 3;
             stats.traffic.vehicles += rec.traffic.vehicles;
@@ -812,45 +809,19 @@ impl Highd {
             stats.traffic.lane_changes += rec.traffic.lane_changes;
             speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
             thw_weight += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
+            let every = windows.step * options.stride as i64;
             for scene in rec.scenes {
-                let si = scenes.len();
-                for (ti, track) in scene.tracks.iter().enumerate() {
-                    stats.agents += 1;
-                    let Some((first, last)) = track.span() else {
-                        continue;
-                    };
-                    let hist = (spec.history as i64 - 1) * step;
-                    let mut c = first + hist;
-                    let before = entries.len();
-                    while c + step <= last {
-                        let observed = (0..spec.history as i64)
-                            .all(|k| track.index_of(c - k * step).is_some());
-                        if observed && track.index_of(c + step).is_some() {
-                            entries.push((si, ti, c));
-                        }
-                        c += step * options.stride as i64;
-                    }
-                    if entries.len() == before {
-                        stats.vehicles_too_short += 1;
-                    }
-                }
-                scenes.push(SceneIndex::new(scene));
+                let counts = windows.push_tracks(scene, every, |_| true);
+                stats.agents += counts.agents;
+                stats.vehicles_too_short += counts.too_short;
             }
         }
         if stats.traffic.rows > 0 {
             stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
             stats.traffic.mean_time_headway = thw_weight / stats.traffic.rows as f64;
         }
-        stats.samples = entries.len();
-        Ok(Highd {
-            windows: Windows {
-                scenes,
-                entries,
-                step,
-                spec: spec.clone(),
-            },
-            stats,
-        })
+        stats.samples = windows.entries.len();
+        Ok(Highd { windows, stats })
     }
 
     /// The split's counts and traffic statistics.
@@ -864,12 +835,4 @@ impl Highd {
     }
 }
 
-impl Dataset for Highd {
-    fn len(&self) -> usize {
-        self.windows.entries.len()
-    }
-
-    fn get(&self, i: usize) -> Result<Sample> {
-        self.windows.get(i)
-    }
-}
+dataset_of_windows!(Highd);

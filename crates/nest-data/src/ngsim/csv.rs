@@ -53,15 +53,14 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{FOOT, FRAME_RATE, Windows, files_of, frame_step, read_bytes, stem, to_world};
-use crate::dataset::Dataset;
+use super::{FOOT, FRAME_RATE, files_of, frame_step, read_bytes, stem, to_world};
 use crate::error::{DataError, Result};
 use crate::highd::TrafficStats;
-use crate::sample::{Sample, SceneIndex};
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
 use crate::track::{AgentClass, Track};
+use crate::windows::{Windows, dataset_of_windows};
 
 /// The 18 columns of the US-101 / I-80 trajectory files, in file order.
 pub const COLUMNS: [&str; 18] = [
@@ -589,9 +588,7 @@ impl NgsimCsv {
         }
         let mut stats = NgsimCsvStats::default();
         let (mut speed_rows, mut thw_rows) = (0.0, 0.0);
-        let mut scenes = Vec::new();
-        let mut entries = Vec::new();
-        let hist = (spec.history as i64 - 1) * step;
+        let mut windows = Windows::new(step, spec);
         for rec in recordings {
             stats.files += 1;
             stats.duplicate_rows += rec.duplicate_rows;
@@ -601,62 +598,28 @@ impl NgsimCsv {
             speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
             thw_rows += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
             for scene in rec.scenes {
-                let si = scenes.len();
                 let max_id = scene
                     .tracks
                     .iter()
                     .filter_map(|t| t.id.parse::<i64>().ok())
                     .max()
                     .unwrap_or(0);
-                for (ti, track) in scene.tracks.iter().enumerate() {
+                let in_split = |track: &Track| {
                     let id = track.id.parse::<i64>().unwrap_or(0);
-                    if options.split_by == CsvSplit::VehicleId
-                        && !vehicle_in_split(id, max_id, split)
-                    {
-                        continue;
-                    }
-                    stats.agents += 1;
-                    let Some((first, last)) = track.span() else {
-                        continue;
-                    };
-                    let before = entries.len();
-                    // Current frames: annotated frames from `first + hist` on, every `stride`
-                    // frames (over the annotations, so a sparse track costs its rows only).
-                    let start = first.saturating_add(hist);
-                    for &c in &track.frames {
-                        if c < start
-                            || (c - start) % options.stride as i64 != 0
-                            || c.saturating_add(step) > last
-                        {
-                            continue;
-                        }
-                        let observed = (0..spec.history as i64)
-                            .all(|k| track.index_of(c - k * step).is_some());
-                        if observed && track.index_of(c + step).is_some() {
-                            entries.push((si, ti, c));
-                        }
-                    }
-                    if entries.len() == before {
-                        stats.vehicles_too_short += 1;
-                    }
-                }
-                scenes.push(SceneIndex::new(scene));
+                    options.split_by != CsvSplit::VehicleId || vehicle_in_split(id, max_id, split)
+                };
+                // Current frames every `stride` 10 Hz frames.
+                let counts = windows.push_tracks(scene, options.stride as i64, in_split);
+                stats.agents += counts.agents;
+                stats.vehicles_too_short += counts.too_short;
             }
         }
         if stats.traffic.rows > 0 {
             stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
             stats.traffic.mean_time_headway = thw_rows / stats.traffic.rows as f64;
         }
-        stats.samples = entries.len();
-        Ok(NgsimCsv {
-            windows: Windows {
-                scenes,
-                entries,
-                step,
-                spec: spec.clone(),
-            },
-            stats,
-        })
+        stats.samples = windows.entries.len();
+        Ok(NgsimCsv { windows, stats })
     }
 
     /// The split's counts and traffic statistics.
@@ -687,12 +650,4 @@ pub fn select_files(files: &[PathBuf], split: Split, split_by: CsvSplit) -> Vec<
     }
 }
 
-impl Dataset for NgsimCsv {
-    fn len(&self) -> usize {
-        self.windows.entries.len()
-    }
-
-    fn get(&self, i: usize) -> Result<Sample> {
-        self.windows.get(i)
-    }
-}
+dataset_of_windows!(NgsimCsv);

@@ -59,14 +59,14 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::mat5::{self, MatArray, MatVariable, NumericArray, class_name};
-use super::{FRAME_RATE, Windows, files_of, frame_step, read_bytes, stem, to_world};
-use crate::dataset::Dataset;
+use super::{FRAME_RATE, files_of, frame_step, read_bytes, stem, to_world};
 use crate::error::{DataError, Result};
-use crate::sample::{Sample, SceneIndex};
+use crate::sample::SceneIndex;
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
 use crate::track::{AgentClass, Track};
+use crate::windows::{Windows, dataset_of_windows};
 
 /// Cells of CS-LSTM's neighbour grid (13 along the road × 3 lanes).
 pub const GRID_CELLS: usize = 39;
@@ -614,8 +614,7 @@ impl NgsimMat {
     pub fn from_parsed(files: Vec<NgsimMatFile>, spec: &SampleSpec) -> Result<Self> {
         let step = frame_step(spec, "ngsim-mat")?;
         let mut stats = NgsimMatStats::default();
-        let mut scenes = Vec::new();
-        let mut entries = Vec::new();
+        let mut windows = Windows::new(step, spec);
         for file in files {
             stats.files += 1;
             if let Some(layout) = file.layout {
@@ -624,7 +623,7 @@ impl NgsimMat {
             if !file.has_tracks {
                 stats.files_without_tracks += 1;
             }
-            let first = scenes.len();
+            let first = windows.scenes.len();
             let mut index: BTreeMap<(u32, u32), (usize, usize)> = BTreeMap::new();
             for (k, (scene, &ds)) in file.scenes.iter().zip(&file.dataset_ids).enumerate() {
                 for (ti, t) in scene.tracks.iter().enumerate() {
@@ -634,34 +633,27 @@ impl NgsimMat {
                 }
                 stats.agents += scene.tracks.len();
             }
-            scenes.extend(file.scenes.into_iter().map(SceneIndex::new));
+            windows.scenes.extend(file.scenes.into_iter().map(SceneIndex::new));
             stats.traj_rows += file.rows.len();
             for row in &file.rows {
                 let Some(&(si, ti)) = index.get(&(row.dataset, row.vehicle)) else {
                     stats.rows_without_track += 1;
                     continue;
                 };
-                let has_frame = scenes
+                let has_frame = windows
+                    .scenes
                     .get(si)
                     .and_then(|s: &SceneIndex| s.scene.tracks.get(ti))
                     .is_some_and(|t| t.index_of(row.frame).is_some());
                 if has_frame {
-                    entries.push((si, ti, row.frame));
+                    windows.entries.push((si, ti, row.frame));
                 } else {
                     stats.rows_frame_not_in_track += 1;
                 }
             }
         }
-        stats.samples = entries.len();
-        Ok(NgsimMat {
-            windows: Windows {
-                scenes,
-                entries,
-                step,
-                spec: spec.clone(),
-            },
-            stats,
-        })
+        stats.samples = windows.entries.len();
+        Ok(NgsimMat { windows, stats })
     }
 
     /// The selection's counts.
@@ -675,12 +667,4 @@ impl NgsimMat {
     }
 }
 
-impl Dataset for NgsimMat {
-    fn len(&self) -> usize {
-        self.windows.entries.len()
-    }
-
-    fn get(&self, i: usize) -> Result<Sample> {
-        self.windows.get(i)
-    }
-}
+dataset_of_windows!(NgsimMat);

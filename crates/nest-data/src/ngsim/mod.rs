@@ -37,7 +37,6 @@ pub use self::csv::{CsvOptions, CsvSplit, NgsimCsv, NgsimCsvStats, NgsimRecordin
 pub use self::mat::{NgsimMat, NgsimMatFile, NgsimMatStats, TrajLayout, TrajRow, parse_mat};
 
 use crate::error::{DataError, Result};
-pub(crate) use crate::sample::Windows;
 use crate::spec::SampleSpec;
 
 /// Metres per foot.

@@ -54,8 +54,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, out_of_range};
-use crate::error::{DataError, Result};
+use crate::dataset::Dataset;
+use crate::error::{DataError, Result, out_of_range};
 use crate::nuscenes::json::{bad, read_bytes};
 use crate::nuscenes::map::{MapExpansion, MapLanes};
 use crate::nuscenes::schema::{

@@ -5,6 +5,9 @@ use serde::{Deserialize, Serialize};
 use super::idm::IdmParams;
 use crate::{DataError, Result};
 
+/// The frame rate of the written recordings (Hz).
+pub const FRAME_RATE: f64 = 25.0;
+
 /// Mean length (m) of a generated car (uniform on 3.8..5.2 m).
 pub const CAR_LENGTH_MEAN: f64 = 4.5;
 /// Mean length (m) of a generated truck (uniform on 12..18 m).

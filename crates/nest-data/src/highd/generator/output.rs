@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::GeneratorConfig;
-use super::sim::FRAME_RATE;
+use super::config::{FRAME_RATE, GeneratorConfig};
 use crate::highd::format;
 use crate::{DataError, Result};
 

@@ -7,14 +7,11 @@ use std::collections::VecDeque;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::config::GeneratorConfig;
+use super::config::{FRAME_RATE, GeneratorConfig};
 use super::idm::{IdmParams, ballistic_update};
 use super::mobil::{LaneChangeAccelerations, MobilParams, Side};
 use super::output::{Class, Track, TrackRow};
 use crate::Result;
-
-/// The frame rate of the written recordings (Hz).
-pub const FRAME_RATE: f64 = 25.0;
 
 /// The largest IDM deceleration (m/s²) an entering vehicle may start with.
 const ENTRY_DECELERATION: f64 = 0.3;
