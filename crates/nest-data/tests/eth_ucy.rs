@@ -7,8 +7,8 @@
 use std::path::{Path, PathBuf};
 
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root, fold_files, parse_str};
-use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_X, FEAT_Y};
 use nest_data::sample::shared_samples;
+use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_X, FEAT_Y};
 use nest_data::{DataError, Dataset, SampleSpec, Split};
 
 fn golden() -> serde_json::Value {

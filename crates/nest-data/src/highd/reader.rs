@@ -82,6 +82,35 @@ pub struct TrafficStats {
     pub lane_changes: usize,
 }
 
+/// The traffic statistics of several recordings: counts summed, means weighted by rows.
+#[derive(Debug, Default)]
+pub(crate) struct TrafficTotals {
+    sums: TrafficStats,
+    speed_rows: f64,
+    headway_rows: f64,
+}
+
+impl TrafficTotals {
+    /// Adds one recording's statistics.
+    pub(crate) fn add(&mut self, t: &TrafficStats) {
+        self.sums.vehicles += t.vehicles;
+        self.sums.rows += t.rows;
+        self.sums.lane_changes += t.lane_changes;
+        self.speed_rows += t.mean_speed * t.rows as f64;
+        self.headway_rows += t.mean_time_headway * t.rows as f64;
+    }
+
+    /// The statistics of all recordings added (means 0 without rows).
+    pub(crate) fn total(self) -> TrafficStats {
+        let mut t = self.sums;
+        if t.rows > 0 {
+            t.mean_speed = self.speed_rows / t.rows as f64;
+            t.mean_time_headway = self.headway_rows / t.rows as f64;
+        }
+        t
+    }
+}
+
 /// A parsed recording: two scenes (driving directions 1 and 2) and its statistics.
 #[derive(Debug, Clone)]
 pub struct Recording {
@@ -788,7 +817,7 @@ impl Highd {
         }
         let mut windows = Windows::new(0, spec);
         let mut stats = HighdStats::default();
-        let (mut speed_rows, mut thw_weight) = (0.0, 0.0);
+        let mut traffic = TrafficTotals::default();
         for &id in &ids {
             let rec = read_recording(dir, id, split)?;
             let ratio = rec.meta.frame_rate / spec.rate_hz;
@@ -804,11 +833,7 @@ impl Highd {
             windows.step = ratio.round() as i64;
             stats.recordings.push(id);
             stats.files += 3;
-            stats.traffic.vehicles += rec.traffic.vehicles;
-            stats.traffic.rows += rec.traffic.rows;
-            stats.traffic.lane_changes += rec.traffic.lane_changes;
-            speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
-            thw_weight += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
+            traffic.add(&rec.traffic);
             let every = windows.step * options.stride as i64;
             for scene in rec.scenes {
                 let counts = windows.push_tracks(scene, every, |_| true);
@@ -816,10 +841,7 @@ impl Highd {
                 stats.vehicles_too_short += counts.too_short;
             }
         }
-        if stats.traffic.rows > 0 {
-            stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
-            stats.traffic.mean_time_headway = thw_weight / stats.traffic.rows as f64;
-        }
+        stats.traffic = traffic.total();
         stats.samples = windows.entries.len();
         Ok(Highd { windows, stats })
     }

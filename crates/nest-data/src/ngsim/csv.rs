@@ -56,6 +56,7 @@ use serde::{Deserialize, Serialize};
 use super::{FOOT, FRAME_RATE, files_of, frame_step, read_bytes, stem, to_world};
 use crate::error::{DataError, Result};
 use crate::highd::TrafficStats;
+use crate::highd::reader::TrafficTotals;
 use crate::scene::{Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
@@ -587,16 +588,12 @@ impl NgsimCsv {
             });
         }
         let mut stats = NgsimCsvStats::default();
-        let (mut speed_rows, mut thw_rows) = (0.0, 0.0);
+        let mut traffic = TrafficTotals::default();
         let mut windows = Windows::new(step, spec);
         for rec in recordings {
             stats.files += 1;
             stats.duplicate_rows += rec.duplicate_rows;
-            stats.traffic.vehicles += rec.traffic.vehicles;
-            stats.traffic.rows += rec.traffic.rows;
-            stats.traffic.lane_changes += rec.traffic.lane_changes;
-            speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
-            thw_rows += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
+            traffic.add(&rec.traffic);
             for scene in rec.scenes {
                 let max_id = scene
                     .tracks
@@ -614,10 +611,7 @@ impl NgsimCsv {
                 stats.vehicles_too_short += counts.too_short;
             }
         }
-        if stats.traffic.rows > 0 {
-            stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
-            stats.traffic.mean_time_headway = thw_rows / stats.traffic.rows as f64;
-        }
+        stats.traffic = traffic.total();
         stats.samples = windows.entries.len();
         Ok(NgsimCsv { windows, stats })
     }

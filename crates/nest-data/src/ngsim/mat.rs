@@ -633,7 +633,9 @@ impl NgsimMat {
                 }
                 stats.agents += scene.tracks.len();
             }
-            windows.scenes.extend(file.scenes.into_iter().map(SceneIndex::new));
+            windows
+                .scenes
+                .extend(file.scenes.into_iter().map(SceneIndex::new));
             stats.traj_rows += file.rows.len();
             for row in &file.rows {
                 let Some(&(si, ti)) = index.get(&(row.dataset, row.vehicle)) else {
