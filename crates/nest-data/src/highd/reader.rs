@@ -24,7 +24,7 @@
 //!
 //! # Errors
 //! [`DataError::Parse`] with file, line and column for a missing column, a malformed or
-//! non-finite number, a position beyond [`MAX_COORDINATE_M`](crate::track::MAX_COORDINATE_M),
+//! non-finite number, a position beyond [`MAX_COORDINATE_M`],
 //! an unknown class or driving direction, time going backwards or a duplicate (id, frame) row,
 //! and a track row whose vehicle is not in `tracksMeta`. The metadata is checked against the
 //! tracks: a `tracksMeta` row whose `drivingDirection` contradicts the sign of the vehicle's

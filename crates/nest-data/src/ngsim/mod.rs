@@ -23,11 +23,11 @@
 //! interpolated: a step whose frame is not annotated is masked. Surrounding agents are every
 //! vehicle of the same scene (NGSIM dataset id / file) annotated at some observed step within
 //! `range_m` of the target, nearest first up to `max_agents` (the shared rule of
-//! [`SceneIndex::build`]), not only the vehicles of CS-LSTM's 13 × 3 grid (at most 90 ft ahead
-//! or behind, in the target's and the adjacent lanes, at the current frame). The grid's
-//! vehicles that have a track are in this set unless the `max_agents` cap drops them (the
-//! drops are counted in `dropped_agents`; the tests check the grid against it). NGSIM files
-//! carry no lane geometry, so samples have no lanes.
+//! [`SceneIndex::build`](crate::sample::SceneIndex::build)), not only the vehicles of CS-LSTM's
+//! 13 × 3 grid (at most 90 ft ahead or behind, in the target's and the adjacent lanes, at the
+//! current frame). The grid's vehicles that have a track are in this set unless the
+//! `max_agents` cap drops them (the drops are counted in `dropped_agents`; the tests check the
+//! grid against it). NGSIM files carry no lane geometry, so samples have no lanes.
 
 pub mod csv;
 pub mod mat;
