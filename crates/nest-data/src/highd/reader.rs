@@ -24,7 +24,7 @@
 //!
 //! # Errors
 //! [`DataError::Parse`] with file, line and column for a missing column, a malformed or
-//! non-finite number, a position beyond [`MAX_COORDINATE_M`](crate::track::MAX_COORDINATE_M),
+//! non-finite number, a position beyond [`MAX_COORDINATE_M`],
 //! an unknown class or driving direction, time going backwards or a duplicate (id, frame) row,
 //! and a track row whose vehicle is not in `tracksMeta`. The metadata is checked against the
 //! tracks: a `tracksMeta` row whose `drivingDirection` contradicts the sign of the vehicle's
@@ -38,14 +38,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::highd::format;
-use crate::sample::{Sample, SceneIndex, Windows};
 use crate::scene::{MapLane, Scene, SceneMeta};
 use crate::spec::SampleSpec;
 use crate::split::Split;
 use crate::track::{AgentClass, MAX_COORDINATE_M, Track, check_coordinate};
+use crate::windows::{Windows, dataset_of_windows};
 
 /// Below this |xVelocity| (m/s) a track row does not tell the driving direction.
 pub const DIRECTION_MIN_SPEED: f64 = 0.5;
@@ -81,6 +80,35 @@ pub struct TrafficStats {
     pub mean_time_headway: f64,
     /// Number of `laneId` changes summed over all vehicles.
     pub lane_changes: usize,
+}
+
+/// The traffic statistics of several recordings: counts summed, means weighted by rows.
+#[derive(Debug, Default)]
+pub(crate) struct TrafficTotals {
+    sums: TrafficStats,
+    speed_rows: f64,
+    headway_rows: f64,
+}
+
+impl TrafficTotals {
+    /// Adds one recording's statistics.
+    pub(crate) fn add(&mut self, t: &TrafficStats) {
+        self.sums.vehicles += t.vehicles;
+        self.sums.rows += t.rows;
+        self.sums.lane_changes += t.lane_changes;
+        self.speed_rows += t.mean_speed * t.rows as f64;
+        self.headway_rows += t.mean_time_headway * t.rows as f64;
+    }
+
+    /// The statistics of all recordings added (means 0 without rows).
+    pub(crate) fn total(self) -> TrafficStats {
+        let mut t = self.sums;
+        if t.rows > 0 {
+            t.mean_speed = self.speed_rows / t.rows as f64;
+            t.mean_time_headway = self.headway_rows / t.rows as f64;
+        }
+        t
+    }
 }
 
 /// A parsed recording: two scenes (driving directions 1 and 2) and its statistics.
@@ -787,11 +815,9 @@ impl Highd {
                 ),
             ));
         }
-        let mut scenes = Vec::new();
-        let mut entries = Vec::new();
+        let mut windows = Windows::new(0, spec);
         let mut stats = HighdStats::default();
-        let mut step = 0;
-        let (mut speed_rows, mut thw_weight) = (0.0, 0.0);
+        let mut traffic = TrafficTotals::default();
         for &id in &ids {
             let rec = read_recording(dir, id, split)?;
             let ratio = rec.meta.frame_rate / spec.rate_hz;
@@ -804,53 +830,20 @@ impl Highd {
                     ),
                 ));
             }
-            step = ratio.round() as i64;
+            windows.step = ratio.round() as i64;
             stats.recordings.push(id);
             stats.files += 3;
-            stats.traffic.vehicles += rec.traffic.vehicles;
-            stats.traffic.rows += rec.traffic.rows;
-            stats.traffic.lane_changes += rec.traffic.lane_changes;
-            speed_rows += rec.traffic.mean_speed * rec.traffic.rows as f64;
-            thw_weight += rec.traffic.mean_time_headway * rec.traffic.rows as f64;
+            traffic.add(&rec.traffic);
+            let every = windows.step * options.stride as i64;
             for scene in rec.scenes {
-                let si = scenes.len();
-                for (ti, track) in scene.tracks.iter().enumerate() {
-                    stats.agents += 1;
-                    let Some((first, last)) = track.span() else {
-                        continue;
-                    };
-                    let hist = (spec.history as i64 - 1) * step;
-                    let mut c = first + hist;
-                    let before = entries.len();
-                    while c + step <= last {
-                        let observed = (0..spec.history as i64)
-                            .all(|k| track.index_of(c - k * step).is_some());
-                        if observed && track.index_of(c + step).is_some() {
-                            entries.push((si, ti, c));
-                        }
-                        c += step * options.stride as i64;
-                    }
-                    if entries.len() == before {
-                        stats.vehicles_too_short += 1;
-                    }
-                }
-                scenes.push(SceneIndex::new(scene));
+                let counts = windows.push_tracks(scene, every, |_| true);
+                stats.agents += counts.agents;
+                stats.vehicles_too_short += counts.too_short;
             }
         }
-        if stats.traffic.rows > 0 {
-            stats.traffic.mean_speed = speed_rows / stats.traffic.rows as f64;
-            stats.traffic.mean_time_headway = thw_weight / stats.traffic.rows as f64;
-        }
-        stats.samples = entries.len();
-        Ok(Highd {
-            windows: Windows {
-                scenes,
-                entries,
-                step,
-                spec: spec.clone(),
-            },
-            stats,
-        })
+        stats.traffic = traffic.total();
+        stats.samples = windows.entries.len();
+        Ok(Highd { windows, stats })
     }
 
     /// The split's counts and traffic statistics.
@@ -864,12 +857,4 @@ impl Highd {
     }
 }
 
-impl Dataset for Highd {
-    fn len(&self) -> usize {
-        self.windows.entries.len()
-    }
-
-    fn get(&self, i: usize) -> Result<Sample> {
-        self.windows.get(i)
-    }
-}
+dataset_of_windows!(Highd);
