@@ -702,8 +702,9 @@ fn nest_model_keeps_its_layer_order() {
         .find(marker)
         .expect("ARCHITECTURE.md: nest-model's layer invariant");
     let line = &arch[start..start + arch[start..].find("\n\n").unwrap_or(arch.len() - start)];
-    let chain = &line[line.find(':').unwrap()..];
-    let chain = &chain[chain.find(':').unwrap() + 1..];
+    // The chain starts after the last colon before its first arrow.
+    let first_arrow = line.find('→').expect("the layer chain");
+    let chain = &line[line[..first_arrow].rfind(':').unwrap() + 1..];
     let mut rank: BTreeMap<String, usize> = BTreeMap::new();
     for (r, group) in chain.split('→').enumerate() {
         for (k, piece) in group.split('`').enumerate() {
