@@ -183,7 +183,7 @@ fn xtask_alias_runs_optimised() {
 }
 
 /// `unsafe` is denied workspace-wide; the one exception is the `gemm` call of nest-model's
-/// fast path (`fast::gemm_view`, also called by the fused training kernels), allowed on that
+/// `gemm::gemm_view` (called by the fast path and the fused training kernels), allowed on that
 /// function alone.
 #[test]
 fn unsafe_code_lives_in_one_function() {
@@ -194,7 +194,7 @@ fn unsafe_code_lives_in_one_function() {
     for dir in ["crates", "xtask", "src", "tests"] {
         rust_files(&root().join(dir), &mut files);
     }
-    let fast = root().join("crates/nest-model/src/fast.rs");
+    let gemm = root().join("crates/nest-model/src/gemm.rs");
     let mut seen = 0;
     for file in &files {
         let text = read(file);
@@ -211,7 +211,7 @@ fn unsafe_code_lives_in_one_function() {
                     || l.contains("allow(clippy::too_many_arguments, unsafe_code)")
             })
             .count();
-        if file == &fast {
+        if file == &gemm {
             seen = hits;
         } else if file.ends_with("tests/tidy.rs") {
             // This test names the patterns it looks for.
@@ -220,5 +220,5 @@ fn unsafe_code_lives_in_one_function() {
         }
     }
     // The attribute and the block of `gemm_view`.
-    assert_eq!(seen, 2, "fast.rs: expected one allow and one unsafe block");
+    assert_eq!(seen, 2, "gemm.rs: expected one allow and one unsafe block");
 }

@@ -1,4 +1,5 @@
-//! Multi-head attention with the parameters and semantics of `torch.nn.MultiheadAttention`.
+//! Multi-head attention with the parameters and semantics of `torch.nn.MultiheadAttention`
+//! (fast twin: `fast/attention.rs`).
 //!
 //! Paper: the attention of the transformer agent encoder (*Hypergraph Forming*, `F_a`) and of
 //! the context fusion `F_c = Attn(Q = F_i, K = F_l, V = F_l)` (*Context Fusion*).
@@ -264,5 +265,23 @@ impl MultiHeadAttention {
             out = out.broadcast_mul(&any)?;
         }
         Ok((out, weights))
+    }
+}
+
+/// Read access for the fast twin (`fast/attention.rs`).
+impl MultiHeadAttention {
+    /// `in_proj_weight [3d, d]`, rows `q | k | v`.
+    pub(crate) fn in_proj_weight(&self) -> &Tensor {
+        &self.in_proj_weight
+    }
+
+    /// `in_proj_bias [3d]`.
+    pub(crate) fn in_proj_bias(&self) -> &Tensor {
+        &self.in_proj_bias
+    }
+
+    /// `out_proj`, `Linear(d, d)`.
+    pub(crate) fn out_proj(&self) -> &Linear {
+        &self.out_proj
     }
 }

@@ -1,4 +1,5 @@
-//! The transformer-based agent encoder producing the vertex features `V = F_a ∈ R^{(n+1) × d}`.
+//! The transformer-based agent encoder producing the vertex features `V = F_a ∈ R^{(n+1) × d}`
+//! (fast twin: `fast/encoder.rs`).
 //!
 //! Paper: *Hypergraph Forming* ("the agent features `F_a` are obtained through a
 //! transformer-based encoder"). Architecture (a design decision; the paper gives none):
@@ -262,4 +263,45 @@ impl AgentEncoder {
 /// [`crate::ModelError::Candle`] when `features` is not 3-D.
 pub fn target_feature(features: &Tensor) -> Result<Tensor> {
     Ok(features.narrow(1, 0, 1)?.squeeze(1)?)
+}
+
+/// Read access for the fast twin (`fast/encoder.rs`).
+impl TransformerEncoderLayer {
+    /// `self_attn`.
+    pub(crate) fn self_attn(&self) -> &MultiHeadAttention {
+        &self.self_attn
+    }
+
+    /// `linear1`, `Linear(d, ffn_hidden)`, and `linear2`, `Linear(ffn_hidden, d)`.
+    pub(crate) fn feed_forward(&self) -> (&Linear, &Linear) {
+        (&self.linear1, &self.linear2)
+    }
+
+    /// `norm1` (after the attention) and `norm2` (after the feed-forward block).
+    pub(crate) fn norms(&self) -> (&LayerNorm, &LayerNorm) {
+        (&self.norm1, &self.norm2)
+    }
+}
+
+/// Read access for the fast twin (`fast/encoder.rs`).
+impl AgentEncoder {
+    /// `input_proj`, `Linear(8, d)`.
+    pub(crate) fn input_proj(&self) -> &Linear {
+        &self.input_proj
+    }
+
+    /// `pos_embedding [t_h, d]`.
+    pub(crate) fn pos_embedding(&self) -> &Tensor {
+        self.pos_embedding.embeddings()
+    }
+
+    /// `class_embedding [4, d]`.
+    pub(crate) fn class_embedding(&self) -> &Tensor {
+        self.class_embedding.embeddings()
+    }
+
+    /// The transformer layers.
+    pub(crate) fn layers(&self) -> &[TransformerEncoderLayer] {
+        &self.layers
+    }
 }

@@ -1,5 +1,6 @@
 //! Hypergraph forming: the clustering-coefficient matrix `C`, the neuromodulators `Π_α`, `Π_β`
-//! and the small-world formation `E = Ω(V, α, β)` with a straight-through estimator.
+//! and the small-world formation `E = Ω(V, α, β)` with a straight-through estimator (fast twin:
+//! `fast/forming.rs`).
 //!
 //! Paper: *Hypergraph Forming*, *Small-world Network* (`C̃_ij = [C_ij ≥ α]`,
 //! `E_ij = [C̃_ij = 1 ∨ (C̃_ij = 0 ∧ η ≤ β)]`, Eq. 7 `E = Ω(V, α, β)`) and *Neuromodulator*
@@ -70,6 +71,7 @@ use candle_core::{D, DType, IndexOp, Tensor};
 use candle_nn::{Init, Module, VarBuilder};
 
 use crate::linear::Linear;
+use crate::mlp::Mlp2;
 use nest_data::Batch;
 use nest_hypergraph::tensor::TensorIncidence;
 use nest_hypergraph::{Beta, BlockDiagonal, EtaKey, Incidence, Omega, Shortcuts};
@@ -113,37 +115,9 @@ pub(crate) fn unit_draw(rng: &mut ChaCha8Rng) -> f32 {
     ((rng.next_u32() >> 8) + 1) as f32 * (1.0 / 16_777_216.0)
 }
 
-/// `nn.Sequential(Linear(i, h), ReLU, Linear(h, o))`, keys `0.*` and `2.*`.
+/// How `C` is computed ([`ClusteringMode`]), with its parameters.
 #[derive(Debug, Clone)]
-pub(crate) struct Mlp2 {
-    first: Linear,
-    second: Linear,
-}
-
-impl Mlp2 {
-    pub(crate) fn new(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Mlp2 {
-            first: crate::linear::linear(i, h, vb.pp("0"))?,
-            second: crate::linear::linear(h, o, vb.pp("2"))?,
-        })
-    }
-
-    /// As [`Mlp2::new`] but the output layer has no bias (`Linear(h, o, bias=False)`), for a
-    /// score that feeds a softmax, where a bias is unidentifiable and receives no gradient.
-    pub(crate) fn new_no_output_bias(i: usize, h: usize, o: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Mlp2 {
-            first: crate::linear::linear(i, h, vb.pp("0"))?,
-            second: crate::linear::linear_no_bias(h, o, vb.pp("2"))?,
-        })
-    }
-
-    pub(crate) fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(self.second.forward(&self.first.forward_relu(x)?)?)
-    }
-}
-
-#[derive(Debug, Clone)]
-enum Clustering {
+pub(crate) enum Clustering {
     Prototypes {
         prototypes: Tensor,
         proto_attn: MultiHeadAttention,
@@ -754,4 +728,17 @@ fn unit_rows(x: &Tensor) -> Result<Tensor> {
 fn logit(p: f32) -> f32 {
     let p = p.clamp(LOGIT_EPS, 1.0 - LOGIT_EPS);
     (p / (1.0 - p)).ln()
+}
+
+/// Read access for the fast twin (`fast/forming.rs`).
+impl HypergraphForming {
+    /// How `C` is computed, with its parameters.
+    pub(crate) fn clustering_layers(&self) -> &Clustering {
+        &self.clustering
+    }
+
+    /// `Π_α` and `Π_β`; `None` without the neuromodulator (ablations A, B, C).
+    pub(crate) fn neuromodulators(&self) -> Option<(&Mlp2, &Mlp2)> {
+        self.pi_alpha.as_ref().zip(self.pi_beta.as_ref())
+    }
 }

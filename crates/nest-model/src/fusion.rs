@@ -1,4 +1,5 @@
-//! Context fusion: `F_c = F_i + Attn(Q = F_i, K = F_l, V = F_l)` with lane masks.
+//! Context fusion: `F_c = F_i + Attn(Q = F_i, K = F_l, V = F_l)` with lane masks (fast twin:
+//! `fast/fusion.rs`).
 //!
 //! Paper: *Context Fusion*, `F_c = Attn(Q = F_i, K = F_l, V = F_l)`. Design decision: the
 //! query is added back (a residual), so a sample without lanes (`lanes = None`, or every lane
@@ -71,5 +72,13 @@ impl ContextFusion {
             .forward(&q, lane_features, lane_features, Some(lane_valid))?
             .squeeze(1)?;
         Ok((interaction + fused)?)
+    }
+}
+
+/// Read access for the fast twin (`fast/fusion.rs`).
+impl ContextFusion {
+    /// `attn`.
+    pub(crate) fn attn(&self) -> &MultiHeadAttention {
+        &self.attn
     }
 }

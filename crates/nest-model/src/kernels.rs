@@ -40,7 +40,7 @@ use std::cell::Cell;
 
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, DType, Layout, Shape, Storage, Tensor, bail};
 
-use crate::fast::{Operand, gemm_view};
+use crate::gemm::{Operand, gemm_view};
 
 thread_local! {
     static FUSED: Cell<bool> = const { Cell::new(false) };

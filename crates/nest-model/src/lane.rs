@@ -1,4 +1,5 @@
-//! The lane encoder: a VectorNet-style polyline subgraph producing the lane features `F_l`.
+//! The lane encoder: a VectorNet-style polyline subgraph producing the lane features `F_l`
+//! (fast twin: `fast/lane.rs`).
 //!
 //! Paper: *Context Fusion* ("A Lane Encoder first processes HD maps to generate lane features
 //! `F_l`"); the architecture follows VectorNet's polyline subgraph (a design decision, the
@@ -107,5 +108,13 @@ impl LaneEncoder {
         let pooled = x.max(1)?; // [S, d]
         let valid = lane_valid.reshape((s, 1))?;
         Ok(pooled.broadcast_mul(&valid)?.reshape((b, l, self.hidden))?)
+    }
+}
+
+/// Read access for the fast twin (`fast/lane.rs`).
+impl LaneEncoder {
+    /// Each subgraph layer's `linear` and `norm`.
+    pub(crate) fn layers(&self) -> impl Iterator<Item = (&Linear, &LayerNorm)> {
+        self.layers.iter().map(|l| (&l.linear, &l.norm))
     }
 }

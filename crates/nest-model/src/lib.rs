@@ -22,8 +22,10 @@
 //! | [`model`] | the whole network, ablations A–F | [`nest_data::Batch`] → [`Prediction`] (+ [`nest_eval::Predictor`]) |
 //! | [`checkpoint`] | safetensors format `"1"` | `VarMap` ↔ file |
 //! | [`linear`] | every `Linear` | `[.., in] → [.., out]` |
+//! | `mlp` | every two-layer MLP (`Π_α`, `Π_β`, pooling, readout) | `[.., i] → [.., o]` |
+//! | `gemm` | the strided `gemm` products of `kernels` and `fast` (the only `unsafe` block) | `[m, k] × [k, n] → [m, n]` |
 //! | [`kernels`] | fused CPU kernels of the sharded training step | layer norm, dense, self-attention, each one node with its backward |
-//! | [`fast`] | the inference fast path | [`nest_data::Batch`] → [`FastOutput`] |
+//! | [`fast`] | the inference fast path, one twin file per layer file | [`nest_data::Batch`] → [`FastOutput`] |
 //! | [`init`] | seeded initial weights | `(seed, name)` → tensor |
 //! | [`train`] | AdamW, schedule, the reference and sharded training steps, resumable training loop | samples → run directory |
 //!
@@ -42,11 +44,13 @@ mod error;
 pub mod fast;
 pub mod forming;
 pub mod fusion;
+mod gemm;
 pub mod init;
 pub mod kernels;
 pub mod lane;
 pub mod linear;
 pub mod loss;
+mod mlp;
 pub mod model;
 pub mod norm;
 pub mod pooling;

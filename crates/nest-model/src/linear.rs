@@ -1,4 +1,5 @@
-//! `Linear` layers that apply to inputs of any rank by flattening the leading dimensions.
+//! `Linear` layers that apply to inputs of any rank by flattening the leading dimensions
+//! (fast twin: `fast/linear.rs`).
 //!
 //! Paper: none (an implementation detail). `candle_nn::Linear` multiplies a 3-D or 4-D input
 //! with its weight *broadcast* over the leading dimensions; the backward pass of that

@@ -1,5 +1,6 @@
 //! The assembled NEST network: agent encoder → hypergraph forming → hypergraph pooling →
-//! (lane encoder → context fusion) → multi-modal predictor, and its loss.
+//! (lane encoder → context fusion) → multi-modal predictor, and its loss (fast twin:
+//! `fast/model.rs`).
 //!
 //! Paper: *Methodology* (Fig. 2): `F_a = Enc(X)`, `E = Ω(V, α, β)`, `F_i = Pool(F_a, E)`,
 //! `F_c = Attn(F_i, F_l, F_l)`, `(Y_k, P_k) = G_k([F_c, F_{a,0}])`.
@@ -661,4 +662,57 @@ pub fn decode_locations(a: &Tensor, dt: f64) -> Result<Tensor> {
     let m = Tensor::from_vec(m, (1, tf, tf), a.device())?.to_dtype(a.dtype())?;
     let flat = a.reshape((b * k, tf, c))?;
     Ok(m.broadcast_matmul(&flat)?.reshape((b, k, tf, c))?)
+}
+
+/// Read access for the fast twin (`fast/model.rs`).
+impl PairwiseInteraction {
+    /// Each layer's `attn` and `norm`.
+    pub(crate) fn layers(&self) -> impl Iterator<Item = (&MultiHeadAttention, &LayerNorm)> {
+        self.layers.iter().map(|l| (&l.attn, &l.norm))
+    }
+}
+
+/// Read access for the fast twin (`fast/model.rs`).
+impl NestModel {
+    /// `agent_encoder`.
+    pub(crate) fn agent_encoder(&self) -> &AgentEncoder {
+        &self.agent_encoder
+    }
+
+    /// `forming`, `pooling` and `relative` (the last only with
+    /// [`crate::config::Readout::TargetRelative`]); `None` under ablation C.
+    pub(crate) fn hypergraph_layers(
+        &self,
+    ) -> Option<(
+        &HypergraphForming,
+        &HypergraphPooling,
+        Option<&RelativeReadout>,
+    )> {
+        match &self.interaction {
+            Interaction::Hypergraph {
+                forming,
+                pooling,
+                relative,
+            } => Some((forming, pooling, relative.as_deref())),
+            Interaction::Pairwise(_) => None,
+        }
+    }
+
+    /// `pairwise`, only under ablation C.
+    pub(crate) fn pairwise(&self) -> Option<&PairwiseInteraction> {
+        match &self.interaction {
+            Interaction::Pairwise(p) => Some(p),
+            Interaction::Hypergraph { .. } => None,
+        }
+    }
+
+    /// `lane_encoder` and `context_fusion`; `None` under ablation D.
+    pub(crate) fn context_layers(&self) -> Option<(&LaneEncoder, &ContextFusion)> {
+        self.context.as_ref().map(|(l, f)| (l, f))
+    }
+
+    /// `predictor`.
+    pub(crate) fn predictor(&self) -> &MultiModalPredictor {
+        &self.predictor
+    }
 }

@@ -1,4 +1,5 @@
-//! Layer normalisation with a backward pass, and the small tensor helpers the layers share.
+//! Layer normalisation with a backward pass, and the small tensor helpers the layers share
+//! (fast twin: `fast/norm.rs`).
 //!
 //! Paper: no section of its own; used by the transformer agent encoder (*Hypergraph Forming*)
 //! and the lane encoder (*Context Fusion*).
@@ -96,5 +97,18 @@ pub(crate) fn check_shape(
             expected: symbols.to_string(),
             got: dims.to_vec(),
         })
+    }
+}
+
+/// Read access for the fast twin (`fast/norm.rs`).
+impl LayerNorm {
+    /// The scale `weight [d]`.
+    pub(crate) fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    /// The shift `bias [d]`.
+    pub(crate) fn bias(&self) -> &Tensor {
+        &self.bias
     }
 }

@@ -1,5 +1,6 @@
 //! Hypergraph pooling: `H` iterations of vertex-to-hyperedge and hyperedge-to-vertex message
-//! passing on the formed hypergraph, then the interaction feature `F_i`.
+//! passing on the formed hypergraph, then the interaction feature `F_i` (fast twin:
+//! `fast/pooling.rs`).
 //!
 //! Paper: *Hypergraph Pooling*, *Vertex-to-Hyperedge* (`I_a = Σ_{V_i ∈ E_j} λ_i V_i`,
 //! `I_p = M_p(I_a)`, `I_i = softmax((M_i(I_a) + ξ)/τ)`, `I_w = M_w(I_a)`,
@@ -43,7 +44,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::config::{NestConfig, Readout, VertexUpdate};
 use crate::error::Result;
-use crate::forming::{Hypergraph, Mlp2, unit_draw};
+use crate::forming::{Hypergraph, unit_draw};
+use crate::mlp::Mlp2;
 use crate::norm::{LayerNorm, check_shape};
 
 /// The output of [`HypergraphPooling::forward`].
@@ -57,7 +59,7 @@ pub struct Pooled {
 }
 
 #[derive(Debug, Clone)]
-struct PoolingLayer {
+pub(crate) struct PoolingLayer {
     lambda: Mlp2,
     personality: Mlp2,
     intention: Mlp2,
@@ -219,5 +221,32 @@ impl HypergraphPooling {
             interaction,
             vertices,
         })
+    }
+}
+
+/// Read access for the fast twin (`fast/pooling.rs`).
+impl HypergraphPooling {
+    /// The `H` iterations.
+    pub(crate) fn layers(&self) -> &[PoolingLayer] {
+        &self.layers
+    }
+}
+
+/// Read access for the fast twin (`fast/pooling.rs`).
+impl PoolingLayer {
+    /// `lambda`, `personality`, `intention`, `willingness` and `vertex`, in this order.
+    pub(crate) fn mlps(&self) -> [&Mlp2; 5] {
+        [
+            &self.lambda,
+            &self.personality,
+            &self.intention,
+            &self.willingness,
+            &self.vertex,
+        ]
+    }
+
+    /// `norm` of the residual vertex update ([`VertexUpdate::Residual`]).
+    pub(crate) fn norm(&self) -> Option<&LayerNorm> {
+        self.norm.as_ref()
     }
 }

@@ -1,5 +1,5 @@
 //! The multi-modal Laplace predictor: `K` generators from `[F_c, F_{a,0}]` to Laplace
-//! trajectories `Y_i` and mode probabilities `P_i`.
+//! trajectories `Y_i` and mode probabilities `P_i` (fast twin: `fast/predictor.rs`).
 //!
 //! Paper: *Multi-modal Predictor* ("We employ `K` generators, each combining the context
 //! feature `F_c` with the agent feature `F_a` to predict a trajectory `Y_i`, characterized by a
@@ -132,5 +132,14 @@ impl MultiModalPredictor {
             logits,
             probs,
         })
+    }
+}
+
+/// Read access for the fast twin (`fast/predictor.rs`).
+impl MultiModalPredictor {
+    /// Each generator's `fc1` (`Linear(2d, d)`), `fc2` (`Linear(d, d)`) and `head`
+    /// (`Linear(d, 4 t_f + 1)`).
+    pub(crate) fn generators(&self) -> impl Iterator<Item = (&Linear, &Linear, &Linear)> {
+        self.generators.iter().map(|g| (&g.fc1, &g.fc2, &g.head))
     }
 }

@@ -1,6 +1,6 @@
 //! The relative readout ([`crate::config::Readout::TargetRelative`]): the target's refined
 //! vertex attends over the agents that share a hyperedge with it, with keys that carry where
-//! each of them is and how fast it moves relative to the target.
+//! each of them is and how fast it moves relative to the target (fast twin: `fast/readout.rs`).
 //!
 //! `F_i = V_0 + MHA(V_0, K, K, co)`, `K_j = F_a,j + G(r_j)`:
 //! - `V_0` is the target's refined vertex after the `H` pooling iterations
@@ -30,7 +30,8 @@ use nest_data::Batch;
 use crate::attention::MultiHeadAttention;
 use crate::config::NestConfig;
 use crate::error::Result;
-use crate::forming::{Hypergraph, Mlp2};
+use crate::forming::Hypergraph;
+use crate::mlp::Mlp2;
 use crate::norm::check_shape;
 
 /// Divisors of `r = (Δx, Δy, Δvx, Δvy)` (metres, m/s) before `G`: the scales of a road (20 m
@@ -179,4 +180,17 @@ pub fn soft_co_members(graph: &Hypergraph) -> Result<Tensor> {
     let first = Tensor::from_vec(first, (1, n), soft.device())?.to_dtype(soft.dtype())?;
     let rest = first.affine(-1.0, 1.0)?;
     Ok(co.broadcast_mul(&rest)?.broadcast_add(&first)?)
+}
+
+/// Read access for the fast twin (`fast/readout.rs`).
+impl RelativeReadout {
+    /// `attn`, the target's attention over its co-members.
+    pub(crate) fn attn(&self) -> &MultiHeadAttention {
+        &self.attn
+    }
+
+    /// `geometry`, `Mlp2(4, d, d)` of the relative position and velocity.
+    pub(crate) fn geometry(&self) -> &Mlp2 {
+        &self.geometry
+    }
 }
