@@ -34,31 +34,6 @@ fn model_in(ckpt: &Checkpoint, dtype: DType) -> NestModel {
     model
 }
 
-/// The same network as `varmap` holds, in f64 (every variable converted): the reference that
-/// both f32 paths are measured against in `tests/fast.rs`.
-pub fn f64_model(config: &nest::model::NestConfig, varmap: &VarMap) -> NestModel {
-    let tensors: std::collections::BTreeMap<String, Tensor> = varmap
-        .data()
-        .lock()
-        .unwrap()
-        .iter()
-        .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
-        .collect();
-    let wide = VarMap::new();
-    let model = NestModel::new(
-        config,
-        VarBuilder::from_varmap(&wide, DType::F64, &Device::Cpu),
-    )
-    .unwrap();
-    nest::model::checkpoint::load_tensors_into(&tensors, &wide).unwrap();
-    model
-}
-
-/// The checkpoint at `path` as the candle model in f64 (see [`f64_model`]).
-pub fn load_f64(path: &Path) -> NestModel {
-    model_in(&Checkpoint::read(path, &Device::Cpu).unwrap(), DType::F64)
-}
-
 /// A tensor's values as a flat f32 vector.
 pub fn host(t: &Tensor) -> Vec<f32> {
     t.to_dtype(DType::F32)

@@ -21,41 +21,26 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
+use common::flat as host;
 use nest_data::eth_ucy::{EthUcy, Fold, bundled_root};
 use nest_data::{Batch, Dataset, SampleSpec, Split};
 use nest_model::checkpoint::load_tensors_into;
 use nest_model::{
-    Ablation, AlphaContext, Checkpoint, ClusteringMode, ClusteringScore, Decoder, FastHypergraph,
-    FastNest, HypergraphMode, ModelError, NestConfig, NestModel, Readout, Sampling, VertexUpdate,
+    Ablation, AlphaContext, Checkpoint, ClusteringMode, ClusteringScore, Decoder, FastNest,
+    HypergraphMode, ModelError, NestConfig, NestModel, Readout, Sampling, VertexUpdate,
     seeded_var_builder,
 };
 
 /// The workspace root.
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// A tensor's values as a flat f32 vector.
-fn host(t: &Tensor) -> Vec<f32> {
-    t.to_dtype(DType::F32)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap()
-}
-
-/// One field of every sample's fast-path hypergraph, concatenated (`[B, N, s]`).
-fn gather<T: Copy>(graphs: &[FastHypergraph], field: impl Fn(&FastHypergraph) -> &[T]) -> Vec<T> {
-    graphs
-        .iter()
-        .flat_map(|g| field(g).iter().copied())
-        .collect()
 }
 
 /// A model for `config` with its variables in `dtype`, filled by `fill`.
@@ -164,7 +149,11 @@ fn compare(label: &str, model: &NestModel, wide: impl Fn() -> NestModel, batch: 
         for (v, e, _) in graph.incidence.incidence.entries() {
             dense[v * s + e % s] = 1;
         }
-        let fast_dense: Vec<u8> = gather(&got.hypergraphs, |g| &g.incidence);
+        let fast_dense: Vec<u8> = got
+            .hypergraphs
+            .iter()
+            .flat_map(|g| g.incidence.clone())
+            .collect();
         let differ = dense
             .iter()
             .zip(&fast_dense)
@@ -172,7 +161,11 @@ fn compare(label: &str, model: &NestModel, wide: impl Fn() -> NestModel, batch: 
             .count();
         assert_eq!(differ, 0, "{label}: {differ} memberships differ");
         let c = host(&graph.clustering);
-        let fast_c: Vec<f32> = gather(&got.hypergraphs, |g| &g.clustering);
+        let fast_c: Vec<f32> = got
+            .hypergraphs
+            .iter()
+            .flat_map(|g| g.clustering.clone())
+            .collect();
         let w = worst(&fast_c, &c);
         assert!(w <= 1e-5, "{label}: C differs by {w:e}");
     } else {
