@@ -168,8 +168,8 @@ pub struct Args {
     #[arg(long)]
     with_hypergraph: bool,
     /// Evaluate on the candle path instead of the inference fast path (`nest_model::fast`;
-    /// the two agree to 1e-5, `tests/fast.rs`). The candle path is always used for
-    /// `--hypergraph empty|random` and `--with-hypergraph`.
+    /// the two agree to 1e-5, `crates/nest-model/tests/fast.rs`). The candle path is always
+    /// used for `--hypergraph empty|random` and `--with-hypergraph`.
     #[arg(long)]
     candle: bool,
     /// Counterfactual: drop every surrounding agent, so the model sees only the target (the
@@ -294,8 +294,9 @@ fn evaluate(
         ks
     };
     let progress = Progress::new(label, 3);
-    // The inference fast path computes the same predictions (`tests/fast.rs`); the candle path
-    // is kept for what only it records (counterfactual hypergraphs, per-sample hyperedges).
+    // The inference fast path computes the same predictions (`crates/nest-model/tests/fast.rs`);
+    // the candle path is kept for what only it records (counterfactual hypergraphs, per-sample
+    // hyperedges).
     let predictor: &dyn nest_eval::Predictor = match fast {
         Some(f) if !with_hypergraph && model.hypergraph_mode() == HypergraphMode::Learned => f,
         _ => model,

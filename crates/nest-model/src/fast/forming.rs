@@ -4,7 +4,7 @@
 //! The hard incidence `[C ≥ α]` is a comparison, so a score within float rounding of its
 //! threshold could in principle flip; the anchored clustering's top-k groups compare
 //! affinities, so, as with the threshold, a near-tie within float rounding could in principle
-//! pick another member (`tests/fast.rs` would show either).
+//! pick another member (`crates/nest-model/tests/fast.rs` would show either).
 //!
 //! # Shapes
 //! [`Forming::form`]: the chunk's valid agents `v0 [R, d]` (runs per sample) → per sample a
