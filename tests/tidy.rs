@@ -480,26 +480,52 @@ fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
         Some(base)
     };
     let mut uses: Vec<(String, bool, Vec<String>)> = Vec::new();
-    let mut inline: Vec<(String, Vec<String>)> = Vec::new();
+    let mut paths_inline: Vec<(String, Vec<String>)> = Vec::new();
     for (module, t) in &toks {
         let mut i = 0;
+        // Inline `mod name { .. }` blocks (a file's `mod tests`): paths inside resolve from
+        // there (`super::` is the file's module), and count for the file.
+        let (mut depth, mut inline): (usize, Vec<(String, usize)>) = (0, Vec::new());
+        let here = |inline: &[(String, usize)]| -> String {
+            let mut path: Vec<&str> = if module.is_empty() {
+                Vec::new()
+            } else {
+                vec![module.as_str()]
+            };
+            path.extend(inline.iter().map(|(name, _)| name.as_str()));
+            path.join("::")
+        };
         while i < t.len() {
+            if t[i] == "mod" && t.get(i + 2).map(String::as_str) == Some("{") {
+                inline.push((t[i + 1].clone(), depth));
+                i += 2;
+                continue;
+            }
+            if t[i] == "{" {
+                depth += 1;
+            } else if t[i] == "}" {
+                depth = depth.saturating_sub(1);
+                if inline.last().is_some_and(|(_, d)| *d == depth) {
+                    inline.pop();
+                }
+            }
+            let scope = here(&inline);
             if t[i] == "use" && (i == 0 || t[i - 1] != "::") {
                 let public = i > 0 && (t[i - 1] == "pub" || t[i - 1] == ")");
                 let mut pos = i + 1;
                 let mut paths = Vec::new();
                 use_tree(t, &mut pos, &[], &mut paths);
                 for p in paths {
-                    if let Some(abs) = resolve(module, &p) {
+                    if let Some(abs) = resolve(&scope, &p) {
                         uses.push(((*module).clone(), public, abs));
                     }
                 }
                 i = pos;
             } else if (matches!(t[i].as_str(), "crate" | "super" | "self")
-                || modules.contains_key(&if module.is_empty() {
+                || modules.contains_key(&if scope.is_empty() {
                     t[i].clone()
                 } else {
-                    format!("{module}::{}", t[i])
+                    format!("{scope}::{}", t[i])
                 }))
                 && t.get(i + 1).map(String::as_str) == Some("::")
                 && (i == 0 || t[i - 1] != "::")
@@ -515,8 +541,8 @@ fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
                         break;
                     }
                 }
-                if let Some(abs) = resolve(module, &path) {
-                    inline.push(((*module).clone(), abs));
+                if let Some(abs) = resolve(&scope, &path) {
+                    paths_inline.push(((*module).clone(), abs));
                 }
                 i = j;
             } else {
@@ -563,11 +589,11 @@ fn module_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
         if *public && is_within(&to, module) {
             continue; // the module's interface: a re-export of its own descendant
         }
-        if &to != module {
+        if &to != module && !(module.is_empty() && to.is_empty()) {
             graph.get_mut(module).unwrap().insert(to);
         }
     }
-    for (module, abs) in &inline {
+    for (module, abs) in &paths_inline {
         let to = target(abs);
         if &to != module {
             graph.get_mut(module).unwrap().insert(to);
@@ -620,7 +646,7 @@ fn find_cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>>
 
 /// The checker itself, on a crate made up here: it finds a loop through `use crate::`, one
 /// through an inline path and one through `super::`, and ignores paths in comments, strings,
-/// intra-doc links and a façade's re-exports.
+/// intra-doc links, a façade's re-exports and a file's own inline `mod tests`.
 #[test]
 fn the_module_graph_check_finds_what_it_should() {
     let dir = std::env::temp_dir().join(format!("nest-tidy-{}", std::process::id()));
@@ -635,7 +661,7 @@ fn the_module_graph_check_finds_what_it_should() {
     );
     write(
         "a.rs",
-        "//! [`crate::b::B`] in a doc link\nuse crate::f::Leaf;\npub struct A;\nfn g() { let _ = \"crate::b::x\"; }\n",
+        "//! [`crate::b::B`] in a doc link\nuse crate::f::Leaf;\npub struct A;\nfn g() { let _ = \"crate::b::x\"; }\n#[cfg(test)]\nmod tests {\n    use super::*;\n}\n",
     );
     write("b.rs", "//! b\nuse crate::A;\npub struct B;\n");
     write("f/mod.rs", "//! façade\nmod leaf;\npub use leaf::Leaf;\n");
