@@ -595,14 +595,12 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
     let (out, parts) = model
         .loss(&batch, Sampling::Eval { seed: 7 }, &criterion)
         .unwrap();
-    let graph = out.hypergraph.as_ref().unwrap();
-    let prior = nest_model::membership_prior(
-        &graph.membership,
-        &batch.agent_valid,
-        SizeTarget::Fraction(0.3),
-        None,
-    )
-    .unwrap();
+    // The prior of an output's hypergraph, computed here from its memberships.
+    let prior_of = |out: &nest_model::ModelOutput, target| {
+        let graph = out.hypergraph.as_ref().unwrap();
+        nest_model::membership_prior(&graph.membership, &batch.agent_valid, target, None).unwrap()
+    };
+    let prior = prior_of(&out, SizeTarget::Fraction(0.3));
     let s = |t: &Tensor| t.to_scalar::<f32>().unwrap();
     assert_eq!(s(&parts.prior), s(&prior));
     let want = s(&parts.nll) + s(&parts.ce) + 2.0 * s(&prior);
@@ -622,14 +620,7 @@ fn loss_adds_the_weighted_size_prior_and_the_kinematic_model_trains() {
     let (out_m, parts_m) = model
         .loss(&batch, Sampling::Eval { seed: 7 }, &members)
         .unwrap();
-    let graph_m = out_m.hypergraph.as_ref().unwrap();
-    let prior_m = nest_model::membership_prior(
-        &graph_m.membership,
-        &batch.agent_valid,
-        SizeTarget::Members(2.0),
-        None,
-    )
-    .unwrap();
+    let prior_m = prior_of(&out_m, SizeTarget::Members(2.0));
     assert_eq!(s(&parts_m.prior), s(&prior_m));
     assert_ne!(s(&prior_m), s(&prior));
     // Without the weight the prior is not computed (0) and the total is NLL + CE.

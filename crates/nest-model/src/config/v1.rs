@@ -4,18 +4,18 @@
 //! Format 1 stored every option flat: the parameters of one `C` variant beside the switch
 //! that picks it (`clustering_score` and `clustering_temperature` were written, and ignored,
 //! under the anchored `C`; `size_prior_density` under `size_prior_members`), and a field left
-//! out took the value of the model before issue 12 (prototype `C`, mean readout, MLP vertex
-//! update, offsets decoder, no size prior). [`parse`] reads that schema with those defaults
-//! and folds it: [`Clustering`] holds only its own variant's parameters and [`SizePrior`] its
-//! one target. The six experiment options deleted in issue 29 (in no shipped checkpoint) are
-//! refused when set, naming the commit where they last existed.
+//! out took the value of the model before issue 12 (prototype `C`, `Π_α` on `C`'s row,
+//! unbounded `β`, mean readout, MLP vertex update, offsets decoder, hard winner-takes-all, no
+//! size prior). [`NestConfig::from_v1_json`] reads that schema with those defaults and folds
+//! it: [`Clustering`] holds only its own variant's parameters and [`SizePrior`] its one
+//! target. Every other field has the same name, type and default in both formats and is read
+//! by this format's own deserialiser, so an unknown field is still refused by name. The six
+//! experiment options deleted in issue 29 (in no shipped checkpoint) are refused when set,
+//! naming the commit where they last existed.
 
-use serde::Deserialize;
+use serde_json::{Map, Value, json};
 
-use super::{
-    Ablation, AlphaContext, Clustering, ClusteringMode, ClusteringScore, Decoder, NestConfig,
-    Readout, SizePrior, SizeTarget, VertexUpdate,
-};
+use super::{Clustering, ClusteringScore, NestConfig, SizePrior, SizeTarget};
 use crate::error::{ModelError, Result};
 
 /// The experiment options of format 1 that issue 29 deleted (they last existed at commit
@@ -29,106 +29,56 @@ const REMOVED: [&str; 6] = [
     "overlap_prior_weight",
 ];
 
-/// `clustering_score` of format 1.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "snake_case")]
-enum Score {
-    SigmoidDot,
-    Cosine,
-    CentredCosine,
+/// The fields that both formats have but whose format-1 default differs from this format's:
+/// the model before issue 12.
+fn differing_defaults() -> [(&'static str, Value); 7] {
+    [
+        ("beta_max", json!(1.0)),
+        ("beta_min", json!(0.0)),
+        ("readout", json!("mean")),
+        ("vertex_update", json!("mlp")),
+        ("alpha_context", json!("row")),
+        ("decoder", json!("offsets")),
+        ("wta_epsilon", json!(0.0)),
+    ]
 }
 
-/// Format 1, field for field, with its defaults.
-#[derive(Debug, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-struct V1 {
-    hidden: usize,
-    heads: usize,
-    encoder_layers: usize,
-    ffn_hidden: usize,
-    lane_layers: usize,
-    hyperedges: usize,
-    modes: usize,
-    pooling_iterations: usize,
-    tau: f64,
-    t_h: usize,
-    t_f: usize,
-    lane_points: usize,
-    min_scale: f64,
-    fixed_alpha: f64,
-    fixed_beta: f64,
-    max_agents: Option<usize>,
-    cv_prior: bool,
-    clustering: ClusteringMode,
-    clustering_score: Score,
-    clustering_temperature: f64,
-    ste_temperature: f64,
-    beta_max: f64,
-    beta_min: f64,
-    readout: Readout,
-    vertex_update: VertexUpdate,
-    alpha_context: AlphaContext,
-    decoder: Decoder,
-    wta_epsilon: f64,
-    size_prior_weight: f64,
-    size_prior_density: f64,
-    size_prior_members: Option<f64>,
-    ablation: Ablation,
-    alpha_slope_floor: f64,
-    anchor_sigma: Option<f64>,
-    input_scale: Option<serde_json::Value>,
-    wta_capacity: Option<serde_json::Value>,
-    counterfactual_weight: Option<serde_json::Value>,
-    counterfactual_margin: Option<serde_json::Value>,
-    co_member_gradient: Option<serde_json::Value>,
-    overlap_prior_weight: Option<serde_json::Value>,
+fn bad(field: &'static str, reason: String) -> ModelError {
+    ModelError::Config { field, reason }
 }
 
-impl Default for V1 {
-    /// The defaults of format 1: the model before issue 12.
-    fn default() -> Self {
-        V1 {
-            hidden: 64,
-            heads: 4,
-            encoder_layers: 2,
-            ffn_hidden: 128,
-            lane_layers: 3,
-            hyperedges: 8,
-            modes: 10,
-            pooling_iterations: 2,
-            tau: 0.5,
-            t_h: 5,
-            t_f: 12,
-            lane_points: 20,
-            min_scale: 0.01,
-            fixed_alpha: 0.5,
-            fixed_beta: 0.1,
-            max_agents: None,
-            cv_prior: true,
-            clustering: ClusteringMode::Prototypes,
-            clustering_score: Score::SigmoidDot,
-            clustering_temperature: 0.25,
-            ste_temperature: 0.1,
-            beta_max: 1.0,
-            beta_min: 0.0,
-            readout: Readout::Mean,
-            vertex_update: VertexUpdate::Mlp,
-            alpha_context: AlphaContext::Row,
-            decoder: Decoder::Offsets,
-            wta_epsilon: 0.0,
-            size_prior_weight: 0.0,
-            size_prior_density: 0.3,
-            size_prior_members: None,
-            ablation: Ablation::Full,
-            alpha_slope_floor: 0.0,
-            anchor_sigma: None,
-            input_scale: None,
-            wta_capacity: None,
-            counterfactual_weight: None,
-            counterfactual_margin: None,
-            co_member_gradient: None,
-            overlap_prior_weight: None,
-        }
+/// `v`, the value of format 1's `key`, as a number.
+fn as_number(key: &str, v: &Value) -> Result<f64> {
+    v.as_f64().ok_or_else(|| {
+        bad(
+            "json",
+            format!("not a format-1 configuration: {key} must be a number, got {v}"),
+        )
+    })
+}
+
+/// Format 1's number `key` (removed from `map`), or `default` when the field is absent.
+fn number(map: &mut Map<String, Value>, key: &str, default: f64) -> Result<f64> {
+    map.remove(key).map_or(Ok(default), |v| as_number(key, &v))
+}
+
+/// Format 1's optional number `key` (removed from `map`): `None` when absent or `null`.
+fn optional_number(map: &mut Map<String, Value>, key: &str) -> Result<Option<f64>> {
+    match map.remove(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => as_number(key, &v).map(Some),
+    }
+}
+
+/// A string of format 1, or `default` when the field is absent.
+fn string(map: &mut Map<String, Value>, key: &str, default: &str) -> Result<String> {
+    match map.remove(key) {
+        None => Ok(default.to_string()),
+        Some(Value::String(s)) => Ok(s),
+        Some(v) => Err(bad(
+            "json",
+            format!("not a format-1 configuration: {key} must be a string, got {v}"),
+        )),
     }
 }
 
@@ -145,113 +95,103 @@ impl NestConfig {
     /// removed experiment's field when one of the options deleted in issue 29 is set
     /// (`input_scale`, `wta_capacity`, `counterfactual_weight`, `counterfactual_margin`,
     /// `co_member_gradient`, `overlap_prior_weight`: no shipped checkpoint used them; they last
-    /// existed at commit 4cad1b4); or the field that [`NestConfig::validate`] rejects.
+    /// existed at commit 4cad1b4); `clustering` or `size_prior` when a format-1 parameter that
+    /// folding drops is out of the range format 1 accepted; or the field that
+    /// [`NestConfig::validate`] rejects.
     pub fn from_v1_json(text: &str) -> Result<Self> {
-        let cfg = parse(text)?;
+        let mut map: Map<String, Value> = serde_json::from_str(text)
+            .map_err(|e| bad("json", format!("not a format-1 configuration: {e}")))?;
+        for field in REMOVED {
+            match map.remove(field) {
+                None | Some(Value::Null) | Some(Value::Bool(false)) => {}
+                Some(_) => {
+                    return Err(bad(
+                        field,
+                        "an experiment option removed in issue 29 (in no shipped checkpoint; \
+                         it last existed at commit 4cad1b4, see docs/design)"
+                            .into(),
+                    ));
+                }
+            }
+        }
+        let clustering = fold_clustering(&mut map)?;
+        let size_prior = fold_size_prior(&mut map)?;
+        for (key, value) in differing_defaults() {
+            map.entry(key).or_insert(value);
+        }
+        map.insert(
+            "clustering".into(),
+            serde_json::to_value(clustering).map_err(json_err)?,
+        );
+        map.insert(
+            "size_prior".into(),
+            serde_json::to_value(size_prior).map_err(json_err)?,
+        );
+        let cfg: NestConfig = serde_json::from_value(Value::Object(map))
+            .map_err(|e| bad("json", format!("not a format-1 configuration: {e}")))?;
         cfg.validate()?;
         Ok(cfg)
     }
 }
 
-/// Parses format-1 JSON and folds it into [`NestConfig`] (not yet validated).
-///
-/// # Errors
-/// [`ModelError::Config`]: `json` for text that is not format 1; the removed option's name
-/// when one is set (a `false` `co_member_gradient` or a `null` counts as unset); the folded
-/// field (`clustering`, `size_prior`) when a format-1 value of a dropped parameter is out of
-/// the range format 1 accepted.
-fn parse(text: &str) -> Result<NestConfig> {
-    let v: V1 = serde_json::from_str(text).map_err(|e| ModelError::Config {
-        field: "json",
-        reason: format!("not a format-1 configuration: {e}"),
-    })?;
-    let removed = [
-        &v.input_scale,
-        &v.wta_capacity,
-        &v.counterfactual_weight,
-        &v.counterfactual_margin,
-        &v.co_member_gradient,
-        &v.overlap_prior_weight,
-    ];
-    for (field, value) in REMOVED.iter().zip(removed) {
-        let set = match value {
-            None | Some(serde_json::Value::Null) | Some(serde_json::Value::Bool(false)) => false,
-            Some(_) => true,
-        };
-        if set {
-            return Err(ModelError::Config {
-                field,
-                reason: "an experiment option removed in issue 29 (in no shipped checkpoint; it \
-                         last existed at commit 4cad1b4, see docs/design)"
-                    .into(),
-            });
-        }
-    }
-    let tc = v.clustering_temperature;
+fn json_err(e: serde_json::Error) -> ModelError {
+    bad("json", e.to_string())
+}
+
+/// `clustering`, `clustering_score`, `clustering_temperature` and `anchor_sigma` of format 1
+/// (removed from `map`) as one [`Clustering`].
+fn fold_clustering(map: &mut Map<String, Value>) -> Result<Clustering> {
+    let kind = string(map, "clustering", "prototypes")?;
+    let score = string(map, "clustering_score", "sigmoid_dot")?;
+    let tc = number(map, "clustering_temperature", 0.25)?;
+    let sigma = optional_number(map, "anchor_sigma")?.unwrap_or(super::ANCHOR_SIGMA);
     if !(tc.is_finite() && tc > 0.0) {
-        return Err(ModelError::Config {
-            field: "clustering",
-            reason: format!("format 1's clustering_temperature must be finite and > 0, got {tc}"),
-        });
+        return Err(bad(
+            "clustering",
+            format!("format 1's clustering_temperature must be finite and > 0, got {tc}"),
+        ));
     }
-    let clustering = match v.clustering {
-        ClusteringMode::Anchored => Clustering::Anchored {
-            sigma: v.anchor_sigma.unwrap_or(super::ANCHOR_SIGMA),
-        },
-        ClusteringMode::Prototypes => Clustering::Prototypes {
-            score: match v.clustering_score {
-                Score::SigmoidDot => ClusteringScore::SigmoidDot,
-                Score::Cosine => ClusteringScore::Cosine { temperature: tc },
-                Score::CentredCosine => ClusteringScore::CentredCosine { temperature: tc },
-            },
-        },
+    let score = match score.as_str() {
+        "sigmoid_dot" => ClusteringScore::SigmoidDot,
+        "cosine" => ClusteringScore::Cosine { temperature: tc },
+        "centred_cosine" => ClusteringScore::CentredCosine { temperature: tc },
+        other => {
+            return Err(bad(
+                "json",
+                format!("not a format-1 configuration: unknown clustering_score {other:?}"),
+            ));
+        }
     };
-    let (w, rho) = (v.size_prior_weight, v.size_prior_density);
-    if !(w.is_finite() && w >= 0.0 && (0.0..=1.0).contains(&rho)) {
-        return Err(ModelError::Config {
-            field: "size_prior",
-            reason: format!(
-                "format 1's size_prior_weight must be finite and >= 0 and size_prior_density in \
-                 [0, 1], got {w} and {rho}"
-            ),
-        });
+    match kind.as_str() {
+        "anchored" => Ok(Clustering::Anchored { sigma }),
+        "prototypes" => Ok(Clustering::Prototypes { score }),
+        other => Err(bad(
+            "json",
+            format!("not a format-1 configuration: unknown clustering {other:?}"),
+        )),
     }
-    let size_prior = (w > 0.0).then_some(SizePrior {
+}
+
+/// `size_prior_weight`, `size_prior_density` and `size_prior_members` of format 1 (removed
+/// from `map`) as one optional [`SizePrior`]: a weight of 0 is no prior.
+fn fold_size_prior(map: &mut Map<String, Value>) -> Result<Option<SizePrior>> {
+    let w = number(map, "size_prior_weight", 0.0)?;
+    let rho = number(map, "size_prior_density", 0.3)?;
+    let members = optional_number(map, "size_prior_members")?;
+    if !(w.is_finite() && w >= 0.0 && (0.0..=1.0).contains(&rho)) {
+        return Err(bad(
+            "size_prior",
+            format!(
+                "format 1's size_prior_weight must be finite and >= 0 and size_prior_density \
+                 in [0, 1], got {w} and {rho}"
+            ),
+        ));
+    }
+    Ok((w > 0.0).then_some(SizePrior {
         weight: w,
-        target: match v.size_prior_members {
+        target: match members {
             Some(m) => SizeTarget::Members(m),
             None => SizeTarget::Fraction(rho),
         },
-    });
-    Ok(NestConfig {
-        hidden: v.hidden,
-        heads: v.heads,
-        encoder_layers: v.encoder_layers,
-        ffn_hidden: v.ffn_hidden,
-        lane_layers: v.lane_layers,
-        hyperedges: v.hyperedges,
-        modes: v.modes,
-        pooling_iterations: v.pooling_iterations,
-        tau: v.tau,
-        t_h: v.t_h,
-        t_f: v.t_f,
-        lane_points: v.lane_points,
-        min_scale: v.min_scale,
-        fixed_alpha: v.fixed_alpha,
-        fixed_beta: v.fixed_beta,
-        max_agents: v.max_agents,
-        cv_prior: v.cv_prior,
-        clustering,
-        ste_temperature: v.ste_temperature,
-        beta_max: v.beta_max,
-        beta_min: v.beta_min,
-        readout: v.readout,
-        vertex_update: v.vertex_update,
-        alpha_context: v.alpha_context,
-        decoder: v.decoder,
-        wta_epsilon: v.wta_epsilon,
-        size_prior,
-        ablation: v.ablation,
-        alpha_slope_floor: v.alpha_slope_floor,
-    })
+    }))
 }
