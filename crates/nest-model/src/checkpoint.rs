@@ -220,6 +220,33 @@ fn check_finite(t: &Tensor, name: &str, path: &str) -> Result<()> {
     }
 }
 
+/// The configuration a checkpoint's metadata records, read by its format version: format 2
+/// with [`NestConfig::from_json`], format 1 (before issue 29) with
+/// [`NestConfig::from_v1_json`]. `get` looks a metadata key up; `path` names the file in errors.
+///
+/// # Errors
+/// [`ModelError::Checkpoint`] naming `path` when the version or the configuration is missing,
+/// the version is another, or the configuration does not parse or validate.
+pub fn config_of<'a>(get: impl Fn(&str) -> Option<&'a str>, path: &str) -> Result<NestConfig> {
+    let version =
+        get(META_FORMAT_VERSION).ok_or_else(|| corrupt(path, "metadata has no format_version"))?;
+    let config_json = get(META_CONFIG).ok_or_else(|| corrupt(path, "metadata has no config"))?;
+    match version {
+        FORMAT_VERSION => NestConfig::from_json(config_json),
+        FORMAT_VERSION_1 => NestConfig::from_v1_json(config_json),
+        v => {
+            return Err(corrupt(
+                path,
+                format!(
+                    "format_version {v:?}, this build reads {FORMAT_VERSION:?} and \
+                     {FORMAT_VERSION_1:?}"
+                ),
+            ));
+        }
+    }
+    .map_err(|e| corrupt(path, format!("metadata config: {e}")))
+}
+
 /// Writes the checkpoint of `varmap` and `config` to `path` (through `<path>.tmp` and a
 /// rename, so a crash never leaves a half-written file under `path`; on a failed write the
 /// temporary file is removed).
@@ -267,26 +294,7 @@ impl Checkpoint {
             .metadata()
             .as_ref()
             .ok_or_else(|| corrupt(path, "no metadata (format_version, config)"))?;
-        let version = meta
-            .get(META_FORMAT_VERSION)
-            .ok_or_else(|| corrupt(path, "metadata has no format_version"))?;
-        let config_json = meta
-            .get(META_CONFIG)
-            .ok_or_else(|| corrupt(path, "metadata has no config"))?;
-        let config = match version.as_str() {
-            FORMAT_VERSION => NestConfig::from_json(config_json),
-            FORMAT_VERSION_1 => NestConfig::from_v1_json(config_json),
-            v => {
-                return Err(corrupt(
-                    path,
-                    format!(
-                        "format_version {v:?}, this build reads {FORMAT_VERSION:?} and \
-                         {FORMAT_VERSION_1:?}"
-                    ),
-                ));
-            }
-        }
-        .map_err(|e| corrupt(path, format!("metadata config: {e}")))?;
+        let config = config_of(|key| meta.get(key).map(String::as_str), path)?;
         let (tensors, metadata) = read_tensors(bytes, device, path)?;
         Ok(Checkpoint {
             config,

@@ -294,3 +294,58 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_epoch() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A run folder written before issue 29 resumes: its resume file has no `format_version` and
+/// its configuration in format 1's flat schema (made here from a run of this build by
+/// rewriting that metadata alone, as the earlier build wrote it), and the resumed run equals
+/// the one resumed from this build's own file.
+#[test]
+fn a_run_folder_of_format_1_resumes() {
+    let train = samples(32);
+    let val = samples(48).split_off(32);
+    let cfg = small_config();
+    let dir = std::env::temp_dir().join(format!("nest-train-v1-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (new, old) = (dir.join("new"), dir.join("old"));
+    let mut first = Trainer::new(&cfg, &options(2), &new, &Device::Cpu).unwrap();
+    first.run_for(&train, &val, 1, &mut Silent).unwrap();
+    drop(first);
+    copy_dir(&new, &old);
+    // The format-1 text of `small_config()`: the ETH/UCY settings, flat.
+    let v1 = r#"{"hidden": 16, "heads": 2, "encoder_layers": 1, "ffn_hidden": 32,
+        "hyperedges": 4, "modes": 20, "max_agents": 6, "t_h": 8, "t_f": 12,
+        "clustering": "anchored", "clustering_score": "centred_cosine",
+        "clustering_temperature": 0.07, "alpha_context": "ranked", "beta_max": 0.05,
+        "beta_min": 0.01, "readout": "target", "vertex_update": "residual",
+        "decoder": "kinematic", "wta_epsilon": 0.1, "size_prior_weight": 1.0,
+        "size_prior_density": 0.3, "size_prior_members": 3.0}"#;
+    let v1 = v1.replace("\"modes\": 20", &format!("\"modes\": {}", cfg.modes));
+    assert_eq!(NestConfig::from_v1_json(&v1).unwrap(), cfg);
+    let path = old.join("resume.safetensors");
+    let bytes = std::fs::read(&path).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let mut meta = header.metadata().clone().unwrap();
+    assert_eq!(meta.remove("format_version").as_deref(), Some("2"));
+    meta.insert("config".into(), v1);
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let rewritten = safetensors::serialize(st.tensors(), Some(meta)).unwrap();
+    std::fs::write(&path, rewritten).unwrap();
+
+    let mut a = Trainer::resume(&new, None, &Device::Cpu).unwrap();
+    let mut b = Trainer::resume(&old, None, &Device::Cpu).unwrap();
+    assert_eq!(b.model.config(), &cfg);
+    a.run(&train, &val, &mut Silent).unwrap();
+    b.run(&train, &val, &mut Silent).unwrap();
+    assert_eq!(weights(&a.varmap), weights(&b.varmap));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_name() != "lock" {
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
+}

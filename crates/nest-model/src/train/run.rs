@@ -182,10 +182,19 @@ impl RunDir {
             .ok_or_else(|| io_err(&path, "metadata has no train_state"))?;
         let state: TrainState = serde_json::from_str(state_json)
             .map_err(|e| io_err(&path, format!("train_state: {e}")))?;
-        let config_json = meta
-            .get(checkpoint::META_CONFIG)
-            .ok_or_else(|| io_err(&path, "metadata has no config"))?;
-        let config = NestConfig::from_json(config_json)?;
+        // The run's configuration, by the file's format version; a resume file without one
+        // was written before issue 29, in format 1.
+        let name = path.display().to_string();
+        let config = match meta.get(checkpoint::META_FORMAT_VERSION) {
+            Some(_) => checkpoint::config_of(|key| meta.get(key).map(String::as_str), &name)?,
+            None => checkpoint::config_of(
+                |key| match key {
+                    checkpoint::META_FORMAT_VERSION => Some(checkpoint::FORMAT_VERSION_1),
+                    _ => meta.get(key).map(String::as_str),
+                },
+                &name,
+            )?,
+        };
         Ok(ResumeFile {
             tensors,
             meta,
@@ -242,6 +251,10 @@ fn resume_bytes(
     }
     let mut resume_meta: HashMap<String, String> = meta.into_iter().collect();
     resume_meta.insert(checkpoint::META_CONFIG.into(), config.to_json()?);
+    resume_meta.insert(
+        checkpoint::META_FORMAT_VERSION.into(),
+        checkpoint::FORMAT_VERSION.into(),
+    );
     resume_meta.insert(
         "train_state".into(),
         serde_json::to_string(state).map_err(|e| ModelError::Train(e.to_string()))?,
