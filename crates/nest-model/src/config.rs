@@ -9,8 +9,12 @@
 //! `[B, N, t_h, 8]`, lanes `[B, L, lane_points, 4]`, features `[.., d]` with `d = hidden`, and
 //! predictions `[B, K, t_f, 2]`.
 //!
-//! The configuration travels as JSON (every field has a default, `#[serde(default)]`), and is
-//! stored in the metadata of every checkpoint (see [`crate::checkpoint`]).
+//! The configuration travels as JSON (every field has a default, `#[serde(default)]`; unknown
+//! fields are an error), and is stored in the metadata of every checkpoint (see
+//! [`crate::checkpoint`]). It holds only the options that a shipped checkpoint, a preset or a
+//! tested user choice needs, and a parameter that only one variant reads lives inside that
+//! variant ([`Clustering`], [`SizePrior`]); `config/v1.rs` reads the flat schema of checkpoint
+//! format 1 ([`NestConfig::from_v1_json`]).
 
 use serde::{Deserialize, Serialize};
 
