@@ -139,17 +139,19 @@ fn presets_validate_and_the_default_is_what_weights_ships() {
 /// text of a preset, as the shipped files hold it, folds into the preset itself.
 #[test]
 fn the_shipped_checkpoints_are_of_format_1_and_fold_into_the_presets() {
-    for file in ["eth_ucy-eth", "eth_ucy-zara1", "highway"] {
+    for (file, expected) in [
+        ("eth_ucy-eth", NestConfig::eth_ucy()),
+        ("eth_ucy-zara1", settings("eth_ucy-zara1.json")),
+        ("highway", NestConfig::highway()),
+    ] {
         let path = root().join(format!("weights/{file}.safetensors"));
         let ckpt = Checkpoint::read(&path, &Device::Cpu).unwrap();
         assert_eq!(ckpt.metadata()["format_version"], "1", "{file}");
         let json = &ckpt.metadata()["config"];
         assert!(json.contains("\"clustering_score\""), "{file}: {json}");
-        assert_eq!(
-            NestConfig::from_v1_json(json).unwrap(),
-            ckpt.config,
-            "{file}"
-        );
+        // The flat text folds into the settings the file was trained with (written by hand in
+        // the presets and the format-2 settings files, not by the reader).
+        assert_eq!(NestConfig::from_v1_json(json).unwrap(), expected, "{file}");
         // This build's reader names the format of such a text instead of misreading it.
         let err = NestConfig::from_json(json).unwrap_err().to_string();
         assert!(err.contains("format 1"), "{err}");
