@@ -2,7 +2,8 @@
 //! with: `weights/eth_ucy-groups.json` (the ETH/UCY folds; zara1 with `weights/eth_ucy-zara1.json`,
 //! the same settings with a 5 m anchored kernel and the relative readout) and
 //! `weights/highway-groups.json`
-//! (the highway models), read as a user's `--config` file is, and the configuration recorded in
+//! (the highway models; `weights/argoverse1.json`, the same with 20 → 30 steps, the Argoverse 1
+//! model), read as a user's `--config` file is, and the configuration recorded in
 //! each shipped checkpoint. A user who trains with `cargo xtask train --dataset eth_ucy` and no
 //! `--config` then gets the model of the shipped tables, not the one from before issue 12 (for
 //! zara1 the shipped file is trained with `--config weights/eth_ucy-zara1.json`, as
@@ -25,6 +26,7 @@ fn settings(file: &str) -> NestConfig {
 fn presets_equal_the_settings_files_of_the_shipped_checkpoints() {
     assert_eq!(NestConfig::eth_ucy(), settings("eth_ucy-groups.json"));
     assert_eq!(NestConfig::highway(), settings("highway-groups.json"));
+    assert_eq!(NestConfig::argoverse1(), settings("argoverse1.json"));
 }
 
 /// `weights/highway-target.json` (the highway settings before the relative readout, with which
@@ -128,6 +130,7 @@ fn presets_validate_and_the_default_is_what_weights_ships() {
         NestConfig::eth_ucy(),
         NestConfig::nuscenes(),
         NestConfig::highway(),
+        NestConfig::argoverse1(),
         NestConfig::argoverse2(),
     ] {
         preset.validate().unwrap();

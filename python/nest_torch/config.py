@@ -267,6 +267,13 @@ class NestConfig:
                    alpha_slope_floor=0.05, readout="target_relative")
 
     @classmethod
+    def argoverse1(cls) -> "NestConfig":
+        """Argoverse 1.1, map-free: the highway settings with 20 → 30 steps
+        (``NestConfig::argoverse1``, ``weights/argoverse1.json``)."""
+        return cls(modes=6, max_agents=16, t_h=20, t_f=30, wta_epsilon=0.05,
+                   alpha_slope_floor=0.05, readout="target_relative")
+
+    @classmethod
     def argoverse2(cls) -> "NestConfig":
         """Argoverse 2: ``K = 6``, 50 → 60 steps, 32 agents, ``ε`` 0.05
         (``NestConfig::argoverse2``)."""

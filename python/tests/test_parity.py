@@ -591,7 +591,7 @@ def test_presets_equal_the_settings_files_of_the_shipped_checkpoints() -> None:
     assert NestConfig.eth_ucy().clustering == Clustering("anchored", sigma=10.0)
     assert NestConfig.eth_ucy().readout == "target"
     for preset in [NestConfig.eth_ucy(), NestConfig.nuscenes(), NestConfig.highway(),
-                   NestConfig.argoverse2()]:
+                   NestConfig.argoverse1(), NestConfig.argoverse2()]:
         assert preset.validate() == preset
 
 

@@ -7,6 +7,7 @@
 //! cargo xtask data inspect --dataset nuscenes --path DATAROOT --split test --json nuscenes.json
 //! cargo xtask data inspect --dataset ngsim-mat --path TestSet.mat --split test
 //! cargo xtask data inspect --dataset ngsim-csv --path DIR --split test [--ngsim-split file]
+//! cargo xtask data inspect --dataset argoverse1 --path DIR --split val [--extra-targets]
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data batch --checkpoint weights/eth_ucy-zara1.safetensors --split test --samples 8 --out b.safetensors
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
@@ -22,6 +23,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use nest_data::argoverse1::Argoverse1Options;
 use nest_data::av2::Av2Options;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
@@ -113,12 +115,13 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1.
     #[arg(long)]
     dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy; for av2: the bundled scenario
     /// of the split). av2: one scenario folder or a folder of them; nuscenes: the dataroot;
-    /// NGSIM: one file or a folder of them.
+    /// NGSIM: one file or a folder of them; argoverse1: the folder of train/, val/,
+    /// test_obs/ or of numbered sequences (split by number).
     #[arg(long)]
     path: Option<PathBuf>,
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
@@ -134,6 +137,10 @@ pub struct SourceArgs {
     /// av2: the scored tracks (category 2) are targets too, besides the focal track.
     #[arg(long)]
     scored: bool,
+    /// argoverse1: every other track observed at all 50 steps is a target too, besides the
+    /// AGENT (the training option).
+    #[arg(long)]
+    extra_targets: bool,
     /// nuScenes: the table folder under the dataroot (default: v1.0-trainval, else v1.0-mini).
     #[arg(long)]
     nuscenes_version: Option<String>,
@@ -168,6 +175,9 @@ impl SourceArgs {
             ngsim: CsvOptions {
                 stride: self.stride,
                 split_by: self.ngsim_split.parse::<CsvSplit>()?,
+            },
+            argoverse1: Argoverse1Options {
+                extra_targets: self.extra_targets,
             },
         })
     }
@@ -297,6 +307,9 @@ fn inspect(args: &SourceArgs, json: Option<&PathBuf>) -> anyhow::Result<()> {
     }
     if let Some(lanes) = report.lanes {
         println!("  lanes in the maps read   {lanes:>10}");
+    }
+    for (what, count) in &report.counts {
+        println!("  {what:<36} {count:>6}");
     }
     for file in &report.missing_files {
         println!("  missing (skipped)       {file}");

@@ -17,7 +17,7 @@ use nest_model::NestConfig;
 /// Which dataset to read (the splits are chosen by the task).
 #[derive(clap::Args, Clone)]
 pub struct DatasetArgs {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1.
     #[arg(long)]
     pub dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy).
@@ -29,6 +29,10 @@ pub struct DatasetArgs {
     /// highD: steps between consecutive current frames of a vehicle.
     #[arg(long, default_value_t = 1)]
     pub stride: usize,
+    /// argoverse1: in the *train* split, every other track observed at all 50 steps is a
+    /// target too, besides the AGENT (validation and test keep the protocol's AGENT only).
+    #[arg(long)]
+    pub extra_targets: bool,
 }
 
 impl DatasetArgs {
@@ -46,6 +50,9 @@ impl DatasetArgs {
             av2: Default::default(),
             nuscenes: Default::default(),
             ngsim: Default::default(),
+            argoverse1: nest_data::argoverse1::Argoverse1Options {
+                extra_targets: self.extra_targets && split == Split::Train,
+            },
         })
     }
 

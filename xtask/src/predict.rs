@@ -241,6 +241,7 @@ mod tests {
                 path: None,
                 fold: Some("zara1".into()),
                 stride: 1,
+                extra_targets: false,
             },
             checkpoint: ckpt.to_path_buf(),
             split: "test".into(),

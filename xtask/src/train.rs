@@ -49,6 +49,9 @@ pub struct RunOptions {
     /// the option: false).
     #[serde(default)]
     pub target_only: bool,
+    /// `--extra-targets` (argoverse1; absent in runs recorded before the option: false).
+    #[serde(default)]
+    pub extra_targets: bool,
 }
 
 /// Arguments of `cargo xtask train`.
@@ -134,6 +137,7 @@ pub fn preset_config(dataset: &str) -> NestConfig {
         "eth_ucy" => NestConfig::eth_ucy(),
         "nuscenes" => NestConfig::nuscenes(),
         "av2" => NestConfig::argoverse2(),
+        "argoverse1" => NestConfig::argoverse1(),
         // highd, ngsim-mat, ngsim-csv: the highway protocol (3 s / 5 s at 5 Hz).
         _ => NestConfig::highway(),
     }
@@ -297,6 +301,12 @@ fn resume_differences(trainer: &Trainer, stored: &RunOptions, args: &Args) -> Ve
     differ(&mut d, "--stride", &stored.stride, Some(&data.stride));
     differ(
         &mut d,
+        "--extra-targets",
+        &stored.extra_targets,
+        data.extra_targets.then_some(&true),
+    );
+    differ(
+        &mut d,
         "--target-only",
         &stored.target_only,
         args.target_only.then_some(&true),
@@ -426,6 +436,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             path: stored.path.clone(),
             fold: stored.fold.clone(),
             stride: stored.stride,
+            extra_targets: stored.extra_targets,
         };
         (t, data, stored.train_limit, stored.target_only)
     } else {
@@ -473,6 +484,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             stride: args.data.stride,
             train_limit,
             target_only: args.target_only,
+            extra_targets: args.data.extra_targets,
         };
         t.set_run_options(serde_json::to_value(&run)?);
         (t, args.data.clone(), train_limit, args.target_only)
@@ -582,6 +594,7 @@ pub(crate) mod tests {
                 path: None,
                 fold: Some("zara1".into()),
                 stride: 1,
+                extra_targets: false,
             },
             config: Some(config.to_path_buf()),
             ablation: None,
@@ -610,6 +623,7 @@ pub(crate) mod tests {
                 path: None,
                 fold: None,
                 stride: 1,
+                extra_targets: false,
             },
             config: None,
             ablation: None,
@@ -787,6 +801,7 @@ pub(crate) mod tests {
             path: Some(highd),
             fold: None,
             stride: 1,
+            extra_targets: false,
         };
         let msg = format!(
             "{:#}",

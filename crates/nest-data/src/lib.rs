@@ -13,11 +13,13 @@
 //!   vector maps, four real scenarios bundled), [`nuscenes`] (v1.0 tables,
 //!   prediction-challenge split, map-expansion lanes) and [`ngsim`] (the NGSIM-layout `.mat`
 //!   files of CS-LSTM / STDAN / BAT, read with a MATLAB level-5 reader, and the raw US-101 /
-//!   I-80 trajectory files).
+//!   I-80 trajectory files), [`argoverse1`] (Argoverse 1.1 forecasting sequence CSVs, the
+//!   released layout or a numbered folder with the project's fixed split).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
 
+pub mod argoverse1;
 pub mod av2;
 pub mod batch;
 pub mod batch_file;

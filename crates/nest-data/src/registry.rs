@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::argoverse1::{Argoverse1, Argoverse1Options};
 use crate::av2::{Av2, Av2Options};
 use crate::cache::{CacheOutcome, SampleCache};
 use crate::dataset::{Dataset, build_all};
@@ -21,12 +22,13 @@ use crate::split::Split;
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat` or `ngsim-csv`.
+    /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat`, `ngsim-csv` or `argoverse1`.
     pub dataset: String,
     /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
     /// scenario folder of the split). For `av2` the dataset root with `train/`, `val/`,
     /// `test/` (the split's folder is read), or one scenario folder or a folder of them; for
-    /// `nuscenes` the dataroot; for NGSIM one file or a folder of them.
+    /// `nuscenes` the dataroot; for NGSIM one file or a folder of them; for `argoverse1` the
+    /// folder holding `train/`, `val/`, `test_obs/` or a folder of numbered sequences.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
@@ -40,6 +42,8 @@ pub struct Source {
     pub nuscenes: NuscenesOptions,
     /// NGSIM CSV options (stride in 10 Hz frames, split rule).
     pub ngsim: CsvOptions,
+    /// Argoverse 1 options.
+    pub argoverse1: Argoverse1Options,
 }
 
 /// An opened dataset.
@@ -57,6 +61,8 @@ pub enum Opened {
     NgsimMat(NgsimMat),
     /// Raw NGSIM trajectory-file samples.
     NgsimCsv(NgsimCsv),
+    /// Argoverse 1 sequences.
+    Argoverse1(Argoverse1),
 }
 
 impl Source {
@@ -134,6 +140,12 @@ impl Source {
                     &self.ngsim,
                 )?))
             }
+            "argoverse1" => Ok(Opened::Argoverse1(Argoverse1::load(
+                self.argoverse1_path()?,
+                self.split,
+                spec,
+                &self.argoverse1,
+            )?)),
             other => Err(unknown(other)),
         }
     }
@@ -203,11 +215,24 @@ impl Source {
                     self.ngsim.split_by,
                 ))
             }
+            "argoverse1" => {
+                Ok(crate::argoverse1::sequence_files(self.argoverse1_path()?, self.split)?.0)
+            }
             other => Err(unknown(other)),
         }
     }
 
-    /// The Argoverse 2 folder: `path`, or the bundled scenarios of the split.
+    /// The Argoverse 1 folder (`--path` is required: the data is not redistributable).
+    fn argoverse1_path(&self) -> Result<&Path> {
+        self.path.as_deref().ok_or_else(|| {
+            missing(
+                "path",
+                "argoverse1 needs --path DIR (the released train/ val/ test_obs/ folders, or \
+                 a folder of numbered sequences; see nest-data's README for where to get them)",
+            )
+        })
+    }
+
     /// The Argoverse 2 folder of the split: the bundled one, or `path/<split>` when `path`
     /// holds the dataset's `train/`, `val/`, `test/` layout, else `path` itself (one scenario
     /// folder or a folder of them, read as the requested split).
@@ -244,6 +269,9 @@ impl Source {
         if self.dataset == "av2" {
             options += &format!(" scored_targets={}", self.av2.scored_targets);
         }
+        if self.dataset == "argoverse1" {
+            options += &format!(" extra_targets={}", self.argoverse1.extra_targets);
+        }
         let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
         let (samples, outcome) =
             cache.load_or_build(&self.dataset, key, || build_all(&self.open(spec)?))?;
@@ -256,7 +284,7 @@ fn unknown(dataset: &str) -> DataError {
         what: "dataset",
         field: "dataset",
         reason: format!(
-            "unknown dataset {dataset:?} (expected eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv)"
+            "unknown dataset {dataset:?} (expected eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1)"
         ),
     }
 }
@@ -278,6 +306,7 @@ impl Dataset for Opened {
             Opened::Nuscenes(d) => d.len(),
             Opened::NgsimMat(d) => d.len(),
             Opened::NgsimCsv(d) => d.len(),
+            Opened::Argoverse1(d) => d.len(),
         }
     }
 
@@ -289,6 +318,7 @@ impl Dataset for Opened {
             Opened::Nuscenes(d) => d.get(i),
             Opened::NgsimMat(d) => d.get(i),
             Opened::NgsimCsv(d) => d.get(i),
+            Opened::Argoverse1(d) => d.get(i),
         }
     }
 }
@@ -328,6 +358,10 @@ pub struct Inspection {
     /// Optional files that were not found (their data is absent from the samples).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub missing_files: Vec<String>,
+    /// Dataset-specific counts of what was read, not skipped (Argoverse 1: off-rate
+    /// sequences, tracks not observed at every step, extra targets, sequences per city).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub counts: BTreeMap<String, usize>,
 }
 
 impl Opened {
@@ -348,6 +382,7 @@ impl Opened {
             samples.iter().map(|s| s.dropped_lanes).sum(),
         );
         let (mut lanes, mut without_future, mut missing_files) = (None, None, Vec::new());
+        let mut counts = BTreeMap::new();
         let (files, agents, windows, traffic) = match self {
             Opened::EthUcy(d) => {
                 let s = d.stats();
@@ -402,6 +437,20 @@ impl Opened {
                 skipped.insert("duplicate_rows".into(), s.duplicate_rows);
                 (s.files, s.agents, s.samples, Some(s.traffic.clone()))
             }
+            Opened::Argoverse1(d) => {
+                let s = d.stats();
+                // Read, not skipped: off-rate sequences are read on the step grid as the
+                // devkit reads them; tracks not observed at every step stay neighbours.
+                counts.insert("sequences_off_rate".into(), s.sequences_off_rate);
+                counts.insert("tracks_not_full".into(), s.tracks_not_full);
+                counts.insert("extra_targets".into(), s.extra_targets);
+                counts.insert("extra_targets_still".into(), s.extra_targets_still);
+                for (city, n) in &s.cities {
+                    counts.insert(format!("sequences_{city}"), *n);
+                }
+                without_future = Some(s.samples_without_future);
+                (s.sequences, s.agents, s.sequences, None)
+            }
         };
         Ok(Inspection {
             dataset: dataset.to_string(),
@@ -421,6 +470,7 @@ impl Opened {
             skipped,
             traffic,
             missing_files,
+            counts,
         })
     }
 }

@@ -97,7 +97,23 @@ impl SampleSpec {
         }
     }
 
-    /// A preset by name (`eth_ucy`, `highd`, `ngsim`, `nuscenes`, `av2`).
+    /// Argoverse 1.1 motion forecasting: 10 Hz, 20 observed -> 30 predicted (2 s -> 3 s), no
+    /// map (the map-free setting); agents within 50 m of the target at some observed step,
+    /// the nearest 31 besides it.
+    pub fn argoverse1() -> Self {
+        SampleSpec {
+            history: 20,
+            future: 30,
+            rate_hz: 10.0,
+            range_m: 50.0,
+            max_agents: 32,
+            max_lanes: 0,
+            lane_points: 0,
+            lane_extent: None,
+        }
+    }
+
+    /// A preset by name (`eth_ucy`, `highd`, `ngsim`, `nuscenes`, `av2`, `argoverse1`).
     ///
     /// # Errors
     /// [`DataError::InvalidConfig`] for an unknown name.
@@ -108,6 +124,7 @@ impl SampleSpec {
             "ngsim" => Ok(Self::ngsim()),
             "nuscenes" => Ok(Self::nuscenes()),
             "av2" => Ok(Self::av2()),
+            "argoverse1" => Ok(Self::argoverse1()),
             other => Err(DataError::InvalidConfig {
                 what: "sample spec",
                 field: "preset",

@@ -256,6 +256,7 @@ fn a_folder_of_scenarios_and_the_inspect_summary() {
             av2: Av2Options::default(),
             nuscenes: Default::default(),
             ngsim: Default::default(),
+            argoverse1: Default::default(),
         };
         let spec = source.default_spec().unwrap();
         let report = source

@@ -174,6 +174,7 @@ fn a_file_without_tracks_is_reported_and_its_tracks_rebuilt_from_traj() {
         av2: Default::default(),
         nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
+        argoverse1: Default::default(),
     };
     let report = source
         .open(&source.default_spec().unwrap())
@@ -207,6 +208,7 @@ fn folders_select_the_split_by_file_name() {
         av2: Default::default(),
         nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
+        argoverse1: Default::default(),
     };
     assert_eq!(
         source.source_files().unwrap(),

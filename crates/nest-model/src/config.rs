@@ -505,6 +505,19 @@ impl NestConfig {
         }
     }
 
+    /// Argoverse 1.1 motion forecasting, map-free: six modes (the leaderboard's K), 2 s of
+    /// history and 3 s of future at 10 Hz (`t_h = 20`, `t_f = 30`), the target and its 15
+    /// nearest agents (`max_agents = 16`), with the highway preset's settings (`ε` 0.05, the
+    /// slope floor `κ` 0.05 on `α`, the relative readout): `weights/argoverse1.json`, the
+    /// settings of `weights/argoverse1.safetensors`.
+    pub fn argoverse1() -> Self {
+        NestConfig {
+            t_h: 20,
+            t_f: 30,
+            ..NestConfig::highway()
+        }
+    }
+
     /// Argoverse 2 motion forecasting: six modes (the benchmark's K), 5 s history and 6 s
     /// future at 10 Hz (`t_h = 50`, `t_f = 60`), lanes from the scenario's map. The target
     /// and its 31 nearest agents (`max_agents = 32`).
