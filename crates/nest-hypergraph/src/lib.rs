@@ -14,6 +14,8 @@
 //! - [`omega`]: NEST's small-world hyperedge formation `E = Ω(C, α, β)`, with seeded
 //!   counter-based draws from [`eta`] so that a scene gives the same hypergraph on every
 //!   machine and thread count.
+//! - [`rewire`]: degree-preserving randomisation ([`Rewire`]): the bipartite swap chain keeps
+//!   every vertex's membership count and every hyperedge's size, seeded like [`eta`].
 //! - [`newman_watts()`] and [`stats`]: the classic Newman-Watts graph and small-world statistics
 //!   (average clustering, transitivity, characteristic path length) on a [`Graph`] or a
 //!   hypergraph's clique expansion; [`gnm()`] (Erdős-Rényi `G(n, m)`) and
@@ -58,8 +60,9 @@
 //!
 //! ## Determinism
 //! Every random choice is seeded: [`newman_watts()`] takes a seed, [`omega`]'s draws are a pure
-//! function of `(seed, scene id, entry index)`. Aggregations sum in a fixed order, so results
-//! are bit-identical from run to run and independent of the thread count.
+//! function of `(seed, scene id, entry index)`, [`rewire`]'s of `(seed, scene id)`.
+//! Aggregations sum in a fixed order, so results are bit-identical from run to run and
+//! independent of the thread count.
 
 pub mod aggregate;
 pub mod erdos_renyi;
@@ -69,6 +72,7 @@ pub mod graph;
 pub mod incidence;
 pub mod newman_watts;
 pub mod omega;
+pub mod rewire;
 pub mod stats;
 #[cfg(feature = "candle")]
 pub mod tensor;
@@ -81,4 +85,5 @@ pub use graph::Graph;
 pub use incidence::{BlockDiagonal, Incidence};
 pub use newman_watts::newman_watts;
 pub use omega::{Beta, Formation, Omega, Shortcuts};
+pub use rewire::{Rewire, Rewired};
 pub use stats::{SmallWorldSigma, SmallWorldStats};

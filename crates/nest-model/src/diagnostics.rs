@@ -10,9 +10,21 @@
 //!   hyperedge's size and draws its members uniformly among the sample's real agents (without
 //!   replacement, from a ChaCha8 stream seeded by the seed and the FNV-1a hash of the sample id,
 //!   hyperedges in order), so the groups carry no learned structure but the same amount of
-//!   pooling. Both keep `C`, `α`, `β` as formed; the members carry STE weight 1 and no
-//!   shortcut flag. This is the test of whether the groups carry information: a model whose
-//!   metrics do not change under `Empty` does not use them.
+//!   pooling; `DegreePreserving { seed }` randomises the formed hypergraph among the sample's
+//!   real agents with nest-hypergraph's bipartite swap chain ([`nest_hypergraph::Rewire`],
+//!   `10 · nnz` attempted swaps `(v1, e1), (v2, e2) → (v1, e2), (v2, e1)`, keyed by
+//!   `EtaKey::from_name(seed, sample id)`), so every agent keeps its number of memberships and
+//!   every hyperedge its size: the groups keep their sizes *and* how many groups each agent
+//!   (the target included) reads, and lose only with whom. Padded agents are masked and stay
+//!   without memberships. All three keep `C`, `α`, `β` as formed and give the members STE
+//!   weight 1 (the forward value of every formed membership). `Empty` and `Random` carry no
+//!   shortcut flag; under `DegreePreserving` a membership's shortcut flag moves with its agent
+//!   (the swap keeps each agent's memberships as a multiset of flags, as
+//!   [`nest_hypergraph::rewire`] keeps weights), so an agent keeps its count of shortcuts.
+//!   Flags and weights only label memberships for diagnosis: pooling reads neither. This is
+//!   the test of whether the groups carry information: a model whose metrics do not change
+//!   under `Empty` does not use them, and one whose metrics do not change under
+//!   `DegreePreserving` does not use whom they hold beyond how many.
 //!
 //! # Shapes
 //! A [`Hypergraph`] of `B` samples, `N` padded agents and `s` hyperedges (incidence
@@ -24,8 +36,8 @@ use std::str::FromStr;
 use candle_core::{DType, Device, Tensor};
 use nest_eval::hypergraph::{Hyperedge, SampleHypergraph};
 use nest_eval::predictor::sample_seed;
-use nest_hypergraph::Incidence;
 use nest_hypergraph::tensor::TensorIncidence;
+use nest_hypergraph::{EtaKey, Incidence, Rewire};
 use rand::SeedableRng;
 use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
@@ -46,15 +58,42 @@ pub enum HypergraphMode {
         /// Seed of the draws (mixed with each sample id).
         seed: u64,
     },
+    /// The formed hypergraph randomised by degree-preserving swaps among the sample's real
+    /// agents: every agent keeps its number of memberships, every hyperedge its size.
+    DegreePreserving {
+        /// Seed of the swaps (with each sample id, the [`nest_hypergraph::EtaKey`] of the
+        /// sample's chain).
+        seed: u64,
+    },
 }
 
 impl HypergraphMode {
-    /// `"learned"`, `"empty"` or `"random"`.
+    /// `"learned"`, `"empty"`, `"random"` or `"degree-preserving"`.
     pub fn name(self) -> &'static str {
         match self {
             HypergraphMode::Learned => "learned",
             HypergraphMode::Empty => "empty",
             HypergraphMode::Random { .. } => "random",
+            HypergraphMode::DegreePreserving { .. } => "degree-preserving",
+        }
+    }
+
+    /// The seed of a randomised mode (`Random`, `DegreePreserving`), `None` otherwise.
+    pub fn seed(self) -> Option<u64> {
+        match self {
+            HypergraphMode::Random { seed } | HypergraphMode::DegreePreserving { seed } => {
+                Some(seed)
+            }
+            HypergraphMode::Learned | HypergraphMode::Empty => None,
+        }
+    }
+
+    /// The same mode with another seed (a randomised mode; the others are returned as they are).
+    pub fn with_seed(self, seed: u64) -> Self {
+        match self {
+            HypergraphMode::Random { .. } => HypergraphMode::Random { seed },
+            HypergraphMode::DegreePreserving { .. } => HypergraphMode::DegreePreserving { seed },
+            mode => mode,
         }
     }
 }
@@ -62,23 +101,37 @@ impl HypergraphMode {
 impl FromStr for HypergraphMode {
     type Err = ModelError;
 
-    /// `learned`, `empty`, `random` (seed 0) or `random:SEED`.
+    /// `learned`, `empty`, `random` (seed 0), `random:SEED`, `degree-preserving` (seed 0) or
+    /// `degree-preserving:SEED`.
     fn from_str(s: &str) -> Result<Self> {
         let bad = || ModelError::Config {
             field: "hypergraph",
-            reason: format!("{s:?} is not learned, empty, random or random:SEED"),
+            reason: format!(
+                "{s:?} is not learned, empty, random[:SEED] or degree-preserving[:SEED]"
+            ),
+        };
+        let seeded = |name: &str| -> Option<Result<u64>> {
+            match s.strip_prefix(name)? {
+                "" => Some(Ok(0)),
+                rest => Some(
+                    rest.strip_prefix(':')
+                        .and_then(|seed| seed.parse().ok())
+                        .ok_or_else(bad),
+                ),
+            }
         };
         match s {
             "learned" => Ok(HypergraphMode::Learned),
             "empty" => Ok(HypergraphMode::Empty),
-            "random" => Ok(HypergraphMode::Random { seed: 0 }),
-            _ => match s.strip_prefix("random:") {
-                Some(seed) => seed
-                    .parse()
-                    .map(|seed| HypergraphMode::Random { seed })
-                    .map_err(|_| bad()),
-                None => Err(bad()),
-            },
+            _ => {
+                if let Some(seed) = seeded("random") {
+                    Ok(HypergraphMode::Random { seed: seed? })
+                } else if let Some(seed) = seeded("degree-preserving") {
+                    Ok(HypergraphMode::DegreePreserving { seed: seed? })
+                } else {
+                    Err(bad())
+                }
+            }
         }
     }
 }
@@ -202,7 +255,9 @@ pub fn counterfactual(
     }
     let entries = local_entries(&graph);
     let mut parts = Vec::with_capacity(b);
+    let mut is_shortcut = Vec::new();
     for bi in 0..b {
+        let real = &rows[bi];
         let pairs: Vec<(usize, usize)> = match mode {
             HypergraphMode::Learned | HypergraphMode::Empty => Vec::new(),
             HypergraphMode::Random { seed } => {
@@ -210,7 +265,6 @@ pub fn counterfactual(
                 for &(_, e, _) in &entries[bi] {
                     sizes[e] += 1;
                 }
-                let real = &rows[bi];
                 let mut rng = ChaCha8Rng::seed_from_u64(sample_seed(seed, &sample_ids[bi]));
                 sizes
                     .iter()
@@ -223,8 +277,17 @@ pub fn counterfactual(
                     })
                     .collect()
             }
+            HypergraphMode::DegreePreserving { seed } => {
+                let (part, flags) =
+                    degree_preserving(&entries[bi], n, s, real, seed, &sample_ids[bi])?;
+                is_shortcut.extend(flags);
+                parts.push(part);
+                continue;
+            }
         };
-        parts.push(Incidence::try_from_pairs(n, s, pairs)?);
+        let part = Incidence::try_from_pairs(n, s, pairs)?;
+        is_shortcut.extend(std::iter::repeat_n(false, part.nnz()));
+        parts.push(part);
     }
     let incidence = Incidence::block_diagonal(parts.iter());
     let device: &Device = graph.clustering.device();
@@ -232,10 +295,45 @@ pub fn counterfactual(
     let nnz = incidence.incidence.nnz();
     let weights = Tensor::ones(nnz, graph.weights.dtype(), device)?;
     Ok(Hypergraph {
-        is_shortcut: vec![false; nnz],
+        is_shortcut,
         incidence,
         tensor_incidence,
         weights,
         ..graph
     })
+}
+
+/// One sample's formed memberships `entries` (local `(row, hyperedge, is_shortcut)`) randomised
+/// by degree-preserving swaps among its real rows `real`, keyed by `(seed, sample id)`: the
+/// sample's `[n, s]` incidence and its shortcut flags in vertex-major order (each flag moved
+/// with its agent, see the module docs).
+///
+/// # Errors
+/// [`ModelError::Hypergraph`] for a membership outside `[n, s]`.
+fn degree_preserving(
+    entries: &[(usize, usize, bool)],
+    n: usize,
+    s: usize,
+    real: &[usize],
+    seed: u64,
+    sample_id: &str,
+) -> Result<(Incidence, Vec<bool>)> {
+    let mut sorted = entries.to_vec();
+    sorted.sort_unstable_by_key(|&(v, e, _)| (v, e));
+    let formed = Incidence::try_from_pairs(n, s, sorted.iter().map(|&(v, e, _)| (v, e)))?;
+    let mut valid = vec![false; n];
+    for &r in real {
+        if let Some(slot) = valid.get_mut(r) {
+            *slot = true;
+        }
+    }
+    let rewired = Rewire::new(&formed, EtaKey::from_name(seed, sample_id))
+        .valid(&valid)
+        .run()?;
+    let flags = rewired
+        .source
+        .iter()
+        .map(|&k| sorted.get(k).is_some_and(|entry| entry.2))
+        .collect();
+    Ok((rewired.incidence, flags))
 }

@@ -403,7 +403,11 @@ fn assert_refused(result: nest_model::Result<FastNest>, field: &str) {
 #[test]
 fn fast_path_refuses_a_counterfactual_hypergraph() {
     let (_, cfg) = zara1_batch();
-    for mode in [HypergraphMode::Empty, HypergraphMode::Random { seed: 3 }] {
+    for mode in [
+        HypergraphMode::Empty,
+        HypergraphMode::Random { seed: 3 },
+        HypergraphMode::DegreePreserving { seed: 3 },
+    ] {
         let (model, _) = seeded(&cfg, 5);
         let model = model.with_hypergraph_mode(mode);
         assert_refused(FastNest::from_model(&model), "hypergraph_mode");
