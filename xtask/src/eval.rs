@@ -6,7 +6,14 @@
 //! cargo xtask eval
 //! cargo xtask eval --checkpoint weights/eth_ucy-zara1.safetensors --predictions zara1.jsonl
 //! cargo xtask eval --checkpoint weights/highway.safetensors --dataset highd --path runs/highd-gen
+//! cargo xtask eval --checkpoint weights/eth_ucy-zara1.safetensors --baselines cv,cv-multi,nn --metrics argoverse1
 //! ```
+//!
+//! With a checkpoint, `--baselines` chooses the baseline rows (default `cv,cv-multi`; any of
+//! `cv`, `ca`, `ctrv`, `cv-multi`, and `nn`, nest-eval's nearest-neighbour baseline over the
+//! train split of the same dataset), and `--metrics argoverse1` adds the Argoverse 1 leaderboard
+//! table (minADE_k / minFDE_k / MR_k at `--argoverse-ks`, brier-minFDE_k, argoverse-api
+//! semantics) for every row, printed and in the JSON summary.
 //!
 //! Every number is deterministic: the model evaluates with `Sampling::Eval` (η keyed by the
 //! sample id, no Gumbel noise), cv-multi draws with per-sample seeds, and sums are exact
@@ -21,8 +28,13 @@ use candle_nn::{VarBuilder, VarMap};
 use nest_data::{Sample, Split};
 use nest_eval::predictions::{PredictionRecord, write_predictions};
 use nest_eval::predictor::{predict_dataset, predict_dataset_with};
-use nest_eval::report::{ReportRow, horizon_markdown, metrics_json, metrics_markdown};
-use nest_eval::{Accumulator, Baseline, BaselinePredictor, MetricsConfig, Predictor, Summary};
+use nest_eval::report::{
+    ReportRow, argoverse_json, argoverse_markdown, horizon_markdown, metrics_json, metrics_markdown,
+};
+use nest_eval::{
+    Accumulator, ArgoverseConfig, Baseline, BaselinePredictor, MetricsConfig, NearestNeighbour,
+    NearestNeighbourOptions, Predictor, Summary,
+};
 use nest_model::checkpoint::Checkpoint;
 use nest_model::{FastNest, HypergraphMode, NestModel};
 use serde_json::{Value, json};
@@ -46,6 +58,9 @@ struct FoldRow {
     cvm: (f64, f64),
     /// NEST's (minADE, minFDE) of each random draw (one entry without `--draws`).
     draws: Vec<(f64, f64)>,
+    /// NEST's (minADE, minFDE) with the learned hypergraph, beside the draws of a randomised
+    /// hypergraph (`--draws N > 1` only).
+    learned: Option<(f64, f64)>,
 }
 
 /// One draw's NEST (minADE_K, minFDE_K) and (minADE_5, minFDE_5).
@@ -55,24 +70,24 @@ type DrawMetrics = ((f64, f64), (f64, f64));
 /// (in table order) and for the five-fold average of each draw.
 type Spread = ((f64, f64), (f64, f64), Vec<(f64, f64)>);
 
+/// Mean (`Σ v / n`) and sample standard deviation (`n − 1`; 0 for fewer than two values) of
+/// `values`.
+fn mean_sd(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().fold(0.0, |acc, v| acc + v / n);
+    let sd = if values.len() < 2 {
+        0.0
+    } else {
+        (values.iter().fold(0.0, |acc, v| acc + (v - mean).powi(2)) / (n - 1.0)).sqrt()
+    };
+    (mean, sd)
+}
+
 fn draw_spread(per_fold: &BTreeMap<&str, FoldRow>) -> Vec<(String, Spread)> {
     let stats = |values: Vec<(f64, f64)>| -> Spread {
-        let n = values.len().max(1) as f64;
-        let mean = values
-            .iter()
-            .fold((0.0, 0.0), |acc, v| (acc.0 + v.0 / n, acc.1 + v.1 / n));
-        let sd = if values.len() < 2 {
-            (0.0, 0.0)
-        } else {
-            let (a, b) = values.iter().fold((0.0, 0.0), |acc, v| {
-                (
-                    acc.0 + (v.0 - mean.0).powi(2),
-                    acc.1 + (v.1 - mean.1).powi(2),
-                )
-            });
-            ((a / (n - 1.0)).sqrt(), (b / (n - 1.0)).sqrt())
-        };
-        (mean, sd, values)
+        let a = mean_sd(&values.iter().map(|v| v.0).collect::<Vec<_>>());
+        let f = mean_sd(&values.iter().map(|v| v.1).collect::<Vec<_>>());
+        ((a.0, f.0), (a.1, f.1), values)
     };
     let mut out: Vec<(String, Spread)> = FOLDS
         .iter()
@@ -159,8 +174,10 @@ pub struct Args {
     /// Samples per batch.
     #[arg(long, default_value_t = 256)]
     batch_size: usize,
-    /// The hypergraph the model pools over: learned (as formed), empty (no memberships) or
-    /// random[:SEED] (each hyperedge's members redrawn among the sample's agents, same sizes).
+    /// The hypergraph the model pools over: learned (as formed), empty (no memberships),
+    /// random[:SEED] (each hyperedge's members redrawn among the sample's agents, same sizes) or
+    /// degree-preserving[:SEED] (the learned one randomised by swaps of members between
+    /// hyperedges: every agent keeps its number of memberships, every hyperedge its size).
     #[arg(long, default_value = "learned")]
     hypergraph: HypergraphMode,
     /// Write each sample's agents and hyperedges (members, shortcuts, C, alpha, beta) into the
@@ -169,7 +186,7 @@ pub struct Args {
     with_hypergraph: bool,
     /// Evaluate on the candle path instead of the inference fast path (`nest_model::fast`;
     /// the two agree to 1e-5, `crates/nest-model/tests/fast.rs`). The candle path is always
-    /// used for `--hypergraph empty|random` and `--with-hypergraph`.
+    /// used for `--hypergraph empty|random|degree-preserving` and `--with-hypergraph`.
     #[arg(long)]
     candle: bool,
     /// Counterfactual: drop every surrounding agent, so the model sees only the target (the
@@ -177,12 +194,100 @@ pub struct Args {
     /// its interaction module (also ablation C).
     #[arg(long)]
     target_only: bool,
-    /// With `--hypergraph random[:SEED]` and no checkpoint: evaluate `N` random draws, seeds
-    /// `SEED .. SEED + N`, and report their mean (the table's NEST row) and, per fold and for
-    /// the average, the standard deviation over the draws. One draw is a noisy estimate of a
-    /// counterfactual whose expected effect may be smaller than its spread.
+    /// With `--hypergraph random[:SEED]` or `degree-preserving[:SEED]`: evaluate `N` random
+    /// draws, seeds `SEED .. SEED + N`, and report their mean (the five-fold table's NEST row)
+    /// and the sample standard deviation over the draws, every draw, and the learned
+    /// hypergraph's numbers beside them (per fold and for the average without a checkpoint).
+    /// One draw is a noisy estimate of a counterfactual whose expected effect may be smaller
+    /// than its spread.
     #[arg(long, default_value_t = 1)]
     draws: u64,
+    /// With `--checkpoint`: the baseline rows, comma separated, among cv, ca, ctrv, cv-multi
+    /// and nn (the nearest-neighbour baseline over the train split of the same dataset).
+    /// Default: cv,cv-multi.
+    #[arg(long, value_delimiter = ',')]
+    baselines: Option<Vec<String>>,
+    /// Neighbours (modes) of the nn baseline.
+    #[arg(long, default_value_t = 6)]
+    nn_k: usize,
+    /// Softmax temperature of the nn baseline's probabilities, metres.
+    #[arg(long, default_value_t = 1.0)]
+    nn_temperature: f64,
+    /// With `--checkpoint`: `argoverse1` adds the Argoverse 1 leaderboard metrics
+    /// (argoverse-api semantics) of every row to the output and the JSON summary.
+    #[arg(long)]
+    metrics: Option<String>,
+    /// The ks of the Argoverse 1 metrics.
+    #[arg(long, value_delimiter = ',', default_value = "1,6")]
+    argoverse_ks: Vec<usize>,
+    /// The miss threshold of the Argoverse 1 MR_k (a miss: minFDE_k > this), metres.
+    #[arg(long, default_value_t = 2.0)]
+    argoverse_miss_threshold: f64,
+}
+
+/// A baseline row of `eval`: a physics baseline or the nearest-neighbour baseline.
+enum BaselineChoice {
+    Physics(Baseline),
+    Nearest,
+}
+
+impl BaselineChoice {
+    fn parse(name: &str) -> anyhow::Result<Self> {
+        Ok(match name {
+            "nn" => Self::Nearest,
+            other => Self::Physics(
+                Baseline::parse(other)
+                    .map_err(|e| anyhow::anyhow!("{e}; or nn, the nearest-neighbour baseline"))?,
+            ),
+        })
+    }
+}
+
+/// The choices of `--baselines`, `--metrics` and the nn options that `evaluate` needs.
+struct Rows {
+    baselines: Vec<BaselineChoice>,
+    argoverse: Option<ArgoverseConfig>,
+    nn: NearestNeighbourOptions,
+}
+
+impl Rows {
+    fn of(args: &Args) -> anyhow::Result<Self> {
+        let names: Vec<String> = match &args.baselines {
+            Some(names) => names.clone(),
+            None => vec!["cv".into(), "cv-multi".into()],
+        };
+        let argoverse = match args.metrics.as_deref() {
+            None => None,
+            Some("argoverse1") => Some(ArgoverseConfig::new(
+                &args.argoverse_ks,
+                args.argoverse_miss_threshold,
+            )?),
+            Some(other) => bail!("unknown --metrics {other:?} (argoverse1)"),
+        };
+        Ok(Self {
+            baselines: names
+                .iter()
+                .map(|n| BaselineChoice::parse(n.trim()))
+                .collect::<anyhow::Result<_>>()?,
+            argoverse,
+            nn: NearestNeighbourOptions {
+                k: args.nn_k,
+                temperature: args.nn_temperature,
+            },
+        })
+    }
+
+    /// Today's rows: cv and cv-multi, no Argoverse metrics (the five-fold table).
+    fn default_rows() -> Self {
+        Self {
+            baselines: vec![
+                BaselineChoice::Physics(Baseline::ConstantVelocity),
+                BaselineChoice::Physics(Baseline::MultiModalCv(Default::default())),
+            ],
+            argoverse: None,
+            nn: NearestNeighbourOptions::default(),
+        }
+    }
 }
 
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).
@@ -225,6 +330,7 @@ impl CheckpointData {
             path: self.path.clone(),
             fold: self.fold.clone().or(rec_fold),
             stride: self.stride,
+            extra_targets: false,
         })
     }
 
@@ -264,8 +370,21 @@ pub fn load_model_on(path: &Path, device: &Device) -> anyhow::Result<(NestModel,
 
 /// The metrics of `records` with minADE/minFDE/MR at `ks` and RMSE at 1..5 s.
 pub fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<Summary> {
+    summarise_with(records, ks, None)
+}
+
+/// [`summarise`], with the Argoverse 1 metrics of `argoverse` when given.
+pub fn summarise_with(
+    records: &[PredictionRecord],
+    ks: &[usize],
+    argoverse: Option<&ArgoverseConfig>,
+) -> anyhow::Result<Summary> {
     let dt = records.first().map_or(1.0, |r| r.dt);
-    let mut acc = Accumulator::new(MetricsConfig::new(ks, dt)?);
+    let mut config = MetricsConfig::new(ks, dt)?;
+    if let Some(av) = argoverse {
+        config = config.with_argoverse(av.clone());
+    }
+    let mut acc = Accumulator::new(config);
     for r in records {
         acc.push_sample(r.class.as_deref(), &r.gt, &r.modes)
             .with_context(|| format!("scoring sample {}", r.sample_id))?;
@@ -273,7 +392,9 @@ pub fn summarise(records: &[PredictionRecord], ks: &[usize]) -> anyhow::Result<S
     Ok(acc.summary())
 }
 
-/// The model and the baselines on `samples`: rows in table order, and the model's records.
+/// The model and the baselines of `choice` on `samples` (`nn`: the nearest-neighbour
+/// predictor built on the training samples): rows in table order, and the model's records.
+#[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &NestModel,
     fast: Option<&FastNest>,
@@ -281,6 +402,8 @@ fn evaluate(
     batch_size: usize,
     label: &str,
     with_hypergraph: bool,
+    choice: &Rows,
+    nearest: Option<&NearestNeighbour>,
 ) -> anyhow::Result<(Vec<ReportRow>, Vec<PredictionRecord>)> {
     let k = model.modes();
     let ks: Vec<usize> = {
@@ -288,7 +411,8 @@ fn evaluate(
         ks.dedup();
         ks
     };
-    let progress = Progress::new(label, 3);
+    let progress = Progress::new(label, 1 + choice.baselines.len() as u64);
+    let argoverse = choice.argoverse.as_ref();
     // The inference fast path computes the same predictions (`crates/nest-model/tests/fast.rs`);
     // the candle path is kept for what only it records (counterfactual hypergraphs, per-sample
     // hyperedges).
@@ -302,21 +426,220 @@ fn evaluate(
         HypergraphMode::Learned => model.name(),
         mode => format!("{} (hypergraph {})", model.name(), mode.name()),
     };
-    let mut rows = vec![ReportRow::new(name, summarise(&records, &ks)?)];
-    for (i, name) in ["cv", "cv-multi"].iter().enumerate() {
-        let baseline = BaselinePredictor {
-            baseline: Baseline::parse(name)?,
-            seed: 0,
+    let mut rows = vec![ReportRow::new(
+        name,
+        summarise_with(&records, &ks, argoverse)?,
+    )];
+    for (i, b) in choice.baselines.iter().enumerate() {
+        let physics;
+        let predictor: &dyn Predictor = match b {
+            BaselineChoice::Physics(baseline) => {
+                physics = BaselinePredictor {
+                    baseline: *baseline,
+                    seed: 0,
+                };
+                &physics
+            }
+            BaselineChoice::Nearest => {
+                nearest.context("the nn baseline needs its training samples")?
+            }
         };
-        let recs = predict_dataset(&baseline, samples, batch_size)?;
+        let recs = predict_dataset(predictor, samples, batch_size)?;
         rows.push(ReportRow::new(
-            baseline.name(),
-            summarise(&recs, &[1, 5.min(k), k])?,
+            predictor.name(),
+            summarise_with(&recs, &[1, 5.min(k), k], argoverse)?,
         ));
-        progress.step(2 + i as u64, name);
+        let step_name = match b {
+            BaselineChoice::Physics(Baseline::MultiModalCv(_)) => "cv-multi".to_string(),
+            _ => predictor.name(),
+        };
+        progress.step(2 + i as u64, &step_name);
     }
     progress.finish();
     Ok((rows, records))
+}
+
+/// The model's records on `samples` with the learned hypergraph (the fast path when there is
+/// one), whatever hypergraph `model` evaluates with.
+fn predict_learned(
+    model: &NestModel,
+    fast: Option<&FastNest>,
+    samples: &Vec<Sample>,
+    batch_size: usize,
+) -> anyhow::Result<Vec<PredictionRecord>> {
+    let learned = model.clone().with_hypergraph_mode(HypergraphMode::Learned);
+    let predictor: &dyn Predictor = match fast {
+        Some(f) => f,
+        None => &learned,
+    };
+    Ok(predict_dataset_with(predictor, samples, batch_size, false)?)
+}
+
+/// `+0.0123 / −0.0045`-style cell of a signed pair, or of the pair divided by `sd` (one decimal;
+/// `–` where the standard deviation is 0).
+fn signed(v: (f64, f64), sd: Option<(f64, f64)>) -> String {
+    let one = |x: f64, s: Option<f64>| match s {
+        None => format!("{x:+.4}"),
+        Some(s) if s > 0.0 => format!("{:+.1}", x / s),
+        Some(_) => "–".to_string(),
+    };
+    format!(
+        "{} / {}",
+        one(v.0, sd.map(|s| s.0)),
+        one(v.1, sd.map(|s| s.1))
+    )
+}
+
+/// A row of the comparison with the learned hypergraph: learned, the draws' mean, their
+/// difference and the difference in standard deviations of the draws.
+fn against_learned(name: &str, learned: (f64, f64), mean: (f64, f64), sd: (f64, f64)) -> String {
+    let diff = (mean.0 - learned.0, mean.1 - learned.1);
+    format!(
+        "| {name} | {:.4} / {:.4} | {:.4} / {:.4} | {} | {} |",
+        learned.0,
+        learned.1,
+        mean.0,
+        mean.1,
+        signed(diff, None),
+        signed(diff, Some(sd))
+    )
+}
+
+/// One evaluation's minADE_K, minFDE_K and RMSE of the most probable mode at 5 s.
+type OneDraw = (f64, f64, Option<f64>);
+
+fn one_draw(records: &[PredictionRecord], k: usize) -> anyhow::Result<OneDraw> {
+    let summary = summarise(records, &[k])?;
+    let rmse = summary
+        .rmse_at_s
+        .iter()
+        .find(|r| (r.seconds - 5.0).abs() < 1e-9)
+        .and_then(|r| r.rmse);
+    match summary.at(k).map(|a| (a.min_ade, a.min_fde)) {
+        Some((Some(a), Some(f))) => Ok((a, f, rmse)),
+        _ => bail!("no metrics at k = {k}"),
+    }
+}
+
+/// `--draws N > 1` with a checkpoint: draws `1 .. N` of the randomised hypergraph (draw 0 is
+/// `first`, the records already evaluated), the learned hypergraph beside them, printed as a
+/// table (mean, sample standard deviation, their difference from learned, every draw) and
+/// returned as JSON.
+fn one_draws(
+    args: &Args,
+    model: &NestModel,
+    fast: Option<&FastNest>,
+    samples: &Vec<Sample>,
+    first: &[PredictionRecord],
+) -> anyhow::Result<Value> {
+    let k = model.modes();
+    let seed = args.hypergraph.seed().unwrap_or(0);
+    let mut draws = vec![one_draw(first, k)?];
+    for d in 1..args.draws {
+        let drawn = model
+            .clone()
+            .with_hypergraph_mode(args.hypergraph.with_seed(seed.wrapping_add(d)));
+        let records = predict_dataset_with(&drawn, samples, args.batch_size, false)?;
+        draws.push(one_draw(&records, k)?);
+        eprintln!(
+            "{} draw {} of {}",
+            args.hypergraph.name(),
+            d + 1,
+            args.draws
+        );
+    }
+    let learned = one_draw(&predict_learned(model, fast, samples, args.batch_size)?, k)?;
+    let rmse: Option<Vec<f64>> = draws.iter().map(|d| d.2).collect();
+    let ade = mean_sd(&draws.iter().map(|d| d.0).collect::<Vec<_>>());
+    let fde = mean_sd(&draws.iter().map(|d| d.1).collect::<Vec<_>>());
+    let rmse = rmse.as_deref().map(mean_sd).zip(learned.2);
+    let cells = |a: String, f: String, r: Option<String>| match (&rmse, r) {
+        (Some(_), Some(r)) => format!("| {a} | {f} | {r} |"),
+        _ => format!("| {a} | {f} |"),
+    };
+    println!(
+        "{} hypergraph, {} draws (seeds {seed}..{}): mean ± standard deviation over the draws\n",
+        args.hypergraph.name(),
+        args.draws,
+        seed.wrapping_add(args.draws - 1)
+    );
+    println!(
+        "{}",
+        cells(
+            format!("| hypergraph | minADE_{k}"),
+            format!("minFDE_{k}"),
+            Some("RMSE 5 s".into())
+        )
+    );
+    println!(
+        "{}",
+        cells("|---|---:".into(), "---:".into(), Some("---:".into()))
+    );
+    let f4 = |v: f64| format!("{v:.4}");
+    let row = |name: &str, a: f64, f: f64, r: Option<f64>| {
+        println!(
+            "{}",
+            cells(format!("| {name} | {}", f4(a)), f4(f), r.map(f4))
+        )
+    };
+    row("learned", learned.0, learned.1, learned.2);
+    let name = args.hypergraph.name();
+    row(
+        &format!("{name}, mean of {} draws", args.draws),
+        ade.0,
+        fde.0,
+        rmse.map(|r| r.0.0),
+    );
+    row(
+        "standard deviation over the draws",
+        ade.1,
+        fde.1,
+        rmse.map(|r| r.0.1),
+    );
+    let diff = |mean: f64, reference: f64| mean - reference;
+    let (da, df) = (diff(ade.0, learned.0), diff(fde.0, learned.1));
+    let dr = rmse.map(|(r, l)| diff(r.0, l));
+    println!(
+        "{}",
+        cells(
+            format!("| mean − learned | {da:+.4}"),
+            format!("{df:+.4}"),
+            dr.map(|d| format!("{d:+.4}"))
+        )
+    );
+    let in_sd = |d: f64, sd: f64| {
+        if sd > 0.0 {
+            format!("{:+.1}", d / sd)
+        } else {
+            "–".to_string()
+        }
+    };
+    println!(
+        "{}",
+        cells(
+            format!("| (mean − learned) / sd | {}", in_sd(da, ade.1)),
+            in_sd(df, fde.1),
+            dr.zip(rmse).map(|(d, (r, _))| in_sd(d, r.1))
+        )
+    );
+    for (d, draw) in draws.iter().enumerate() {
+        row(
+            &format!("draw, seed {}", seed.wrapping_add(d as u64)),
+            draw.0,
+            draw.1,
+            draw.2,
+        );
+    }
+    println!();
+    let json_draw = |d: &OneDraw| json!({ format!("minADE_{k}"): d.0, format!("minFDE_{k}"): d.1, "rmse_5s": d.2 });
+    Ok(json!({
+        "count": args.draws,
+        "seeds": [seed, seed.wrapping_add(args.draws - 1)],
+        "learned": json_draw(&learned),
+        "mean": json_draw(&(ade.0, fde.0, rmse.map(|r| r.0.0))),
+        "sd": json_draw(&(ade.1, fde.1, rmse.map(|r| r.0.1))),
+        "per_draw": draws.iter().map(json_draw).collect::<Vec<_>>(),
+    }))
 }
 
 fn write(path: &Path, text: &str) -> anyhow::Result<()> {
@@ -336,15 +659,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.draws == 0 {
         bail!("--draws must be at least 1");
     }
-    if args.draws > 1
-        && (args.checkpoint.is_some() || !matches!(args.hypergraph, HypergraphMode::Random { .. }))
-    {
-        bail!(
-            "--draws N > 1 needs --hypergraph random[:SEED] and no --checkpoint (the five-fold table)"
-        );
+    if args.draws > 1 && args.hypergraph.seed().is_none() {
+        bail!("--draws N > 1 needs --hypergraph random[:SEED] or degree-preserving[:SEED]");
     }
     match &args.checkpoint {
         Some(path) => one(args, path),
+        None if args.baselines.is_some() || args.metrics.is_some() => bail!(
+            "--baselines and --metrics need --checkpoint (the five-fold table has fixed rows)"
+        ),
         None => main_job(args),
     }
 }
@@ -359,6 +681,17 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     if args.target_only {
         keep_target_only(&mut samples);
     }
+    let choice = Rows::of(args)?;
+    let nearest = if choice
+        .baselines
+        .iter()
+        .any(|b| matches!(b, BaselineChoice::Nearest))
+    {
+        let train = data.samples(Split::Train, model.config())?;
+        Some(NearestNeighbour::new(&train, choice.nn)?)
+    } else {
+        None
+    };
     let (rows, records) = evaluate(
         &model,
         fast.as_ref(),
@@ -366,6 +699,8 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
         args.batch_size,
         &data.run_name(),
         args.with_hypergraph,
+        &choice,
+        nearest.as_ref(),
     )?;
     println!(
         "{} on {} {split} ({} samples, hypergraph {}{})\n",
@@ -379,7 +714,23 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
             ""
         }
     );
+    if let Some(nn) = &nearest {
+        let r = nn.report();
+        println!(
+            "nn: {} of {} training samples of the train split ({} skipped: a masked future step), \
+             k = {}, temperature {} m\n",
+            r.kept, r.samples, r.masked_future, choice.nn.k, choice.nn.temperature
+        );
+    }
     println!("{}", metrics_markdown(&rows));
+    if let Some(av) = &choice.argoverse {
+        println!(
+            "Argoverse 1 metrics (argoverse-api semantics: the lowest-FDE mode of the k most \
+             probable, probabilities renormalised over them; a miss: FDE > {} m)\n",
+            av.miss_threshold
+        );
+        println!("{}", argoverse_markdown(&rows));
+    }
     let seconds = [1.0, 2.0, 3.0, 4.0, 5.0];
     let horizon = samples
         .first()
@@ -388,12 +739,17 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
         println!("RMSE of the most probable mode (m)\n");
         println!("{}", horizon_markdown(&rows, &seconds));
     }
+    let draws = if args.draws > 1 {
+        Some(one_draws(args, &model, fast.as_ref(), &samples, &records)?)
+    } else {
+        None
+    };
     if let Some(out) = &args.predictions {
         write_predictions(out, &records)?;
         println!("wrote {} predictions to {}", records.len(), out.display());
     }
     if let Some(out) = &args.json {
-        let value = json!({
+        let mut value = json!({
             "checkpoint": path.display().to_string(),
             "dataset": data.run_name(),
             "split": split.to_string(),
@@ -402,6 +758,25 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
             "rows": metrics_json(&rows),
             "rmse": nest_eval::report::horizon_json(&rows, &seconds),
         });
+        if let (Some(draws), Some(map)) = (draws, value.as_object_mut()) {
+            map.insert("draws".into(), draws);
+        }
+        if let (Some(_), Some(m)) = (&choice.argoverse, value.as_object_mut()) {
+            m.insert("argoverse1".into(), argoverse_json(&rows));
+        }
+        if let (Some(nn), Some(m)) = (&nearest, value.as_object_mut()) {
+            let r = nn.report();
+            m.insert(
+                "nn".into(),
+                json!({
+                    "training_samples": r.samples,
+                    "kept": r.kept,
+                    "skipped_masked_future": r.masked_future,
+                    "k": choice.nn.k,
+                    "temperature_m": choice.nn.temperature,
+                }),
+            );
+        }
         write(out, &(serde_json::to_string_pretty(&value)? + "\n"))?;
         println!("wrote {}", out.display());
     }
@@ -435,6 +810,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             path: args.data.path.clone(),
             fold: Some(fold.to_string()),
             stride: 1,
+            extra_targets: false,
         };
         let mut samples = data.samples(Split::Test, model.config())?;
         if args.target_only {
@@ -447,6 +823,8 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             args.batch_size,
             fold,
             false,
+            &Rows::default_rows(),
+            None,
         )?;
         let get = |i: usize, k: usize| -> anyhow::Result<(f64, f64)> {
             match rows.get(i).map(|r| at(r, k)) {
@@ -457,21 +835,36 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         // Further random draws: the model's predictions only (the baselines do not change).
         // (best-of-K, top-5) of each draw.
         let mut draws: Vec<DrawMetrics> = vec![(get(0, k)?, get(0, 5.min(k))?)];
-        if let HypergraphMode::Random { seed } = args.hypergraph {
+        if let Some(seed) = args.hypergraph.seed() {
             for d in 1..args.draws {
                 let drawn = model
                     .clone()
-                    .with_hypergraph_mode(HypergraphMode::Random { seed: seed + d });
+                    .with_hypergraph_mode(args.hypergraph.with_seed(seed.wrapping_add(d)));
                 let records = predict_dataset_with(&drawn, &samples, args.batch_size, false)?;
                 let summary = summarise(&records, &[5.min(k), k])?;
                 let row = ReportRow::new(drawn.name(), summary);
                 match (at(&row, k), at(&row, 5.min(k))) {
                     ((Some(a), Some(f)), (Some(a5), Some(f5))) => draws.push(((a, f), (a5, f5))),
-                    _ => bail!("fold {fold}, draw {}: no metrics", seed + d),
+                    _ => bail!("fold {fold}, draw {}: no metrics", seed.wrapping_add(d)),
                 }
-                eprintln!("{fold}: random draw {} of {}", d + 1, args.draws);
+                eprintln!(
+                    "{fold}: {} draw {} of {}",
+                    args.hypergraph.name(),
+                    d + 1,
+                    args.draws
+                );
             }
         }
+        // The learned hypergraph beside the draws of a randomised one.
+        let learned = if args.draws > 1 {
+            let records = predict_learned(&model, fast.as_ref(), &samples, args.batch_size)?;
+            match at(&ReportRow::new(model.name(), summarise(&records, &[k])?), k) {
+                (Some(a), Some(f)) => Some((a, f)),
+                _ => bail!("fold {fold}, learned hypergraph: no metrics"),
+            }
+        } else {
+            None
+        };
         let n = draws.len() as f64;
         let mean = |f: &dyn Fn(&DrawMetrics) -> (f64, f64)| {
             let (a, b) = draws
@@ -489,6 +882,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 cv: get(1, 1)?,
                 cvm: get(2, k)?,
                 draws: draws.iter().map(|d| d.0).collect(),
+                learned,
             },
         );
     }
@@ -557,11 +951,12 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
     }
     let spread = draw_spread(&per_fold);
     if args.draws > 1 {
-        if let HypergraphMode::Random { seed } = args.hypergraph {
+        if let Some(seed) = args.hypergraph.seed() {
             println!(
-                "\nrandom hypergraph, {} draws (seeds {seed}..{}): mean ± standard deviation over the draws\n",
+                "\n{} hypergraph, {} draws (seeds {seed}..{}): mean ± standard deviation over the draws\n",
+                args.hypergraph.name(),
                 args.draws,
-                seed + args.draws - 1
+                seed.wrapping_add(args.draws - 1)
             );
         }
         println!("| minADE_{k} / minFDE_{k} | mean | sd | per draw |\n|---|---:|---:|---|");
@@ -578,6 +973,27 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 sd.1,
                 per.join(", ")
             );
+        }
+        println!(
+            "\nagainst the learned hypergraph: mean of the draws − learned, and that difference in standard deviations of the draws\n"
+        );
+        println!(
+            "| minADE_{k} / minFDE_{k} | learned | {} (mean) | mean − learned | (mean − learned) / sd |\n|---|---:|---:|---:|---:|",
+            args.hypergraph.name()
+        );
+        let learned: Vec<(f64, f64)> = FOLDS
+            .iter()
+            .filter_map(|f| per_fold.get(f).and_then(|v| v.learned))
+            .collect();
+        let learned_avg = {
+            let n = learned.len().max(1) as f64;
+            learned
+                .iter()
+                .fold((0.0, 0.0), |acc, v| (acc.0 + v.0 / n, acc.1 + v.1 / n))
+        };
+        let references = learned.iter().copied().chain([learned_avg]);
+        for ((name, (mean, sd, _)), reference) in spread.iter().zip(references) {
+            println!("{}", against_learned(name, reference, *mean, *sd));
         }
     }
     let samples: Vec<String> = FOLDS
@@ -598,6 +1014,9 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 (*fold).to_string(),
                 json!({ ade.clone(): v.nest.0, fde.clone(): v.nest.1, "samples": v.samples }),
             );
+            if let (Some((a, f)), Some(Value::Object(m))) = (v.learned, folds.get_mut(*fold)) {
+                m.insert("learned".into(), json!({ ade.clone(): a, fde.clone(): f }));
+            }
         }
         let baseline =
             |f: &dyn Fn(&FoldRow) -> (f64, f64), avg: (f64, f64), ade: &str, fde: &str| {
@@ -660,6 +1079,80 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    fn parse(argv: &[&str]) -> Args {
+        Cli::try_parse_from(std::iter::once("eval").chain(argv.iter().copied()))
+            .unwrap()
+            .args
+    }
+
+    #[test]
+    fn default_rows_are_cv_and_cv_multi_without_argoverse() {
+        let rows = Rows::of(&parse(&[])).unwrap();
+        assert!(rows.argoverse.is_none());
+        let names: Vec<&str> = rows
+            .baselines
+            .iter()
+            .map(|b| match b {
+                BaselineChoice::Physics(b) => b.name(),
+                BaselineChoice::Nearest => "nn",
+            })
+            .collect();
+        assert_eq!(names, ["cv", "mmcv"]);
+        let default = Rows::default_rows();
+        assert_eq!(default.baselines.len(), 2);
+        assert!(default.argoverse.is_none());
+    }
+
+    #[test]
+    fn baselines_and_argoverse_metrics_are_parsed() {
+        let args = parse(&[
+            "--baselines",
+            "cv,nn,ctrv",
+            "--metrics",
+            "argoverse1",
+            "--argoverse-ks",
+            "6,1",
+            "--argoverse-miss-threshold",
+            "3",
+            "--nn-k",
+            "4",
+        ]);
+        let rows = Rows::of(&args).unwrap();
+        assert!(matches!(rows.baselines[1], BaselineChoice::Nearest));
+        assert!(matches!(
+            rows.baselines[2],
+            BaselineChoice::Physics(Baseline::Ctrv)
+        ));
+        let av = rows.argoverse.unwrap();
+        assert_eq!(av.ks, [1, 6]);
+        assert_eq!(av.miss_threshold, 3.0);
+        assert_eq!(rows.nn.k, 4);
+        let leaderboard = Rows::of(&parse(&["--metrics", "argoverse1"])).unwrap();
+        assert_eq!(leaderboard.argoverse, Some(ArgoverseConfig::leaderboard()));
+    }
+
+    #[test]
+    fn bad_choices_are_refused() {
+        let err = |argv: &[&str]| Rows::of(&parse(argv)).err().unwrap().to_string();
+        assert!(err(&["--baselines", "cv,knn"]).contains("nn, the nearest-neighbour"));
+        assert!(err(&["--metrics", "argoverse2"]).contains("unknown --metrics"));
+        assert!(err(&["--metrics", "argoverse1", "--argoverse-ks", "0"]).contains(">= 1"));
+        // The five-fold table has fixed rows.
+        let e = run(&parse(&["--baselines", "nn"])).unwrap_err().to_string();
+        assert!(e.contains("need --checkpoint"), "{e}");
+        let e = run(&parse(&["--metrics", "argoverse1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("need --checkpoint"), "{e}");
+    }
 
     fn row(draws: Vec<(f64, f64)>) -> FoldRow {
         FoldRow {
@@ -669,6 +1162,7 @@ mod tests {
             cv: (0.0, 0.0),
             cvm: (0.0, 0.0),
             draws,
+            learned: None,
         }
     }
 
@@ -700,5 +1194,17 @@ mod tests {
         let mut one = BTreeMap::new();
         one.insert("eth", row(vec![(1.0, 2.0)]));
         close(draw_spread(&one)[0].1.1, (0.0, 0.0));
+    }
+
+    /// The comparison row: differences signed to 4 decimals, in standard deviations to one,
+    /// a dash where the draws did not vary.
+    #[test]
+    fn against_learned_signs_the_differences() {
+        assert_eq!(
+            against_learned("eth", (0.5, 1.0), (0.51, 0.99), (0.005, 0.0)),
+            "| eth | 0.5000 / 1.0000 | 0.5100 / 0.9900 | +0.0100 / -0.0100 | +2.0 / – |"
+        );
+        assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
+        assert_eq!(mean_sd(&[4.0]), (4.0, 0.0));
     }
 }

@@ -7,6 +7,10 @@
 //!
 //! Averages are over the *included* samples, those with at least one valid ground-truth step;
 //! the others are counted in `excluded`.
+//!
+//! With [`MetricsConfig::with_argoverse`] the accumulator also sums the Argoverse 1 leaderboard
+//! metrics ([`crate::metrics`], "Argoverse 1") at their own ks and miss threshold, reported in
+//! [`Summary::argoverse`].
 
 use std::collections::BTreeMap;
 
@@ -28,6 +32,46 @@ pub struct MetricsConfig {
     pub rmse_seconds: Vec<f64>,
     /// Seconds between predicted steps (maps a horizon `s` to step `round(s / dt)`, 1-based).
     pub dt: f64,
+    /// The Argoverse 1 metrics to compute as well (none by default).
+    pub argoverse: Option<ArgoverseConfig>,
+}
+
+/// What to compute of the Argoverse 1 leaderboard metrics (argoverse-api semantics,
+/// [`crate::metrics`]): minADE_k, minFDE_k, MR_k and brier-minFDE_k at each k.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArgoverseConfig {
+    /// The ks, sorted ascending, distinct, each >= 1.
+    pub ks: Vec<usize>,
+    /// A sample misses when its minFDE_k is `>` this (strict), metres.
+    pub miss_threshold: f64,
+}
+
+impl ArgoverseConfig {
+    /// The ks (sorted and deduplicated) and the miss threshold (finite, > 0).
+    pub fn new(ks: &[usize], miss_threshold: f64) -> Result<Self> {
+        let mut ks = ks.to_vec();
+        ks.sort_unstable();
+        ks.dedup();
+        if ks.is_empty() || ks[0] == 0 {
+            return Err(EvalError::Config(format!(
+                "the Argoverse ks must be non-empty and >= 1, got {ks:?}"
+            )));
+        }
+        if !(miss_threshold.is_finite() && miss_threshold > 0.0) {
+            return Err(EvalError::Config(format!(
+                "the miss threshold must be > 0, got {miss_threshold}"
+            )));
+        }
+        Ok(Self { ks, miss_threshold })
+    }
+
+    /// The leaderboard's: k = 1 and 6, a 2 m miss threshold.
+    pub fn leaderboard() -> Self {
+        Self {
+            ks: vec![1, 6],
+            miss_threshold: 2.0,
+        }
+    }
 }
 
 impl MetricsConfig {
@@ -49,7 +93,14 @@ impl MetricsConfig {
             miss_threshold: 2.0,
             rmse_seconds: vec![1.0, 2.0, 3.0, 4.0, 5.0],
             dt,
+            argoverse: None,
         })
+    }
+
+    /// Also computes the Argoverse 1 metrics of `argoverse`.
+    pub fn with_argoverse(mut self, argoverse: ArgoverseConfig) -> Self {
+        self.argoverse = Some(argoverse);
+        self
     }
 
     /// Replaces the miss threshold (metres, finite, > 0).
@@ -94,14 +145,25 @@ struct Totals {
     nll: ExactSum,
     nll_samples: u64,
     brier: ExactSum,
+    /// Argoverse 1 sums, one per Argoverse k (empty without [`MetricsConfig::argoverse`]).
+    av_ade: Vec<ExactSum>,
+    av_fde: Vec<ExactSum>,
+    av_misses: Vec<u64>,
+    av_brier: Vec<ExactSum>,
 }
 
 impl Totals {
-    fn new(ks: usize) -> Self {
+    fn new(config: &MetricsConfig) -> Self {
+        let ks = config.ks.len();
+        let av = config.argoverse.as_ref().map_or(0, |a| a.ks.len());
         Self {
             min_ade: vec![ExactSum::new(); ks],
             min_fde: vec![ExactSum::new(); ks],
             misses: vec![0; ks],
+            av_ade: vec![ExactSum::new(); av],
+            av_fde: vec![ExactSum::new(); av],
+            av_misses: vec![0; av],
+            av_brier: vec![ExactSum::new(); av],
             ..Self::default()
         }
     }
@@ -138,6 +200,14 @@ impl Totals {
             self.nll_samples += 1;
         }
         self.brier.add(s.brier_min_fde());
+        if let Some(av) = &config.argoverse {
+            for (i, &k) in av.ks.iter().enumerate() {
+                self.av_ade[i].add(s.argoverse_min_ade(k));
+                self.av_fde[i].add(s.argoverse_min_fde(k));
+                self.av_misses[i] += u64::from(s.argoverse_miss(k, av.miss_threshold));
+                self.av_brier[i].add(s.argoverse_brier_min_fde(k));
+            }
+        }
     }
 
     fn merge(&mut self, other: &Totals) {
@@ -157,6 +227,12 @@ impl Totals {
         self.nll.merge(&other.nll);
         self.nll_samples += other.nll_samples;
         self.brier.merge(&other.brier);
+        for i in 0..self.av_ade.len() {
+            self.av_ade[i].merge(&other.av_ade[i]);
+            self.av_fde[i].merge(&other.av_fde[i]);
+            self.av_misses[i] += other.av_misses[i];
+            self.av_brier[i].merge(&other.av_brier[i]);
+        }
     }
 
     fn rmse(&self, t: usize) -> Option<f64> {
@@ -195,6 +271,21 @@ impl Totals {
             nll: (self.samples > 0 && self.nll_samples == self.samples)
                 .then(|| self.nll.value() / n),
             brier_min_fde: mean(&self.brier),
+            argoverse: config.argoverse.as_ref().map(|av| ArgoverseSummary {
+                miss_threshold: av.miss_threshold,
+                at_k: av
+                    .ks
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &k)| ArgoverseAtK {
+                        k,
+                        min_ade: mean(&self.av_ade[i]),
+                        min_fde: mean(&self.av_fde[i]),
+                        miss_rate: (self.samples > 0).then(|| self.av_misses[i] as f64 / n),
+                        brier_min_fde: mean(&self.av_brier[i]),
+                    })
+                    .collect(),
+            }),
         }
     }
 }
@@ -210,7 +301,7 @@ pub struct Accumulator {
 impl Accumulator {
     /// An empty accumulator.
     pub fn new(config: MetricsConfig) -> Self {
-        let all = Totals::new(config.ks.len());
+        let all = Totals::new(&config);
         Self {
             config,
             all,
@@ -228,10 +319,10 @@ impl Accumulator {
     pub fn push(&mut self, class: Option<&str>, sample: Option<&SampleMetrics>) {
         self.all.push(&self.config, sample);
         if let Some(class) = class {
-            let ks = self.config.ks.len();
+            let config = &self.config;
             self.by_class
                 .entry(class.to_string())
-                .or_insert_with(|| Totals::new(ks))
+                .or_insert_with(|| Totals::new(config))
                 .push(&self.config, sample);
         }
     }
@@ -257,10 +348,10 @@ impl Accumulator {
         }
         self.all.merge(&other.all);
         for (class, totals) in &other.by_class {
-            let ks = self.config.ks.len();
+            let config = &self.config;
             self.by_class
                 .entry(class.clone())
-                .or_insert_with(|| Totals::new(ks))
+                .or_insert_with(|| Totals::new(config))
                 .merge(totals);
         }
         Ok(())
@@ -347,6 +438,57 @@ pub struct Summary {
     pub nll: Option<f64>,
     /// `brier-minFDE = (1/N) Σ_i [FDE_{i,b} + (1 − p_{i,b})²]`, `b` the lowest-FDE mode of all.
     pub brier_min_fde: Option<f64>,
+    /// The Argoverse 1 metrics, when configured ([`MetricsConfig::with_argoverse`]); serialised
+    /// as the object `"argoverse1": {"miss_threshold", "minADE_k", "minFDE_k", "MR_k",
+    /// "brier-minFDE_k" (per k)}`, absent otherwise.
+    pub argoverse: Option<ArgoverseSummary>,
+}
+
+/// The Argoverse 1 leaderboard metrics of a set of samples (argoverse-api semantics).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArgoverseSummary {
+    /// The miss threshold of `MR_k`, metres (strict `>`).
+    pub miss_threshold: f64,
+    /// One entry per k, ascending.
+    pub at_k: Vec<ArgoverseAtK>,
+}
+
+impl ArgoverseSummary {
+    /// The entry of `k`, if it was computed.
+    pub fn at(&self, k: usize) -> Option<&ArgoverseAtK> {
+        self.at_k.iter().find(|a| a.k == k)
+    }
+}
+
+/// The Argoverse 1 metrics at one k (`None` when no sample was included); `b_i` is the mode
+/// of lowest FDE among sample `i`'s `k` most probable ([`SampleMetrics::argoverse_choice`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArgoverseAtK {
+    /// The k.
+    pub k: usize,
+    /// `minADE_k = (1/N) Σ_i ADE_{i,b_i}`.
+    pub min_ade: Option<f64>,
+    /// `minFDE_k = (1/N) Σ_i FDE_{i,b_i}`.
+    pub min_fde: Option<f64>,
+    /// `MR_k = (1/N) #{i : FDE_{i,b_i} > threshold}`.
+    pub miss_rate: Option<f64>,
+    /// `brier-minFDE_k = (1/N) Σ_i [FDE_{i,b_i} + (1 − p̂_{i,b_i})²]`, `p̂` renormalised over
+    /// the k kept modes.
+    pub brier_min_fde: Option<f64>,
+}
+
+impl Serialize for ArgoverseSummary {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(1 + 4 * self.at_k.len()))?;
+        map.serialize_entry("miss_threshold", &self.miss_threshold)?;
+        for a in &self.at_k {
+            map.serialize_entry(&format!("minADE_{}", a.k), &a.min_ade)?;
+            map.serialize_entry(&format!("minFDE_{}", a.k), &a.min_fde)?;
+            map.serialize_entry(&format!("MR_{}", a.k), &a.miss_rate)?;
+            map.serialize_entry(&format!("brier-minFDE_{}", a.k), &a.brier_min_fde)?;
+        }
+        map.end()
+    }
 }
 
 impl Summary {
@@ -373,7 +515,8 @@ impl Serialize for Summary {
                 map.end()
             }
         }
-        let mut map = serializer.serialize_map(Some(6 + 3 * self.at_k.len()))?;
+        let entries = 6 + 3 * self.at_k.len() + usize::from(self.argoverse.is_some());
+        let mut map = serializer.serialize_map(Some(entries))?;
         map.serialize_entry("samples", &self.samples)?;
         map.serialize_entry("excluded", &self.excluded)?;
         for a in &self.at_k {
@@ -384,6 +527,9 @@ impl Serialize for Summary {
         map.serialize_entry("rmse_at_s", &Rmse(&self.rmse_at_s))?;
         map.serialize_entry("nll", &self.nll)?;
         map.serialize_entry("brier_minFDE", &self.brier_min_fde)?;
+        if let Some(av) = &self.argoverse {
+            map.serialize_entry("argoverse1", av)?;
+        }
         map.end()
     }
 }
@@ -443,7 +589,44 @@ impl<'de> Deserialize<'de> for Summary {
             return Err(D::Error::custom("missing object \"rmse_at_s\""));
         }
         rmse_at_s.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
+        let argoverse = match map.get("argoverse1") {
+            None => None,
+            Some(Value::Object(av)) => {
+                let get = |key: &str| -> Result<Option<f64>, D::Error> {
+                    av.get(key)
+                        .ok_or_else(|| D::Error::custom(format!("argoverse1: missing {key:?}")))
+                        .and_then(|v| num(v, key))
+                };
+                let miss_threshold = av
+                    .get("miss_threshold")
+                    .and_then(Value::as_f64)
+                    .ok_or_else(|| D::Error::custom("argoverse1: missing \"miss_threshold\""))?;
+                let mut ks: Vec<usize> = av
+                    .keys()
+                    .filter_map(|key| key.strip_prefix("minADE_")?.parse().ok())
+                    .collect();
+                ks.sort_unstable();
+                let at_k = ks
+                    .iter()
+                    .map(|&k| {
+                        Ok(ArgoverseAtK {
+                            k,
+                            min_ade: get(&format!("minADE_{k}"))?,
+                            min_fde: get(&format!("minFDE_{k}"))?,
+                            miss_rate: get(&format!("MR_{k}"))?,
+                            brier_min_fde: get(&format!("brier-minFDE_{k}"))?,
+                        })
+                    })
+                    .collect::<Result<Vec<_>, D::Error>>()?;
+                Some(ArgoverseSummary {
+                    miss_threshold,
+                    at_k,
+                })
+            }
+            Some(_) => return Err(D::Error::custom("\"argoverse1\" must be an object")),
+        };
         Ok(Summary {
+            argoverse,
             samples: count("samples")?,
             excluded: count("excluded")?,
             at_k,

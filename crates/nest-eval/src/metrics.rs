@@ -19,6 +19,27 @@
 //! Modes are ranked by [`rank_modes`] (probability descending, the devkit's
 //! `np.flip(p.argsort())`; ties: the mode with the higher index first). `metric@k` is the minimum
 //! over the first `min(k, M)` ranked modes.
+//!
+//! # Argoverse 1
+//! Beside the devkit's metrics, [`SampleMetrics`] computes the Argoverse 1 leaderboard's
+//! (argoverse-api, `argoverse/evaluation/eval_forecasting.py`,
+//! `get_displacement_errors_and_miss_rate`, read at commit
+//! `f886ac54fba9f06f8a7d109eb663c7f501b3aa8e`), which differ in every step:
+//!
+//! 1. modes are ranked by [`argoverse_rank_modes`]: probability descending, ties by index
+//!    *ascending* (numpy's stable argsort of `−p`, the same on every platform);
+//! 2. the first `min(k, M)` ranked modes are kept and their probabilities divided by their sum;
+//! 3. among them the mode `b` of lowest FDE is chosen (a strict `<` scan in rank order: among
+//!    equal FDEs the earlier-ranked mode);
+//! 4. `minADE_k = ADE_b` (that mode's ADE, *not* the minimum ADE over the modes),
+//!    `minFDE_k = FDE_b`;
+//! 5. `b` misses when `FDE_b > threshold` (strict, the final step only; 2 m);
+//! 6. `brier-minFDE_k = FDE_b + (1 − p̂_b)²`, `p̂_b` the renormalised probability, not clipped
+//!    (argoverse-api's `LOW_PROB_THRESHOLD_FOR_METRICS = 0.05` only clips `−log p` in its
+//!    p-minADE / p-minFDE, which are not computed here).
+//!
+//! Argoverse's ground truth has no mask; here ADE and FDE are over the valid steps as above,
+//! which is argoverse-api run on the valid steps only (`scripts/argoverse_reference.py`).
 
 use serde::{Deserialize, Serialize};
 
@@ -69,6 +90,21 @@ pub fn rank_modes(probs: &[f64]) -> Vec<usize> {
             .unwrap_or(std::cmp::Ordering::Equal)
     });
     order.reverse();
+    order
+}
+
+/// Mode indices ranked as argoverse-api ranks them: by probability descending, ties by index
+/// *ascending* (`np.argsort([-p for p in probs], kind="stable")`: a stable sort, so the earlier
+/// of two equally probable modes comes first, unlike [`rank_modes`]). Probabilities must not be
+/// NaN (validated by [`validate`]); `-0.0` and `0.0` tie.
+pub fn argoverse_rank_modes(probs: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..probs.len()).collect();
+    // `sort_by` is stable: equal probabilities keep their index order.
+    order.sort_by(|&a, &b| {
+        probs[b]
+            .partial_cmp(&probs[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     order
 }
 
@@ -246,6 +282,22 @@ pub struct SampleMetrics {
     pub top1_sq: Vec<Option<f64>>,
     /// [`laplace_mixture_nll`], when the modes carry scales.
     pub nll: Option<f64>,
+    /// The Argoverse ranking ([`argoverse_rank_modes`]) in terms of the ranks above:
+    /// `argoverse_order[r]` is the index into `errors` / `probs` of the mode of Argoverse rank
+    /// `r`.
+    pub argoverse_order: Vec<usize>,
+}
+
+/// The mode that argoverse-api scores at one k ([`SampleMetrics::argoverse_choice`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArgoverseChoice {
+    /// The mode's index in the input list of modes.
+    pub mode: usize,
+    /// Its errors.
+    pub errors: ModeErrors,
+    /// Its probability after the kept probabilities are divided by their sum (0 when they sum
+    /// to 0, which [`validate`] rules out).
+    pub prob: f64,
 }
 
 impl SampleMetrics {
@@ -268,9 +320,18 @@ impl SampleMetrics {
             .zip(top)
             .map(|(g, p)| g.map(|g| sq(*p, g)))
             .collect();
+        let mut rank_of = vec![0; order.len()];
+        for (r, &m) in order.iter().enumerate() {
+            rank_of[m] = r;
+        }
+        let argoverse_order = argoverse_rank_modes(&probs)
+            .into_iter()
+            .map(|m| rank_of[m])
+            .collect();
         Ok(Some(Self {
             probs: order.iter().map(|&m| probs[m]).collect(),
             order,
+            argoverse_order,
             errors,
             top1_sq,
             nll: laplace_mixture_nll(gt, modes),
@@ -320,6 +381,52 @@ impl SampleMetrics {
         let p = self.probs[best];
         self.errors[best].fde + (1.0 - p) * (1.0 - p)
     }
+
+    /// The mode argoverse-api scores at `k` (module docs, "Argoverse 1"): of the first
+    /// `min(k, M)` modes in [`argoverse_rank_modes`] order (`k = 0` acts as 1), the first of
+    /// lowest FDE, with its probability renormalised over those modes.
+    pub fn argoverse_choice(&self, k: usize) -> ArgoverseChoice {
+        let kept = &self.argoverse_order[..k.clamp(1, self.argoverse_order.len())];
+        let total: f64 = kept.iter().map(|&r| self.probs[r]).sum();
+        let mut best = kept[0];
+        for &r in kept {
+            if self.errors[r].fde < self.errors[best].fde {
+                best = r;
+            }
+        }
+        ArgoverseChoice {
+            mode: self.order[best],
+            errors: self.errors[best],
+            prob: if total > 0.0 {
+                self.probs[best] / total
+            } else {
+                0.0
+            },
+        }
+    }
+
+    /// Argoverse 1 `minADE_k`: the ADE of the lowest-FDE mode among the `k` most probable
+    /// ([`SampleMetrics::argoverse_choice`]), not the minimum ADE.
+    pub fn argoverse_min_ade(&self, k: usize) -> f64 {
+        self.argoverse_choice(k).errors.ade
+    }
+
+    /// Argoverse 1 `minFDE_k`: the lowest FDE among the `k` most probable modes.
+    pub fn argoverse_min_fde(&self, k: usize) -> f64 {
+        self.argoverse_choice(k).errors.fde
+    }
+
+    /// Argoverse 1 miss at `k`: `minFDE_k > threshold` (strict; the final step only).
+    pub fn argoverse_miss(&self, k: usize, threshold: f64) -> bool {
+        self.argoverse_min_fde(k) > threshold
+    }
+
+    /// Argoverse 1 `brier-minFDE_k = FDE_b + (1 − p̂_b)²`, `b` the chosen mode and `p̂_b` its
+    /// probability renormalised over the `k` most probable modes (no clipping).
+    pub fn argoverse_brier_min_fde(&self, k: usize) -> f64 {
+        let c = self.argoverse_choice(k);
+        c.errors.fde + (1.0 - c.prob) * (1.0 - c.prob)
+    }
 }
 
 #[cfg(test)]
@@ -332,6 +439,69 @@ mod tests {
         assert_eq!(rank_modes(&[0.25, 0.5, 0.25]), [1, 2, 0]);
         assert_eq!(rank_modes(&[0.1, 0.6, 0.3]), [1, 2, 0]);
         assert_eq!(rank_modes(&[0.0, -0.0, 0.2]), [2, 1, 0]);
+    }
+
+    #[test]
+    fn argoverse_ties_rank_the_earlier_mode_first() {
+        assert_eq!(argoverse_rank_modes(&[0.5, 0.5]), [0, 1]);
+        assert_eq!(argoverse_rank_modes(&[0.25, 0.5, 0.25]), [1, 0, 2]);
+        assert_eq!(argoverse_rank_modes(&[0.1, 0.6, 0.3]), [1, 2, 0]);
+        assert_eq!(argoverse_rank_modes(&[0.0, -0.0, 0.2]), [2, 0, 1]);
+    }
+
+    /// By hand: gt (1, 0), (2, 0). Mode 0 (p 0.2): errors 0, 3 (ADE 1.5, FDE 3); mode 1
+    /// (p 0.6): errors 1, 1 (ADE 1, FDE 1); mode 2 (p 0.2): errors 0.5, 0.5. Argoverse order
+    /// 1, 0, 2 (the tie 0 / 2 by index). k = 1: mode 1, p̂ = 1, brier = 1. k = 2: modes 1, 0;
+    /// mode 1 (FDE 1 < 3), p̂ = 0.6 / 0.8 = 0.75, brier = 1 + 0.0625. k = 3: mode 2 (FDE 0.5),
+    /// p̂ = 0.2, minADE 0.5. (The devkit ranks mode 2 before mode 0, the later of the tie.)
+    #[test]
+    fn argoverse_metrics_by_hand() {
+        let gt = [Some([1.0, 0.0]), Some([2.0, 0.0])];
+        let modes = [
+            Mode::new(0.2, vec![[1.0, 0.0], [2.0, 3.0]]),
+            Mode::new(0.6, vec![[1.0, 1.0], [2.0, 1.0]]),
+            Mode::new(0.2, vec![[1.0, 0.5], [2.0, -0.5]]),
+        ];
+        let s = SampleMetrics::compute(&gt, &modes).unwrap().unwrap();
+        let c1 = s.argoverse_choice(1);
+        assert_eq!((c1.mode, c1.prob), (1, 1.0));
+        assert_eq!(s.argoverse_brier_min_fde(1), 1.0);
+        let c2 = s.argoverse_choice(2);
+        assert_eq!(c2.mode, 1);
+        assert!((c2.prob - 0.75).abs() < 1e-15);
+        assert_eq!(s.argoverse_min_ade(2), 1.0);
+        assert!((s.argoverse_brier_min_fde(2) - 1.0625).abs() < 1e-15);
+        assert_eq!(s.min_ade(2), 0.5, "the devkit's top 2 are modes 1 and 2");
+        let c3 = s.argoverse_choice(3);
+        assert_eq!(c3.mode, 2);
+        assert!((c3.prob - 0.2).abs() < 1e-15);
+        assert_eq!(s.argoverse_min_ade(3), 0.5);
+        assert_eq!(s.argoverse_min_fde(3), 0.5);
+        assert_eq!(s.argoverse_choice(0), c1, "k = 0 acts as 1");
+        assert_eq!(s.argoverse_choice(10), c3, "k is capped at M");
+        // Strict miss: an FDE of 1 misses at a threshold below 1 only.
+        assert!(!s.argoverse_miss(1, 1.0));
+        assert!(s.argoverse_miss(1, 1.0 - 1e-12));
+    }
+
+    /// minADE_k is the chosen mode's ADE: a mode of better ADE but worse FDE is not used.
+    #[test]
+    fn argoverse_min_ade_is_the_lowest_fde_modes_ade() {
+        let gt = [Some([1.0, 0.0]), Some([2.0, 0.0])];
+        let modes = [
+            Mode::new(0.5, vec![[1.0, 0.0], [2.0, 1.0]]), // ADE 0.5, FDE 1
+            Mode::new(0.5, vec![[1.0, 3.0], [2.0, 0.5]]), // ADE 1.75, FDE 0.5
+        ];
+        let s = SampleMetrics::compute(&gt, &modes).unwrap().unwrap();
+        assert_eq!(s.argoverse_min_ade(2), 1.75);
+        assert_eq!(
+            s.min_ade(2),
+            0.5,
+            "the devkit's minADE is the minimum over modes"
+        );
+        // Equal probabilities: Argoverse keeps mode 0 at k = 1, the devkit mode 1.
+        assert_eq!(s.argoverse_min_fde(1), 1.0);
+        assert_eq!(s.min_fde(1), 0.5);
     }
 
     #[test]

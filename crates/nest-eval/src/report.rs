@@ -2,6 +2,10 @@
 //!
 //! * [`metrics_markdown`] / [`metrics_json`]: one row per model, columns `minADE_k`,
 //!   `minFDE_k`, `MR_k` for every k any row has, then `NLL` and `brier-minFDE`.
+//! * [`argoverse_markdown`] / [`argoverse_json`]: the Argoverse 1 leaderboard columns
+//!   (argoverse-api semantics, [`crate::metrics`]) of rows whose summaries carry them:
+//!   `minADE_k`, `minFDE_k`, `MR_k` for every k, and `brier-minFDE_k` for every k > 1 (at k = 1
+//!   the renormalised probability is 1, so it equals `minFDE_1`).
 //! * [`horizon_markdown`] / [`horizon_json`]: the RMSE (m) of the most probable mode at
 //!   1, 2, 3, 4, 5 s, laid out like the MoCAD / highD tables of the NEST paper (rows models,
 //!   columns horizons, the best value of each column in bold).
@@ -66,6 +70,40 @@ fn columns(rows: &[ReportRow]) -> Vec<(String, Getter)> {
     cols
 }
 
+/// The Argoverse 1 columns of `rows` (module docs), in table order.
+fn argoverse_columns(rows: &[ReportRow]) -> Vec<(String, Getter)> {
+    let mut ks: Vec<usize> = rows
+        .iter()
+        .filter_map(|r| r.summary.argoverse.as_ref())
+        .flat_map(|a| a.at_k.iter().map(|a| a.k))
+        .collect();
+    ks.sort_unstable();
+    ks.dedup();
+    let at = |s: &Summary, k: usize| s.argoverse.as_ref().and_then(|a| a.at(k)).copied();
+    let mut cols: Vec<(String, Getter)> = Vec::new();
+    for &k in &ks {
+        cols.push((
+            format!("minADE_{k}"),
+            Box::new(move |s: &Summary| at(s, k).and_then(|a| a.min_ade)),
+        ));
+        cols.push((
+            format!("minFDE_{k}"),
+            Box::new(move |s: &Summary| at(s, k).and_then(|a| a.min_fde)),
+        ));
+        cols.push((
+            format!("MR_{k}"),
+            Box::new(move |s: &Summary| at(s, k).and_then(|a| a.miss_rate)),
+        ));
+    }
+    for &k in ks.iter().filter(|&&k| k > 1) {
+        cols.push((
+            format!("brier-minFDE_{k}"),
+            Box::new(move |s: &Summary| at(s, k).and_then(|a| a.brier_min_fde)),
+        ));
+    }
+    cols
+}
+
 fn cell(v: Option<f64>, decimals: usize) -> String {
     v.map_or_else(|| "-".into(), |v| format!("{v:.decimals$}"))
 }
@@ -88,7 +126,10 @@ fn markdown(header: &[String], body: &[Vec<String>]) -> String {
 
 /// The metrics table in Markdown (first columns: model, samples).
 pub fn metrics_markdown(rows: &[ReportRow]) -> String {
-    let cols = columns(rows);
+    table_markdown(rows, &columns(rows))
+}
+
+fn table_markdown(rows: &[ReportRow], cols: &[(String, Getter)]) -> String {
     let mut header = vec!["Model".to_string(), "samples".to_string()];
     header.extend(cols.iter().map(|(l, _)| l.clone()));
     let body: Vec<Vec<String>> = rows
@@ -102,10 +143,36 @@ pub fn metrics_markdown(rows: &[ReportRow]) -> String {
     markdown(&header, &body)
 }
 
+/// The Argoverse 1 table in Markdown (first columns: model, samples; the columns of the
+/// module docs; `-` for a row without them).
+pub fn argoverse_markdown(rows: &[ReportRow]) -> String {
+    table_markdown(rows, &argoverse_columns(rows))
+}
+
+/// The Argoverse 1 table as JSON, in [`metrics_json`]'s layout, plus `"miss_threshold"` per
+/// row (`null` for a row without the Argoverse metrics).
+pub fn argoverse_json(rows: &[ReportRow]) -> Value {
+    let mut value = table_json(rows, &argoverse_columns(rows));
+    if let Some(Value::Array(body)) = value.get_mut("rows") {
+        for (row, r) in body.iter_mut().zip(rows) {
+            if let Value::Object(m) = row {
+                m.insert(
+                    "miss_threshold".into(),
+                    json!(r.summary.argoverse.as_ref().map(|a| a.miss_threshold)),
+                );
+            }
+        }
+    }
+    value
+}
+
 /// The metrics table as JSON: `{"columns": [..], "rows": [{"name", "samples", "excluded",
 /// <column>: value or null}]}`.
 pub fn metrics_json(rows: &[ReportRow]) -> Value {
-    let cols = columns(rows);
+    table_json(rows, &columns(rows))
+}
+
+fn table_json(rows: &[ReportRow], cols: &[(String, Getter)]) -> Value {
     let body: Vec<Value> = rows
         .iter()
         .map(|r| {
@@ -113,7 +180,7 @@ pub fn metrics_json(rows: &[ReportRow]) -> Value {
             m.insert("name".into(), json!(r.name));
             m.insert("samples".into(), json!(r.summary.samples));
             m.insert("excluded".into(), json!(r.summary.excluded));
-            for (label, f) in &cols {
+            for (label, f) in cols {
                 m.insert(label.clone(), json!(f(&r.summary)));
             }
             Value::Object(m)
