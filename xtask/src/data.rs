@@ -137,6 +137,10 @@ pub struct SourceArgs {
     /// av2: the scored tracks (category 2) are targets too, besides the focal track.
     #[arg(long)]
     scored: bool,
+    /// av2: every scenario under `--path` (default: the bundled root: train, val, test and the
+    /// av2-api fixture), whatever `--split`.
+    #[arg(long)]
+    every_scenario: bool,
     /// argoverse1: every other track observed at all 50 steps is a target too, besides the
     /// AGENT (the training option).
     #[arg(long)]
@@ -167,6 +171,7 @@ impl SourceArgs {
             },
             av2: Av2Options {
                 scored_targets: self.scored,
+                every_scenario: self.every_scenario,
             },
             nuscenes: NuscenesOptions {
                 version: self.nuscenes_version.clone(),

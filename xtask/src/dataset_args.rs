@@ -33,6 +33,16 @@ pub struct DatasetArgs {
     /// target too, besides the AGENT (validation and test keep the protocol's AGENT only).
     #[arg(long)]
     pub extra_targets: bool,
+    /// av2: read every scenario under `--path` (default: the bundled root), `train/`, `val/`
+    /// and `test/` together, as the requested split: for a model trained on other data.
+    #[arg(long)]
+    pub every_scenario: bool,
+    /// Window the dataset with the model's `t_h` / `t_f` (the last `t_h` observed steps up to
+    /// the current one, the first `t_f` future ones) instead of the dataset protocol's: the
+    /// transfer of a model to a dataset of the same rate and a longer window (Argoverse 1 →
+    /// Argoverse 2: 20 of 50 observed, 30 of 60 future steps).
+    #[arg(long)]
+    pub model_window: bool,
 }
 
 impl DatasetArgs {
@@ -47,7 +57,10 @@ impl DatasetArgs {
                 stride: self.stride,
                 recordings: None,
             },
-            av2: Default::default(),
+            av2: nest_data::av2::Av2Options {
+                scored_targets: false,
+                every_scenario: self.every_scenario,
+            },
             nuscenes: Default::default(),
             ngsim: Default::default(),
             argoverse1: nest_data::argoverse1::Argoverse1Options {
@@ -67,7 +80,12 @@ impl DatasetArgs {
     /// Every sample of one split as `config`'s model reads it, built in parallel.
     pub fn samples(&self, split: Split, config: &NestConfig) -> anyhow::Result<Vec<Sample>> {
         let source = self.source(split)?;
-        let spec = config.sample_spec(&source.default_spec()?)?;
+        let mut base = source.default_spec()?;
+        if self.model_window {
+            base.history = config.t_h;
+            base.future = config.t_f;
+        }
+        let spec = config.sample_spec(&base)?;
         let (samples, _) = source
             .samples(&spec, None)
             .with_context(|| format!("reading the {split} split of {}", self.dataset))?;

@@ -61,6 +61,11 @@ pub struct Args {
     /// Erdős-Rényi reference graphs per sample for the small-world sigma.
     #[arg(long, default_value_t = 16)]
     references: usize,
+    /// Check the kinematic limits on the path sampled every this many seconds from the
+    /// present (0: at every step). At 10 Hz, real tracking noise alone breaks 10 m/s² at
+    /// every step of every ground truth (Argoverse 1); 0.5 s sees through it.
+    #[arg(long, default_value_t = 0.0)]
+    limit_interval: f64,
     /// Samples per batch.
     #[arg(long, default_value_t = 256)]
     batch_size: usize,
@@ -82,6 +87,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let options = DiagnoseOptions {
         min_agents: args.min_agents,
         references: args.references,
+        limit_interval_s: args.limit_interval,
         ..DiagnoseOptions::default()
     };
     if args.predictions.is_none() && (args.summary || args.checkpoint.len() > 1) {
@@ -260,7 +266,7 @@ fn summary_tables(rows: &[Row], min_agents: usize) -> String {
             None => out.push_str(&format!("| {} | 0 | no hypergraph |  |  |  |  |  |  |  |\n", r.name)),
         }
     }
-    out.push_str("\nGenerators and counterfactual hypergraphs (minADE_K / minFDE_K, m)\n\n| checkpoint | dead generators | implausible modes | minFDE_K plausible only | learned | empty | random | RMSE 5 s learned / empty / random |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    out.push_str("\nGenerators and counterfactual hypergraphs (minADE_K / minFDE_K, m)\n\n| checkpoint | dead generators | least ADE win rate | implausible modes (ground truth) | minFDE_K plausible only | learned | empty | random | RMSE 5 s learned / empty / random |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for r in rows {
         let m = &r.diagnosis.modes;
         let cell = |i: usize| {
@@ -270,11 +276,17 @@ fn summary_tables(rows: &[Row], min_agents: usize) -> String {
         };
         let rmse: Vec<String> = r.metrics.iter().map(|m| f2(m.rmse_5s)).collect();
         out.push_str(&format!(
-            "| {} | {} of {} | {:.2} % | {} | {} | {} | {} | {} |\n",
+            "| {} | {} of {} | {:.2} % | {:.2} % ({:.2} %) | {} | {} | {} | {} | {} |\n",
             r.name,
             m.dead.len(),
             m.generators.len(),
+            100.0
+                * m.generators
+                    .iter()
+                    .map(|g| g.ade_win_rate)
+                    .fold(f64::INFINITY, f64::min),
             100.0 * m.implausible_share,
+            100.0 * m.gt_implausible as f64 / m.samples.max(1) as f64,
             f2(m.metrics.plausible_min_fde),
             cell(0),
             cell(1),
@@ -295,7 +307,7 @@ fn summary_tables(rows: &[Row], min_agents: usize) -> String {
             )
         };
         out.push_str(&format!(
-            "| mean of {} | | | | {} | {} | {} | |\n",
+            "| mean of {} | | | | | {} | {} | {} | |\n",
             rows.len(),
             cell(0),
             cell(1),

@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
+use nest_data::registry::Source;
 use nest_data::{Sample, Split};
 use nest_eval::predictions::{PredictionRecord, write_predictions};
 use nest_eval::predictor::{predict_dataset, predict_dataset_with};
@@ -293,7 +294,7 @@ impl Rows {
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).
 #[derive(clap::Args)]
 pub struct CheckpointData {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
+    /// eth_ucy, highd, argoverse1, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
     /// checkpoint).
     #[arg(long)]
     pub dataset: Option<String>,
@@ -309,6 +310,20 @@ pub struct CheckpointData {
     /// train, val or test.
     #[arg(long, default_value = "test")]
     pub split: String,
+    /// av2: every scenario under `--path` (default: the bundled root), whatever the split:
+    /// the transfer of a model trained on other data (Argoverse 1).
+    #[arg(long)]
+    pub every_scenario: bool,
+    /// Window the data with the checkpoint's `t_h` / `t_f` instead of the dataset protocol's
+    /// (its rate must be the one the checkpoint was trained at): with `--dataset av2`, an
+    /// Argoverse 1 model on the last 20 observed and the first 30 future steps.
+    #[arg(long)]
+    pub model_window: bool,
+    /// argoverse1: the train split (the nn baseline's trajectories) holds the extra targets
+    /// too, as a model trained with `--extra-targets` saw them; the evaluated split keeps the
+    /// protocol's AGENT only.
+    #[arg(long)]
+    pub extra_targets: bool,
 }
 
 impl CheckpointData {
@@ -322,15 +337,21 @@ impl CheckpointData {
             .unwrap_or_else(|| (String::new(), None));
         let dataset = match (&self.dataset, rec_dataset.is_empty()) {
             (Some(d), _) => d.clone(),
-            (None, false) => rec_dataset,
+            (None, false) => rec_dataset.clone(),
             (None, true) => bail!("{} records no dataset: pass --dataset", path.display()),
         };
+        if self.model_window && !rec_dataset.is_empty() {
+            check_same_rate(&rec_dataset, &dataset)
+                .with_context(|| format!("--model-window with {}", path.display()))?;
+        }
         Ok(DatasetArgs {
             dataset,
             path: self.path.clone(),
             fold: self.fold.clone().or(rec_fold),
             stride: self.stride,
-            extra_targets: false,
+            extra_targets: self.extra_targets,
+            every_scenario: self.every_scenario,
+            model_window: self.model_window,
         })
     }
 
@@ -338,6 +359,30 @@ impl CheckpointData {
     pub fn split(&self) -> anyhow::Result<Split> {
         Ok(self.split.parse()?)
     }
+}
+
+/// `--model-window`: the model's steps are those of the dataset it was trained on
+/// (`trained`), so the dataset it reads (`read`) must have the same protocol rate.
+fn check_same_rate(trained: &str, read: &str) -> anyhow::Result<()> {
+    let rate = |name: &str| -> anyhow::Result<f64> {
+        let source = Source {
+            dataset: name.to_string(),
+            path: None,
+            fold: None,
+            split: Split::Test,
+            highd: Default::default(),
+            av2: Default::default(),
+            nuscenes: Default::default(),
+            ngsim: Default::default(),
+            argoverse1: Default::default(),
+        };
+        Ok(source.default_spec()?.rate_hz)
+    };
+    let (a, b) = (rate(trained)?, rate(read)?);
+    if (a - b).abs() > 1e-9 {
+        bail!("trained on {trained} at {a} Hz, {read} is {b} Hz");
+    }
+    Ok(())
 }
 
 /// The inference fast path of `ckpt` (it covers every configuration), unless `--candle` (then
@@ -811,6 +856,8 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             fold: Some(fold.to_string()),
             stride: 1,
             extra_targets: false,
+            every_scenario: false,
+            model_window: false,
         };
         let mut samples = data.samples(Split::Test, model.config())?;
         if args.target_only {
@@ -1085,6 +1132,18 @@ mod tests {
     struct Cli {
         #[command(flatten)]
         args: Args,
+    }
+
+    /// Argoverse 1 and 2 are both 10 Hz; ETH/UCY is 2.5 Hz and highD 5 Hz.
+    #[test]
+    fn model_window_needs_the_training_rate() {
+        check_same_rate("argoverse1", "av2").unwrap();
+        check_same_rate("argoverse1", "argoverse1").unwrap();
+        let err = check_same_rate("argoverse1", "eth_ucy")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("10 Hz") && err.contains("2.5 Hz"), "{err}");
+        assert!(check_same_rate("highd", "av2").is_err());
     }
 
     fn parse(argv: &[&str]) -> Args {

@@ -242,6 +242,8 @@ mod tests {
                 fold: Some("zara1".into()),
                 stride: 1,
                 extra_targets: false,
+                every_scenario: false,
+                model_window: false,
             },
             checkpoint: ckpt.to_path_buf(),
             split: "test".into(),

@@ -437,6 +437,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             fold: stored.fold.clone(),
             stride: stored.stride,
             extra_targets: stored.extra_targets,
+            every_scenario: false,
+            model_window: false,
         };
         (t, data, stored.train_limit, stored.target_only)
     } else {
@@ -595,6 +597,8 @@ pub(crate) mod tests {
                 fold: Some("zara1".into()),
                 stride: 1,
                 extra_targets: false,
+                every_scenario: false,
+                model_window: false,
             },
             config: Some(config.to_path_buf()),
             ablation: None,
@@ -624,6 +628,8 @@ pub(crate) mod tests {
                 fold: None,
                 stride: 1,
                 extra_targets: false,
+                every_scenario: false,
+                model_window: false,
             },
             config: None,
             ablation: None,
@@ -802,6 +808,8 @@ pub(crate) mod tests {
             fold: None,
             stride: 1,
             extra_targets: false,
+            every_scenario: false,
+            model_window: false,
         };
         let msg = format!(
             "{:#}",

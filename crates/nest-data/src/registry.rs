@@ -103,8 +103,8 @@ impl Source {
                     &self.highd,
                 )?))
             }
-            "av2" => Ok(Opened::Av2(Av2::load(
-                &self.av2_path(),
+            "av2" => Ok(Opened::Av2(Av2::from_scenarios(
+                &self.av2_scenarios()?,
                 self.split,
                 spec,
                 &self.av2,
@@ -186,7 +186,8 @@ impl Source {
                     .flat_map(|id| crate::highd::format::file_names(id).map(|n| dir.join(n)))
                     .collect())
             }
-            "av2" => Ok(crate::av2::scenario_dirs(&self.av2_path())?
+            "av2" => Ok(self
+                .av2_scenarios()?
                 .into_iter()
                 .flat_map(|s| std::iter::once(s.parquet).chain(s.map))
                 .collect()),
@@ -236,11 +237,24 @@ impl Source {
     /// The Argoverse 2 folder of the split: the bundled one, or `path/<split>` when `path`
     /// holds the dataset's `train/`, `val/`, `test/` layout, else `path` itself (one scenario
     /// folder or a folder of them, read as the requested split).
+    /// With [`Av2Options::every_scenario`]: the path itself (default: the bundled root).
     fn av2_path(&self) -> PathBuf {
         match &self.path {
+            None if self.av2.every_scenario => crate::av2::bundled_root(),
+            Some(p) if self.av2.every_scenario => p.clone(),
             None => crate::av2::bundled_root().join(self.split.name()),
             Some(p) if p.join(self.split.name()).is_dir() => p.join(self.split.name()),
             Some(p) => p.clone(),
+        }
+    }
+
+    /// The Argoverse 2 scenarios of the selection: those of [`Source::av2_path`], or with
+    /// [`Av2Options::every_scenario`] every one under it.
+    fn av2_scenarios(&self) -> Result<Vec<crate::av2::ScenarioPaths>> {
+        if self.av2.every_scenario {
+            crate::av2::every_scenario_dirs(&self.av2_path())
+        } else {
+            crate::av2::scenario_dirs(&self.av2_path())
         }
     }
 
@@ -267,7 +281,10 @@ impl Source {
             self.ngsim
         );
         if self.dataset == "av2" {
-            options += &format!(" scored_targets={}", self.av2.scored_targets);
+            options += &format!(
+                " scored_targets={} every_scenario={}",
+                self.av2.scored_targets, self.av2.every_scenario
+            );
         }
         if self.dataset == "argoverse1" {
             options += &format!(" extra_targets={}", self.argoverse1.extra_targets);

@@ -12,8 +12,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nest_data::av2::{
-    Av2, Av2Options, ScenarioPaths, bundled_root, parse_map, parse_scenario, read_scenario,
-    scenario_dirs,
+    Av2, Av2Options, ScenarioPaths, bundled_root, every_scenario_dirs, parse_map, parse_scenario,
+    read_scenario, scenario_dirs,
 };
 use nest_data::registry::Source;
 use nest_data::sample::{FEAT_COS, FEAT_SIN, FEAT_VX, FEAT_VY, FEAT_X, FEAT_Y};
@@ -566,4 +566,62 @@ fn a_folder_of_several_scenario_folders_loads_them_all_in_name_order() {
     );
     assert_eq!(ds.len(), 2);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `every_scenario`: the bundled root's four scenarios (train, val, test, the av2-api fixture)
+/// together, whatever the split, through the registry as `xtask eval --every-scenario` reads
+/// them, with the Argoverse 1 window (the last 20 observed steps, the first 30 future ones).
+#[test]
+fn every_scenario_reads_the_whole_root_with_any_window() {
+    let all = every_scenario_dirs(&bundled_root()).unwrap();
+    let ids: Vec<&str> = all.iter().map(|s| &s.id[..8]).collect();
+    // Sorted by path: av2-api_fixture/, test/, train/, val/.
+    assert_eq!(ids, ["0a1e6f0a", "0a0af725", "0a0a2bb7", "00a0ec58"]);
+    assert_eq!(
+        every_scenario_dirs(&bundled_root().join("val"))
+            .unwrap()
+            .len(),
+        1
+    );
+    let empty = std::env::temp_dir().join(format!("nest-av2-none-{}", std::process::id()));
+    std::fs::create_dir_all(empty.join("a/b")).unwrap();
+    assert!(matches!(
+        every_scenario_dirs(&empty),
+        Err(DataError::InvalidConfig { field: "path", .. })
+    ));
+    std::fs::remove_dir_all(&empty).unwrap();
+    for split in [Split::Train, Split::Test] {
+        let source = Source {
+            dataset: "av2".into(),
+            path: None,
+            fold: None,
+            split,
+            highd: Default::default(),
+            av2: Av2Options {
+                scored_targets: false,
+                every_scenario: true,
+            },
+            nuscenes: Default::default(),
+            ngsim: Default::default(),
+            argoverse1: Default::default(),
+        };
+        assert_eq!(source.source_files().unwrap().len(), 8, "{split}");
+        let spec = SampleSpec {
+            history: 20,
+            future: 30,
+            ..SampleSpec::av2()
+        };
+        let ds = source.open(&spec).unwrap();
+        let samples: Vec<_> = (0..ds.len()).map(|i| ds.get(i).unwrap()).collect();
+        assert_eq!(samples.len(), 4);
+        // The test scenario has no future; the three others have all 30 steps.
+        let with_future = samples
+            .iter()
+            .filter(|s| s.future_mask.iter().all(|&m| m))
+            .count();
+        assert_eq!(with_future, 3);
+        for s in &samples {
+            assert_eq!((s.agents[0].features.len(), s.future.len()), (20, 30));
+        }
+    }
 }

@@ -34,7 +34,14 @@
 //! - implausible modes ([`limits`]): a mode whose path, continued from the observed present
 //!   (and the step before it), has a step faster than the class's speed limit or a change of
 //!   velocity between consecutive steps above its acceleration limit; their share of all modes
-//!   and the probability mass they carry (mean over samples of the summed probabilities);
+//!   and the probability mass they carry (mean over samples of the summed probabilities).
+//!   With [`DiagnoseOptions::limit_interval_s`] the limits are checked on the path sampled
+//!   every `m = round(interval / Δt)` steps counting from the present (the point `m` steps
+//!   before it, the present, then the future steps `m, 2m, …`), with step `m Δt`: at 10 Hz
+//!   the tracking noise of real data (Argoverse 1: a median 20 m/s² between the last two
+//!   observed steps) breaks 10 m/s² on every ground truth, so a check at 0.1 s says nothing
+//!   about a mode. The ground truth is checked the same way, and the report records the
+//!   interval;
 //! - smoothness: mean `‖p_{t+1} − 2 p_t + p_{t−1}‖` (metres) over the path from the present on,
 //!   for all modes, for the most probable mode and for the ground truth;
 //! - the fastest speed and acceleration of the ground truth (the same computation), which the
@@ -158,10 +165,49 @@ fn continued(
     past[start..].iter().copied().chain(future).collect()
 }
 
+/// The path of [`continued`] sampled every `m ≥ 1` steps from the present: the history
+/// point `m` steps before the present, the present, then the future points `m, 2m, …`
+/// (`m = 1`: [`continued`]).
+fn continued_every(
+    history: Option<&[Option<[f64; 2]>]>,
+    future: impl Iterator<Item = Option<[f64; 2]>>,
+    m: usize,
+) -> Vec<Option<[f64; 2]>> {
+    let m = m.max(1);
+    let past = history.unwrap_or(&[]);
+    let mut path = Vec::new();
+    if past.len() > m {
+        path.push(past[past.len() - 1 - m]);
+    }
+    path.extend(past.last().copied());
+    path.extend(future.skip(m - 1).step_by(m));
+    path
+}
+
+/// The steps between the points at which the limits are checked: `round(interval / dt)`, at
+/// least 1.
+pub fn limit_stride(dt: f64, interval_s: f64) -> usize {
+    if dt > 0.0 && interval_s > dt {
+        (interval_s / dt).round().max(1.0) as usize
+    } else {
+        1
+    }
+}
+
 /// The kinematics of a mode continued from the record's present.
 pub fn mode_kinematics(record: &PredictionRecord, mode: &Mode) -> Kinematics {
-    let path = continued(record.history.as_deref(), mode.xy.iter().map(|&p| Some(p)));
-    Kinematics::of(&path, record.dt)
+    mode_kinematics_every(record, mode, 1)
+}
+
+/// The kinematics of a mode continued from the record's present, sampled every `m` steps
+/// (step `m Δt`; module docs).
+pub fn mode_kinematics_every(record: &PredictionRecord, mode: &Mode, m: usize) -> Kinematics {
+    let path = continued_every(
+        record.history.as_deref(),
+        mode.xy.iter().map(|&p| Some(p)),
+        m,
+    );
+    Kinematics::of(&path, record.dt * m.max(1) as f64)
 }
 
 /// Whether a mode of `record` breaks its class's [`limits`].
@@ -178,15 +224,19 @@ pub struct DiagnoseOptions {
     pub references: usize,
     /// Seed of the reference graphs (mixed with each sample id).
     pub seed: u64,
+    /// The interval (seconds) at which the kinematic limits are checked (module docs);
+    /// 0 or anything up to a record's step: every step.
+    pub limit_interval_s: f64,
 }
 
 impl Default for DiagnoseOptions {
-    /// At least 6 agents, 16 references, seed 0.
+    /// At least 6 agents, 16 references, seed 0, limits at every step.
     fn default() -> Self {
         DiagnoseOptions {
             min_agents: 6,
             references: 16,
             seed: 0,
+            limit_interval_s: 0.0,
         }
     }
 }
@@ -386,6 +436,8 @@ pub struct ModeReport {
     pub metrics: PlausibleMetrics,
     /// The limits used.
     pub limits: Vec<Limits>,
+    /// The interval at which they were checked, seconds (0: every step).
+    pub limit_interval_s: f64,
 }
 
 /// The whole diagnosis of a set of records.
@@ -429,7 +481,7 @@ pub fn diagnose(records: &[PredictionRecord], options: &DiagnoseOptions) -> Resu
         hypergraph: report(0),
         hypergraph_min_agents: report(options.min_agents),
         min_agents: options.min_agents,
-        modes: mode_report(records)?,
+        modes: mode_report(records, options.limit_interval_s)?,
     })
 }
 
@@ -562,7 +614,7 @@ struct GeneratorTally {
     implausible: u64,
 }
 
-fn mode_report(records: &[PredictionRecord]) -> Result<ModeReport> {
+fn mode_report(records: &[PredictionRecord], limit_interval_s: f64) -> Result<ModeReport> {
     let k = records.iter().map(|r| r.modes.len()).max().unwrap_or(0);
     let dt = records[0].dt;
     let config = MetricsConfig::new(&[k.max(1)], dt)?;
@@ -588,7 +640,15 @@ fn mode_report(records: &[PredictionRecord]) -> Result<ModeReport> {
         samples += 1;
         let limits = limits(r.class.as_deref());
         let kin: Vec<Kinematics> = r.modes.iter().map(|m| mode_kinematics(r, m)).collect();
-        let bad: Vec<bool> = kin.iter().map(|k| k.exceeds(&limits)).collect();
+        let stride = limit_stride(r.dt, limit_interval_s);
+        let bad: Vec<bool> = if stride == 1 {
+            kin.iter().map(|k| k.exceeds(&limits)).collect()
+        } else {
+            r.modes
+                .iter()
+                .map(|m| mode_kinematics_every(r, m, stride).exceeds(&limits))
+                .collect()
+        };
         let generator = |i: usize| r.modes[i].generator.unwrap_or(i);
         let errs: Vec<_> = errors.into_iter().flatten().collect();
         let argmin = |f: &dyn Fn(usize) -> f64| {
@@ -622,9 +682,17 @@ fn mode_report(records: &[PredictionRecord]) -> Result<ModeReport> {
         add(&mut smooth_top, &kin[top]);
         let gt_kin = Kinematics::of(&continued(r.history.as_deref(), r.gt.iter().copied()), r.dt);
         add(&mut smooth_gt, &gt_kin);
-        gt_speed = gt_speed.max(gt_kin.max_speed);
-        gt_accel = gt_accel.max(gt_kin.max_accel);
-        gt_bad += u64::from(gt_kin.exceeds(&limits));
+        let gt_lim = if stride == 1 {
+            gt_kin
+        } else {
+            Kinematics::of(
+                &continued_every(r.history.as_deref(), r.gt.iter().copied(), stride),
+                r.dt * stride as f64,
+            )
+        };
+        gt_speed = gt_speed.max(gt_lim.max_speed);
+        gt_accel = gt_accel.max(gt_lim.max_accel);
+        gt_bad += u64::from(gt_lim.exceeds(&limits));
         let kept: Vec<Mode> = r
             .modes
             .iter()
@@ -697,6 +765,7 @@ fn mode_report(records: &[PredictionRecord]) -> Result<ModeReport> {
             samples_without_plausible: without,
         },
         limits: LIMITS.to_vec(),
+        limit_interval_s,
     })
 }
 
@@ -861,7 +930,12 @@ impl Diagnosis {
             .iter()
             .map(|l| format!("{} {} m/s, {} m/s^2", l.class, l.max_speed, l.max_accel))
             .collect();
-        out.push_str(&format!("  limits: {}\n", limits.join("; ")));
+        let every = if m.limit_interval_s > 0.0 {
+            format!(" (checked every {} s)", m.limit_interval_s)
+        } else {
+            " (checked at every step)".to_string()
+        };
+        out.push_str(&format!("  limits: {}{every}\n", limits.join("; ")));
         out
     }
 }

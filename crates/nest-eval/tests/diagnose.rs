@@ -189,3 +189,70 @@ fn kinematics_of_hand_computed_paths() {
 fn empty_input_is_an_error() {
     assert!(diagnose(&[], &DiagnoseOptions::default()).is_err());
 }
+
+/// A 10 Hz vehicle at 10 m/s along x whose tracked positions carry an alternating 6 cm
+/// lateral noise (as real tracks do): at every step that noise alone is a change of velocity
+/// of 2.4 m/s in 0.1 s, 24 m/s², so the ground truth breaks the 10 m/s² limit; checked every
+/// 0.5 s (5 steps, noise ±0.24 m/s) it is 0.96 m/s². The noise-free mode is implausible at
+/// every step (its first step from the noisy present) and plausible at 0.5 s; a mode
+/// turning at a constant lateral 15 m/s² is implausible at both.
+#[test]
+fn the_limit_interval_sees_through_tracking_noise() {
+    let noisy = |t: i64| Some([t as f64, if t % 2 == 0 { 0.06 } else { -0.06 }]);
+    let history: Vec<_> = (-19..=0).map(noisy).collect();
+    let gt: Vec<_> = (1..=30).map(noisy).collect();
+    let clean = nest_eval::Mode::new(0.5, (1..=30).map(|t| [t as f64, 0.0]).collect());
+    let turning = nest_eval::Mode::new(
+        0.5,
+        (1..=30)
+            .map(|t| {
+                let s = t as f64 * 0.1;
+                [t as f64, 0.06 + 0.5 * 15.0 * s * s]
+            })
+            .collect(),
+    );
+    let record = nest_eval::PredictionRecord {
+        sample_id: "s".into(),
+        agent_id: "a".into(),
+        class: Some("vehicle".into()),
+        dt: 0.1,
+        gt,
+        modes: vec![clean, turning],
+        history: Some(history),
+        agents: None,
+        hyperedges: None,
+        alpha: None,
+        beta: None,
+    };
+    let every_step = diagnose(std::slice::from_ref(&record), &DiagnoseOptions::default())
+        .unwrap()
+        .modes;
+    assert_eq!(
+        (every_step.gt_implausible, every_step.implausible_modes),
+        (1, 2)
+    );
+    assert!(
+        (every_step.gt_max_accel - 24.0).abs() < 1e-9,
+        "{}",
+        every_step.gt_max_accel
+    );
+    assert_eq!(every_step.limit_interval_s, 0.0);
+    let options = DiagnoseOptions {
+        limit_interval_s: 0.5,
+        ..DiagnoseOptions::default()
+    };
+    let coarse = diagnose(&[record], &options).unwrap().modes;
+    assert_eq!((coarse.gt_implausible, coarse.implausible_modes), (0, 1));
+    assert!(
+        (coarse.gt_max_accel - 0.96).abs() < 1e-9,
+        "{}",
+        coarse.gt_max_accel
+    );
+    assert_eq!(coarse.generators[0].implausible_share, 0.0);
+    assert_eq!(coarse.generators[1].implausible_share, 1.0);
+    // Smoothness stays at full resolution.
+    assert_eq!(coarse.smoothness_gt, every_step.smoothness_gt);
+    assert_eq!(nest_eval::diagnose::limit_stride(0.1, 0.5), 5);
+    assert_eq!(nest_eval::diagnose::limit_stride(0.4, 0.5), 1);
+    assert_eq!(nest_eval::diagnose::limit_stride(0.4, 0.0), 1);
+}

@@ -92,6 +92,39 @@ pub fn scenario_dirs(path: &Path) -> Result<Vec<ScenarioPaths>> {
     Ok(found)
 }
 
+/// Every scenario folder under `path`, up to two levels down (`path`, `path/*`, `path/*/*`:
+/// one scenario folder, a folder of them, or the released root with `train/`, `val/`,
+/// `test/`), sorted by path; [`Av2Options::every_scenario`].
+///
+/// # Errors
+/// As [`scenario_dirs`].
+pub fn every_scenario_dirs(path: &Path) -> Result<Vec<ScenarioPaths>> {
+    let mut found = scenarios_in(path)?;
+    for dir in sorted_entries(path)? {
+        if dir.is_dir() {
+            found.extend(scenarios_in(&dir)?);
+            for sub in sorted_entries(&dir)? {
+                if sub.is_dir() {
+                    found.extend(scenarios_in(&sub)?);
+                }
+            }
+        }
+    }
+    if found.is_empty() {
+        return Err(DataError::InvalidConfig {
+            what: "av2",
+            field: "path",
+            reason: format!(
+                "no scenario_*.parquet in {} or two levels of its sub-folders",
+                path.display()
+            ),
+        });
+    }
+    found.sort_by(|a, b| a.parquet.cmp(&b.parquet));
+    found.dedup_by(|a, b| a.parquet == b.parquet);
+    Ok(found)
+}
+
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
     let entries = std::fs::read_dir(dir).map_err(|source| DataError::Io {
         path: dir.to_path_buf(),
@@ -144,6 +177,11 @@ fn scenarios_in(dir: &Path) -> Result<Vec<ScenarioPaths>> {
 pub struct Av2Options {
     /// Also make every scored track (category 2) a target, besides the focal track.
     pub scored_targets: bool,
+    /// Read every scenario under the path ([`every_scenario_dirs`]: the released root's
+    /// `train/`, `val/`, `test/` together), whatever the requested split: for a model trained
+    /// on other data (Argoverse 1), every Argoverse 2 scenario is held out.
+    #[serde(default)]
+    pub every_scenario: bool,
 }
 
 /// What one scenario held.
