@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
-# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone (default:
+# Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone
+# argoverse1 argoverse1-study (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -122,4 +123,33 @@ if has alone; then
   rm -rf runs/highd-E-target-seed0
   $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-target.json \
     --ablation E --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --target-only --out runs/highd-E-target-seed0
+fi
+
+# 6. Argoverse 1 (real vehicles, map-free): the 3,900 public sequences (ARGOVERSE1 names their
+#    folder; where to get them: crates/nest-data/data/argoverse1/README.md), the fixed split by
+#    sequence number, the AGENT plus every moving fully tracked vehicle as training targets
+#    (--extra-targets: 11,973 training samples), weights/argoverse1.json (the highway settings
+#    with 20 -> 30 steps), 8 epochs, seed 0: about 6 min on the 2 cores. `argoverse1-study`
+#    trains the seed study of weights/README.md with the same budget: full NEST (F), the
+#    ablations B (no small world) and C (pairwise graph) and the target-only model, seeds 0-2
+#    (F seed 0 is step `argoverse1`'s run), into runs/argoverse1-{F,B,C,target}-seed{0,1,2}.
+argoverse1_run() {
+  local name=$1 seed=$2
+  shift 2
+  rm -rf runs/argoverse1-$name-seed$seed
+  $X train --dataset argoverse1 --path "${ARGOVERSE1:?set ARGOVERSE1 to the folder of the Argoverse 1 sequences}" \
+    --extra-targets --config weights/argoverse1.json --epochs 8 --train-limit 0 --val-limit 0 \
+    --seed $seed "$@" --out runs/argoverse1-$name-seed$seed
+}
+if has argoverse1; then
+  argoverse1_run F 0 --ablation F
+  cp runs/argoverse1-F-seed0/best.safetensors weights/argoverse1.safetensors
+fi
+if has argoverse1-study; then
+  for s in 0 1 2; do
+    [[ $s == 0 ]] || argoverse1_run F $s --ablation F
+    argoverse1_run target $s --ablation F --target-only
+    argoverse1_run B $s --ablation B
+    argoverse1_run C $s --ablation C
+  done
 fi

@@ -38,6 +38,7 @@ fn load(dir: &Path, scored: bool) -> Av2 {
         &SampleSpec::av2(),
         &Av2Options {
             scored_targets: scored,
+            ..Av2Options::default()
         },
     )
     .unwrap()
