@@ -129,27 +129,30 @@ fi
 #    folder; where to get them: crates/nest-data/data/argoverse1/README.md), the fixed split by
 #    sequence number, the AGENT plus every moving fully tracked vehicle as training targets
 #    (--extra-targets: 11,973 training samples), weights/argoverse1.json (the highway settings
-#    with 20 -> 30 steps), 8 epochs, seed 0: about 6 min on the 2 cores. `argoverse1-study`
-#    trains the seed study of weights/README.md with the same budget: full NEST (F), the
-#    ablations B (no small world) and C (pairwise graph) and the target-only model, seeds 0-2
-#    (F seed 0 is step `argoverse1`'s run), into runs/argoverse1-{F,B,C,target}-seed{0,1,2}.
+#    with 20 -> 30 steps). The shipped model (step `argoverse1`): 12 epochs with the random
+#    rotation of +-15 degrees, seed 0, chosen on the validation part against the study's 8-epoch F
+#    (val minADE_6 1.656 against 1.736); about 13 min alone on the 2 cores (it was trained
+#    beside the study, 27 min). `argoverse1-study` trains the seed study of weights/README.md,
+#    one budget for all (8 epochs, no rotation): full NEST (F), the ablations B (no small world)
+#    and C (pairwise graph) and the model trained on the targets alone, seeds 0-2, into
+#    runs/argoverse1-{F,B,C,target}-seed{0,1,2} (3-12 min each).
 argoverse1_run() {
-  local name=$1 seed=$2
-  shift 2
-  rm -rf runs/argoverse1-$name-seed$seed
+  local out=$1 seed=$2 epochs=$3
+  shift 3
+  rm -rf runs/$out
   $X train --dataset argoverse1 --path "${ARGOVERSE1:?set ARGOVERSE1 to the folder of the Argoverse 1 sequences}" \
-    --extra-targets --config weights/argoverse1.json --epochs 8 --train-limit 0 --val-limit 0 \
-    --seed $seed "$@" --out runs/argoverse1-$name-seed$seed
+    --extra-targets --config weights/argoverse1.json --epochs $epochs --train-limit 0 --val-limit 0 \
+    --seed $seed "$@" --out runs/$out
 }
 if has argoverse1; then
-  argoverse1_run F 0 --ablation F
-  cp runs/argoverse1-F-seed0/best.safetensors weights/argoverse1.safetensors
+  argoverse1_run argoverse1-F-long 0 12 --rotation-deg 15
+  cp runs/argoverse1-F-long/best.safetensors weights/argoverse1.safetensors
 fi
 if has argoverse1-study; then
   for s in 0 1 2; do
-    [[ $s == 0 ]] || argoverse1_run F $s --ablation F
-    argoverse1_run target $s --ablation F --target-only
-    argoverse1_run B $s --ablation B
-    argoverse1_run C $s --ablation C
+    argoverse1_run argoverse1-F-seed$s $s 8 --ablation F
+    argoverse1_run argoverse1-target-seed$s $s 8 --ablation F --target-only
+    argoverse1_run argoverse1-B-seed$s $s 8 --ablation B
+    argoverse1_run argoverse1-C-seed$s $s 8 --ablation C
   done
 fi

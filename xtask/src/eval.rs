@@ -599,8 +599,8 @@ fn one_draws(
     let fde = mean_sd(&draws.iter().map(|d| d.1).collect::<Vec<_>>());
     let rmse = rmse.as_deref().map(mean_sd).zip(learned.2);
     let cells = |a: String, f: String, r: Option<String>| match (&rmse, r) {
-        (Some(_), Some(r)) => format!("| {a} | {f} | {r} |"),
-        _ => format!("| {a} | {f} |"),
+        (Some(_), Some(r)) => format!("{a} | {f} | {r} |"),
+        _ => format!("{a} | {f} |"),
     };
     println!(
         "{} hypergraph, {} draws (seeds {seed}..{}): mean ± standard deviation over the draws\n",
