@@ -107,6 +107,12 @@ fn presets_equal_the_configuration_recorded_in_the_shipped_checkpoints() {
         };
         assert_eq!(ckpt.config, expected, "{file}");
     }
+    // The Argoverse 1 model, written by this trainer in format 2.
+    let ckpt = Checkpoint::read(root().join("weights/argoverse1.safetensors"), &device).unwrap();
+    assert_eq!(ckpt.config, NestConfig::argoverse1());
+    assert_eq!(ckpt.config, settings("argoverse1.json"));
+    assert_eq!(ckpt.metadata()["format_version"], "2");
+    assert_eq!(ckpt.metadata()["run.dataset"], "argoverse1");
 }
 
 /// Every preset validates, and `Default` is the settings the shipped checkpoints share: the

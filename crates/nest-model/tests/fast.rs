@@ -240,6 +240,38 @@ fn fast_path_equals_candle_on_every_highway_model() {
     }
 }
 
+/// The shipped Argoverse 1 model (20 -> 30 steps at 10 Hz, no lanes) on the samples of the
+/// generated fixture sequences (`crates/nest-data/scripts/argoverse1_fixtures.py`; the real
+/// sequences are not redistributable), every target of both layouts.
+#[test]
+fn fast_path_equals_candle_on_the_argoverse1_model() {
+    let path = shipped("argoverse1");
+    let model = load_in(&path, DType::F32);
+    let spec = model
+        .config()
+        .sample_spec(&SampleSpec::argoverse1())
+        .unwrap();
+    let fixtures = root().join("crates/nest-data/tests/fixtures/argoverse1");
+    let mut samples = Vec::new();
+    for (dir, split) in [
+        ("released", Split::Train),
+        ("released", Split::Val),
+        ("numbered", Split::Train),
+        ("numbered", Split::Test),
+    ] {
+        let options = nest_data::argoverse1::Argoverse1Options {
+            extra_targets: true,
+        };
+        let data =
+            nest_data::argoverse1::Argoverse1::load(&fixtures.join(dir), split, &spec, &options)
+                .unwrap();
+        samples.extend((0..data.len()).map(|i| data.get(i).unwrap()));
+    }
+    assert!(samples.len() >= 4, "{} samples", samples.len());
+    let batch = Batch::collate(&samples, &Device::Cpu).unwrap();
+    compare("argoverse1", &model, || load_in(&path, DType::F64), &batch);
+}
+
 #[test]
 fn fast_path_of_a_checkpoint_equals_that_of_its_model() {
     let path = shipped("eth_ucy-zara1");
