@@ -534,6 +534,15 @@ impl Serialize for Summary {
     }
 }
 
+/// The ks of a summary's `minADE_{k}` keys, ascending.
+fn ks_of<'a>(keys: impl Iterator<Item = &'a String>) -> Vec<usize> {
+    let mut ks: Vec<usize> = keys
+        .filter_map(|key| key.strip_prefix("minADE_")?.parse().ok())
+        .collect();
+    ks.sort_unstable();
+    ks
+}
+
 impl<'de> Deserialize<'de> for Summary {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         use serde::de::Error;
@@ -558,12 +567,7 @@ impl<'de> Deserialize<'de> for Summary {
                 .ok_or_else(|| D::Error::custom(format!("missing {key:?}")))
                 .and_then(|v| num(v, key))
         };
-        let mut ks: Vec<usize> = map
-            .keys()
-            .filter_map(|key| key.strip_prefix("minADE_")?.parse().ok())
-            .collect();
-        ks.sort_unstable();
-        let at_k = ks
+        let at_k = ks_of(map.keys())
             .iter()
             .map(|&k| {
                 Ok(AtK {
@@ -601,12 +605,7 @@ impl<'de> Deserialize<'de> for Summary {
                     .get("miss_threshold")
                     .and_then(Value::as_f64)
                     .ok_or_else(|| D::Error::custom("argoverse1: missing \"miss_threshold\""))?;
-                let mut ks: Vec<usize> = av
-                    .keys()
-                    .filter_map(|key| key.strip_prefix("minADE_")?.parse().ok())
-                    .collect();
-                ks.sort_unstable();
-                let at_k = ks
+                let at_k = ks_of(av.keys())
                     .iter()
                     .map(|&k| {
                         Ok(ArgoverseAtK {

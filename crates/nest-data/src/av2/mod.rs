@@ -80,16 +80,21 @@ pub fn scenario_dirs(path: &Path) -> Result<Vec<ScenarioPaths>> {
         }
     }
     if found.is_empty() {
-        return Err(DataError::InvalidConfig {
-            what: "av2",
-            field: "path",
-            reason: format!(
-                "no scenario_*.parquet in {} or its sub-folders (give one scenario folder or a folder of them)",
-                path.display()
-            ),
-        });
+        return Err(no_scenario(
+            path,
+            "its sub-folders (give one scenario folder or a folder of them)",
+        ));
     }
     Ok(found)
+}
+
+/// The error of a path without scenarios (searched in `path` and `beyond`).
+fn no_scenario(path: &Path, beyond: &str) -> DataError {
+    DataError::InvalidConfig {
+        what: "av2",
+        field: "path",
+        reason: format!("no scenario_*.parquet in {} or {beyond}", path.display()),
+    }
 }
 
 /// Every scenario folder under `path`, up to two levels down (`path`, `path/*`, `path/*/*`:
@@ -111,14 +116,7 @@ pub fn every_scenario_dirs(path: &Path) -> Result<Vec<ScenarioPaths>> {
         }
     }
     if found.is_empty() {
-        return Err(DataError::InvalidConfig {
-            what: "av2",
-            field: "path",
-            reason: format!(
-                "no scenario_*.parquet in {} or two levels of its sub-folders",
-                path.display()
-            ),
-        });
+        return Err(no_scenario(path, "two levels of its sub-folders"));
     }
     found.sort_by(|a, b| a.parquet.cmp(&b.parquet));
     found.dedup_by(|a, b| a.parquet == b.parquet);
