@@ -24,6 +24,11 @@ def av_rows(doc):
     return {r["name"]: r for r in doc["argoverse1"]["rows"]}
 
 
+def model(doc):
+    """The Argoverse 1 row of the checkpoint (the first row, whatever its name)."""
+    return doc["argoverse1"]["rows"][0]
+
+
 def f(x, digits=3):
     return "-" if x is None else f"{x:.{digits}f}"
 
@@ -43,27 +48,31 @@ def main(folder):
     folder = Path(folder)
     main_doc = load(folder, "main")
     rows = av_rows(main_doc)
-    nest = rows["nest"]
+    nest = model(main_doc)
     n = nest["samples"]
-    target = [av_rows(load(folder, f"study-target-seed{s}"))["nest"] for s in range(3)]
+    target = [model(load(folder, f"study-target-seed{s}")) for s in range(3)]
     print(f"Test part ({n} sequences), Argoverse 1 metrics (argoverse-api semantics)\n")
     print("| method | " + " | ".join(AV) + " |")
     print("|---|" + "---:|" * len(AV))
-    names = [("nest", "**NEST (shipped)**"), ("cv", "constant velocity (1 mode)"),
+    names = [(nest["name"], "**NEST (shipped)**"), ("cv", "constant velocity (1 mode)"),
              ("mmcv", "cv-multi (6)"), ("nn", "nearest neighbour (6)")]
     for key, label in names:
         if key in rows:
             print(f"| {label} | " + " | ".join(f(rows[key][c]) for c in AV) + " |")
-    print("| NEST trained on the targets alone (seeds 0-2) | "
+    print("| NEST trained on the targets alone (seeds 0-2, the study's 8 epochs) | "
           + " | ".join(pm([t[c] for t in target]) for c in AV) + " |")
 
-    # The interaction of the shipped model.
-    learned = nest
-    empty = av_rows(load(folder, "empty"))["nest"]
-    alone = av_rows(load(folder, "target-only-input"))["nest"]
+    # The interaction of the shipped model, in the devkit's minADE_6 (the minimum over the six
+    # modes, as the draws are reported; minFDE_6 is the same in both semantics at k = M).
+    def devkit(doc):
+        return doc["rows"]["rows"][0]
+
+    learned = devkit(main_doc)
+    empty = devkit(load(folder, "empty"))
+    alone = devkit(load(folder, "target-only-input"))
     dp = load(folder, "degree-preserving")["draws"]
     k = 6
-    print("\nThe shipped model's interaction (test part, minADE_6 / minFDE_6, m)\n")
+    print("\nThe shipped model's interaction (test part; minADE_6: the minimum over the 6 modes)\n")
     print("| hypergraph | minADE_6 | minFDE_6 | minFDE_6 against learned |")
     print("|---|---:|---:|---:|")
     lf = learned["minFDE_6"]
@@ -78,8 +87,9 @@ def main(folder):
           f"| {100 * (m / lf - 1):+.2f} % (sd {100 * s / lf:.2f} %) |")
     print(f"| no neighbour in the input (`--target-only`) | {f(alone['minADE_6'])} "
           f"| {f(alone['minFDE_6'])} | {100 * (alone['minFDE_6'] / lf - 1):+.2f} % |")
+    gap = f"{(m - lf) / s:+.2f}" if s > 0 else "-"
     print("\nper draw minFDE_6: " + ", ".join(f"{x:.4f}" for x in fd)
-          + f"; learned {lf:.4f}; gap / sd = {(m - lf) / s:.2f}" if s > 0 else "")
+          + f"; learned {lf:.4f}; (mean - learned) / sd = {gap}")
 
     # The seed study.
     print("\nSeed study (same budget, test part, mean ± sample sd over seeds 0, 1, 2)\n")
@@ -88,7 +98,7 @@ def main(folder):
     labels = [("F", "F, full NEST"), ("B", "B, no small world"), ("C", "C, pairwise graph"),
               ("target", "trained on the targets alone")]
     for key, label in labels:
-        runs = [av_rows(load(folder, f"study-{key}-seed{s}"))["nest"] for s in range(3)]
+        runs = [model(load(folder, f"study-{key}-seed{s}")) for s in range(3)]
         cells = [pm([r[c] for r in runs]) for c in ["minADE_6", "minFDE_6", "MR_6",
                                                    "minADE_1", "minFDE_1"]]
         seeds = ", ".join(f"{r['minFDE_6']:.3f}" for r in runs)
@@ -113,7 +123,7 @@ def main(folder):
 
     av2 = load(folder, "av2")
     r2 = av_rows(av2)
-    print(f"\nArgoverse 2 (every bundled scenario with a future: {r2['nest']['samples']}), "
+    print(f"\nArgoverse 2 (every bundled scenario with a future: {model(av2)['samples']}), "
           "20 -> 30 steps\n")
     print("| method | " + " | ".join(AV) + " |")
     print("|---|" + "---:|" * len(AV))
