@@ -10,11 +10,23 @@ mod common;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
-use common::{Rng, flat, scene_batch, vb};
+use common::{Rng, flat, scene_batch};
 use nest_model::readout::co_members;
 use nest_model::{
     ClusteringMode, Hypergraph, HypergraphForming, NestConfig, Readout, RelativeReadout, Sampling,
+    seeded_var_builder,
 };
+
+/// The seed of the forming layer's weights: the memberships, and so who is a co-member of
+/// the target, depend on them (candle's own initialisation is not seeded, which made
+/// `agents_outside_the_targets_hyperedges_change_nothing` fail on draws where sample 0 had no
+/// co-member).
+const FORMING_SEED: u64 = 1;
+
+/// The readout's weights, seeded.
+fn seeded(varmap: &VarMap) -> candle_nn::VarBuilder<'static> {
+    seeded_var_builder(varmap, 2, DType::F32, &Device::Cpu)
+}
 
 fn cfg() -> NestConfig {
     NestConfig {
@@ -60,7 +72,7 @@ fn graph(
     let varmap = VarMap::new();
     let f = HypergraphForming::new(
         &common::with_clustering(cfg, ClusteringMode::Anchored),
-        vb(&varmap),
+        seeded_var_builder(&varmap, FORMING_SEED, DType::F32, &Device::Cpu),
     )
     .unwrap();
     f.forward(fa, valid, pos, ids, Sampling::Eval { seed: 3 })
@@ -95,7 +107,7 @@ fn co_members_are_the_agents_sharing_a_hyperedge_with_the_target() {
 fn agents_outside_the_targets_hyperedges_change_nothing() {
     let cfg = cfg();
     let varmap = VarMap::new();
-    let readout = RelativeReadout::new(&cfg, vb(&varmap).pp("relative")).unwrap();
+    let readout = RelativeReadout::new(&cfg, seeded(&varmap).pp("relative")).unwrap();
     let s = scene_batch(&[(8, 0, 11, "a"), (6, 2, 12, "b")], 0, cfg.hidden);
     let g = graph(&cfg, &s.fa, &s.valid, &s.pos, &s.ids);
     let co = co_members(&g);
@@ -150,7 +162,7 @@ fn agents_outside_the_targets_hyperedges_change_nothing() {
 fn a_target_alone_reads_its_own_row() {
     let cfg = cfg();
     let varmap = VarMap::new();
-    let readout = RelativeReadout::new(&cfg, vb(&varmap).pp("relative")).unwrap();
+    let readout = RelativeReadout::new(&cfg, seeded(&varmap).pp("relative")).unwrap();
     let s = scene_batch(&[(1, 2, 21, "alone")], 0, cfg.hidden);
     let g = graph(&cfg, &s.fa, &s.valid, &s.pos, &s.ids);
     let batch = batch_with(&s.pos, &s.valid, &s.ids, 6);
