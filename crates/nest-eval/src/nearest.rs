@@ -346,13 +346,7 @@ impl Predictor for NearestNeighbour {
                 self.history
             )));
         }
-        let target = batch.agents.narrow(1, 0, 1)?.squeeze(1)?.narrow(2, 0, 2)?; // [B, T_h, 2]
-        let xy = target.to_dtype(candle_core::DType::F64)?.to_vec3::<f64>()?;
-        let mask = batch
-            .agent_mask
-            .narrow(1, 0, 1)?
-            .squeeze(1)?
-            .to_vec2::<f32>()?; // [B, T_h]
+        let (xy, mask) = crate::predictor::target_observed(batch)?;
         (0..b)
             .into_par_iter()
             .map(|i| {

@@ -66,6 +66,19 @@ pub struct BaselinePredictor {
     pub seed: u64,
 }
 
+/// The target's observed local positions `[B][T_h][x, y]` and its mask `[B][T_h]` (1 =
+/// observed) of a batch: what the baselines read.
+pub(crate) fn target_observed(batch: &Batch) -> Result<(Vec<Vec<Vec<f64>>>, Vec<Vec<f32>>)> {
+    let target = batch.agents.narrow(1, 0, 1)?.squeeze(1)?.narrow(2, 0, 2)?; // [B, T_h, 2]
+    let xy = target.to_dtype(candle_core::DType::F64)?.to_vec3::<f64>()?;
+    let mask = batch
+        .agent_mask
+        .narrow(1, 0, 1)?
+        .squeeze(1)?
+        .to_vec2::<f32>()?; // [B, T_h]
+    Ok((xy, mask))
+}
+
 impl Predictor for BaselinePredictor {
     fn name(&self) -> String {
         self.baseline.name().to_string()
@@ -74,13 +87,7 @@ impl Predictor for BaselinePredictor {
     fn predict(&self, batch: &Batch) -> Result<Vec<Vec<Mode>>> {
         let (b, _, th, _) = batch.agents.dims4()?;
         let horizon = batch.future.dims3()?.1;
-        let target = batch.agents.narrow(1, 0, 1)?.squeeze(1)?.narrow(2, 0, 2)?; // [B, T_h, 2]
-        let xy = target.to_dtype(candle_core::DType::F64)?.to_vec3::<f64>()?;
-        let mask = batch
-            .agent_mask
-            .narrow(1, 0, 1)?
-            .squeeze(1)?
-            .to_vec2::<f32>()?; // [B, T_h]
+        let (xy, mask) = target_observed(batch)?;
         (0..b)
             .map(|i| {
                 let positions: Vec<[f64; 2]> =
