@@ -67,8 +67,11 @@ pub struct BaselinePredictor {
 }
 
 /// The target's observed local positions `[B][T_h][x, y]` and its mask `[B][T_h]` (1 =
-/// observed) of a batch: what the baselines read.
-pub(crate) fn target_observed(batch: &Batch) -> Result<(Vec<Vec<Vec<f64>>>, Vec<Vec<f32>>)> {
+/// observed).
+pub(crate) type TargetObserved = (Vec<Vec<Vec<f64>>>, Vec<Vec<f32>>);
+
+/// The [`TargetObserved`] of a batch: what the baselines read.
+pub(crate) fn target_observed(batch: &Batch) -> Result<TargetObserved> {
     let target = batch.agents.narrow(1, 0, 1)?.squeeze(1)?.narrow(2, 0, 2)?; // [B, T_h, 2]
     let xy = target.to_dtype(candle_core::DType::F64)?.to_vec3::<f64>()?;
     let mask = batch
