@@ -243,6 +243,13 @@ class NestConfig:
     size_prior: Optional[SizePrior] = SizePrior()
     ablation: str = "full"
     alpha_slope_floor: float = 0.0
+    #: ``ModeTarget``: ``"winner"`` or ``{"distance": {"temperature": T}}`` (training only).
+    mode_target: Any = "winner"
+    #: ``w_c``, the weight of generator 0's NLL on every sample (training only).
+    central_mode_weight: float = 0.0
+    #: ``nest_data::Kinematics``: ``"recorded"`` or ``{"smoothed": {"window_s": W}}`` (the
+    #: data pipeline's; the twin reads batches, so it only records it).
+    kinematics: Any = "recorded"
 
     # ----------------------------------------------------------------- presets
     # The defaults above are the settings every shipped checkpoint shares (``NestConfig::default``).
@@ -355,6 +362,11 @@ class NestConfig:
         for name, value, ok, text in ranges:
             if not ok:
                 raise ConfigError(name, f"must be {text}, got {value}")
+        _tagged("mode_target", self.mode_target, "winner", "distance", "temperature")
+        _tagged("kinematics", self.kinematics, "recorded", "smoothed", "window_s")
+        wc = self.central_mode_weight
+        if not (math.isfinite(wc) and wc >= 0.0):
+            raise ConfigError("central_mode_weight", f"must be finite and >= 0, got {wc}")
         self.clustering.validate()
         if self.size_prior is not None:
             self.size_prior.validate()
@@ -390,6 +402,8 @@ class NestConfig:
                 kwargs[name] = Clustering.from_json_value(value)
             elif name == "size_prior":
                 kwargs[name] = SizePrior.from_json_value(value)
+            elif name in ("mode_target", "kinematics"):
+                kwargs[name] = value
             else:
                 kwargs[name] = _coerce(name, value)
         return cls(**kwargs).validate()
@@ -491,7 +505,22 @@ class NestConfig:
 
 
 _FLOAT_FIELDS = ("tau", "min_scale", "fixed_alpha", "fixed_beta", "ste_temperature", "beta_max",
-                 "beta_min", "wta_epsilon", "alpha_slope_floor")
+                 "beta_min", "wta_epsilon", "alpha_slope_floor", "central_mode_weight")
+
+
+def _tagged(field: str, value: Any, unit: str, variant: str, key: str) -> None:
+    """Checks a serde enum of one unit variant and one variant with one positive number:
+    ``"unit"`` or ``{"variant": {"key": x}}`` with ``x`` finite and > 0."""
+    if value == unit:
+        return
+    ok = (isinstance(value, dict) and list(value) == [variant] and isinstance(value[variant], dict)
+          and list(value[variant]) == [key])
+    if not ok:
+        raise ConfigError("json", f"{field}: expected {unit!r} or {{{variant!r}: {{{key!r}: x}}}}, "
+                                  f"got {value!r}")
+    x = value[variant][key]
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not (math.isfinite(x) and x > 0):
+        raise ConfigError(field, f"the {variant} {key} must be finite and > 0, got {x!r}")
 
 #: Keys that only format 1 has.
 _V1_ONLY = ("clustering_score", "clustering_temperature", "anchor_sigma", "size_prior_weight",

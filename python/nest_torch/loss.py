@@ -6,7 +6,9 @@ Per sample with future ``y [t_f, 2]``, mask ``m [t_f]``, ``n = Σ_t m_t``:
    the lowest index);
 2. ``NLL_k = (1/n) Σ_t m_t Σ_c [ln(2 b) + |y − μ| / b]``; relaxed WTA:
    ``(1 − ε) NLL_{k*} + ε/(K − 1) Σ_{k ≠ k*} NLL_k`` (``ε = 0`` or ``K = 1``: the winner's);
-3. ``CE = −log_softmax(logits)_{k*}``.
+3. ``CE = −Σ_k q_k log_softmax(logits)_k``, ``q`` one-hot on ``k*`` (``mode_target``
+   ``"winner"``) or ``softmax(−ADE / T)`` (``{"distance": {"temperature": T}}``, detached);
+   a central mode weight ``w_c > 0`` adds ``w_c · NLL_0`` to step 2 on every sample.
 
 Batch values are means over the samples with a valid step; ``total = NLL + ce_weight · CE``
 (+ the size prior's ``weight ·`` :func:`membership_prior` of the hypergraph's memberships).
@@ -52,14 +54,22 @@ class NestLoss:
     wta_epsilon: float = 0.0
     #: The hyperedge-size prior (``None``: off).
     size_prior: Optional[SizePrior] = None
+    #: ``None``: the winner's one-hot; a float ``T``: the distance target ``softmax(−ADE / T)``.
+    distance_temperature: Optional[float] = None
+    #: ``w_c``: generator 0's NLL on every sample.
+    central_mode_weight: float = 0.0
 
     @classmethod
     def for_config(cls, cfg: NestConfig) -> "NestLoss":
         """The loss a model of ``cfg`` is trained with (``NestLoss::for_config``)."""
+        target = cfg.mode_target
         return cls(
             ce_weight=1.0,
             wta_epsilon=cfg.wta_epsilon,
             size_prior=cfg.size_prior,
+            distance_temperature=(None if target == "winner"
+                                  else float(target["distance"]["temperature"])),
+            central_mode_weight=cfg.central_mode_weight,
         )
 
     def __call__(
@@ -86,8 +96,14 @@ class NestLoss:
             nll_b = (nll_modes * w).sum(1)
         else:
             nll_b = (nll_modes * one_hot).sum(1)
+        if self.central_mode_weight > 0.0:
+            nll_b = nll_b + nll_modes[:, 0] * self.central_mode_weight
+        if self.distance_temperature is None:
+            target = one_hot
+        else:
+            target = torch.softmax(-ade / self.distance_temperature, dim=-1)
         log_p = torch.log_softmax(logits, dim=-1)
-        ce_b = -(log_p * one_hot).sum(1)
+        ce_b = -(log_p * target).sum(1)
         n_samples = has.sum().clamp(min=1.0)
         nll = (nll_b * has).sum() / n_samples
         ce = (ce_b * has).sum() / n_samples

@@ -110,6 +110,14 @@ struct GenerateArgs {
     /// Share of trucks among the vehicles.
     #[arg(long)]
     truck_share: Option<f64>,
+    /// Measurement noise on the written positions: the standard deviation `σ` of each
+    /// coordinate's error, metres (`nest_data::highd::generator::PositionNoise`; default none).
+    #[arg(long)]
+    position_noise: Option<f64>,
+    /// The measurement error's correlation time `τ`, seconds (0: white noise); with
+    /// `--position-noise`.
+    #[arg(long, default_value_t = 0.0, requires = "position_noise")]
+    noise_correlation: f64,
 }
 
 /// Which data to open (shared by the tasks that read a dataset split).
@@ -240,6 +248,12 @@ fn generate(args: &GenerateArgs) -> anyhow::Result<()> {
     };
     if let Some(share) = args.truck_share {
         config.truck_share = share;
+    }
+    if let Some(sigma_m) = args.position_noise {
+        config.position_noise = Some(nest_data::highd::generator::PositionNoise {
+            sigma_m,
+            correlation_s: args.noise_correlation,
+        });
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

@@ -47,6 +47,6 @@ pub use error::{DataError, Result};
 pub use frame::Frame2;
 pub use sample::{AgentHistory, LaneSample, Sample, SceneIndex};
 pub use scene::{MapLane, Scene, SceneMeta};
-pub use spec::SampleSpec;
+pub use spec::{Kinematics, SampleSpec};
 pub use split::Split;
 pub use track::{AgentClass, Track};

@@ -19,6 +19,12 @@
 //! from the nearest step that had one otherwise. Nothing is interpolated across a gap: a step
 //! without an annotation stays masked.
 //!
+//! With [`Kinematics::Smoothed`] the recorded columns are not read: at each annotated step
+//! (frame `f`) the track's positions at its native frames in `[f − W, f]` (`W` the window in
+//! frames) are fit by least squares with `p(t) = c₀ + c₁ t + c₂ t²`, `t` in seconds from `f`
+//! (so `t ≤ 0`), and the features are `v = c₁`, `a = 2 c₂` at `t = 0`; a step with fewer than
+//! three positions in its window (or a degenerate fit) takes the finite differences above.
+//!
 //! # Target heading
 //! The local x axis is the target's heading at the current step: the recorded heading if there
 //! is one, else the direction of its current velocity, else (a standing agent) the direction of
@@ -31,7 +37,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DataError, Result};
 use crate::frame::Frame2;
 use crate::scene::Scene;
-use crate::spec::SampleSpec;
+use crate::spec::{Kinematics, SampleSpec};
 use crate::split::Split;
 use crate::track::{AgentClass, Track};
 
@@ -280,7 +286,8 @@ impl SceneIndex {
         let hist_frames = &frames[..th];
 
         let target_steps = steps_of(track, hist_frames);
-        let heading = target_heading(track, cur_row, &target_steps, hist_frames, rate);
+        let how = spec.kinematics;
+        let heading = target_heading(track, cur_row, &target_steps, hist_frames, rate, how);
         let transform = Frame2::new([track.x[cur_row], track.y[cur_row]], heading);
         let origin = transform.origin;
 
@@ -313,11 +320,12 @@ impl SceneIndex {
             hist_frames,
             rate,
             &transform,
+            how,
         ));
         for &(_, ti) in &candidates {
             let t = &scene.tracks[ti];
             let steps = steps_of(t, hist_frames);
-            agents.push(history_of(t, &steps, hist_frames, rate, &transform));
+            agents.push(history_of(t, &steps, hist_frames, rate, &transform, how));
         }
 
         let mut future = Vec::with_capacity(tf);
@@ -400,31 +408,107 @@ fn recorded(
     Some(steps.iter().map(|s| s.map(|r| [a[r], b[r]])).collect())
 }
 
-/// World velocities at the sampled steps: recorded, or finite differences of the positions.
-fn velocities(
+/// World velocities and accelerations at the sampled steps (see the module docs,
+/// "Kinematics"): recorded, or finite differences of the positions and of those velocities;
+/// with [`Kinematics::Smoothed`] the causal quadratic fit where it has three positions.
+fn kinematics(
     track: &Track,
     steps: &[Option<usize>],
     frames: &[i64],
     rate: f64,
-) -> Vec<Option<[f64; 2]>> {
-    recorded(&track.vx, &track.vy, steps).unwrap_or_else(|| {
+    how: Kinematics,
+) -> (Vec<Option<[f64; 2]>>, Vec<Option<[f64; 2]>>) {
+    let from_positions = || {
         let pos: Vec<Option<[f64; 2]>> = steps
             .iter()
             .map(|s| s.map(|r| [track.x[r], track.y[r]]))
             .collect();
         finite_differences(&pos, frames, rate)
-    })
+    };
+    match how {
+        Kinematics::Recorded => {
+            let vel = recorded(&track.vx, &track.vy, steps).unwrap_or_else(from_positions);
+            let acc = recorded(&track.ax, &track.ay, steps)
+                .unwrap_or_else(|| finite_differences(&vel, frames, rate));
+            (vel, acc)
+        }
+        Kinematics::Smoothed { window_s } => {
+            let vel_fd = from_positions();
+            let acc_fd = finite_differences(&vel_fd, frames, rate);
+            let window = (window_s * rate).round().max(0.0) as i64;
+            let fits: Vec<Option<[[f64; 2]; 2]>> = steps
+                .iter()
+                .map(|s| s.and_then(|r| quadratic_fit_at(track, r, window, rate)))
+                .collect();
+            let vel = (0..steps.len())
+                .map(|k| fits[k].map(|f| f[0]).or(vel_fd[k]))
+                .collect();
+            let acc = (0..steps.len())
+                .map(|k| fits[k].map(|f| f[1]).or(acc_fd[k]))
+                .collect();
+            (vel, acc)
+        }
+    }
 }
 
-/// World accelerations: recorded, or finite differences of the velocities.
-fn accelerations(
+/// The causal least-squares quadratic through `track`'s positions at the rows whose frame lies
+/// in `[frames[row] − window, frames[row]]`: `[v, a]` (world, per second) at `frames[row]`, or
+/// `None` with fewer than three positions or a degenerate system.
+pub(crate) fn quadratic_fit_at(
     track: &Track,
-    steps: &[Option<usize>],
-    vel: &[Option<[f64; 2]>],
-    frames: &[i64],
+    row: usize,
+    window: i64,
     rate: f64,
-) -> Vec<Option<[f64; 2]>> {
-    recorded(&track.ax, &track.ay, steps).unwrap_or_else(|| finite_differences(vel, frames, rate))
+) -> Option<[[f64; 2]; 2]> {
+    let end = *track.frames.get(row)?;
+    // Normal equations of [1, t, t²] (t ≤ 0, seconds), summed over the window's rows.
+    let (mut m, mut bx, mut by, mut n) = ([[0.0f64; 3]; 3], [0.0f64; 3], [0.0f64; 3], 0usize);
+    for j in (0..=row).rev() {
+        let f = track.frames[j];
+        if f < end - window {
+            break;
+        }
+        let t = (f - end) as f64 / rate;
+        let basis = [1.0, t, t * t];
+        for a in 0..3 {
+            for b in 0..3 {
+                m[a][b] += basis[a] * basis[b];
+            }
+            bx[a] += basis[a] * track.x[j];
+            by[a] += basis[a] * track.y[j];
+        }
+        n += 1;
+    }
+    if n < 3 {
+        return None;
+    }
+    let cx = solve3(m, bx)?;
+    let cy = solve3(m, by)?;
+    Some([[cx[1], cy[1]], [2.0 * cx[2], 2.0 * cy[2]]])
+}
+
+/// `m c = b` for a symmetric positive semi-definite 3 × 3 `m` by Cramer's rule; `None` when
+/// `m` is (nearly) singular relative to its scale.
+fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |a: [[f64; 3]; 3]| {
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    };
+    let d = det(m);
+    let scale = m[0][0] * m[1][1] * m[2][2];
+    if !(d.is_finite() && scale > 0.0 && d.abs() > 1e-12 * scale) {
+        return None;
+    }
+    let mut c = [0.0; 3];
+    for (i, ci) in c.iter_mut().enumerate() {
+        let mut a = m;
+        for r in 0..3 {
+            a[r][i] = b[r];
+        }
+        *ci = det(a) / d;
+    }
+    Some(c)
 }
 
 /// World headings: recorded, else from the velocity, else carried from the nearest step.
@@ -461,11 +545,12 @@ fn target_heading(
     steps: &[Option<usize>],
     frames: &[i64],
     rate: f64,
+    how: Kinematics,
 ) -> f64 {
     if let Some(h) = &track.heading {
         return h[cur_row];
     }
-    let vel = velocities(track, steps, frames, rate);
+    let (vel, _) = kinematics(track, steps, frames, rate, how);
     if let Some(Some(v)) = vel.last() {
         if v[0].hypot(v[1]) > HEADING_MIN_SPEED {
             return v[1].atan2(v[0]);
@@ -489,9 +574,9 @@ fn history_of(
     frames: &[i64],
     rate: f64,
     tf: &Frame2,
+    how: Kinematics,
 ) -> AgentHistory {
-    let vel = velocities(track, steps, frames, rate);
-    let acc = accelerations(track, steps, &vel, frames, rate);
+    let (vel, acc) = kinematics(track, steps, frames, rate, how);
     let head = headings(track, steps, &vel);
     let mut features = Vec::with_capacity(steps.len());
     let mut mask = Vec::with_capacity(steps.len());

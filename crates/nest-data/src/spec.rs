@@ -5,6 +5,30 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{DataError, Result};
 
+/// Where the agents' velocity and acceleration features come from ([`crate::sample`],
+/// "Kinematics").
+///
+/// JSON: `"recorded"` or `{"smoothed": {"window_s": 1.0}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Kinematics {
+    /// The recorded columns where the dataset has them (highD's `xVelocity`, ...), else
+    /// finite differences of the positions over the sampled steps. Every spec before issue 32.
+    #[default]
+    Recorded,
+    /// From the positions alone, whatever the dataset records: at each observed step a
+    /// least-squares quadratic `p(t) = p + v t + a t² / 2` through the track's positions at its
+    /// native rate in the last `window_s` seconds up to that step (causal: nothing after the
+    /// step is read), whose `v` and `a` are the features; the smoothing of the NGSIM / highD
+    /// preprocessing of the literature, which takes the same estimate from real tracker output
+    /// and from a simulator's exact states. Fewer than three positions in the window: the
+    /// finite differences of [`Kinematics::Recorded`]'s fallback. `window_s` finite and > 0.
+    Smoothed {
+        /// The fit's window, seconds.
+        window_s: f64,
+    },
+}
+
 /// How samples are built.
 ///
 /// `history` counts the observed steps *including* the current one (`T_h`), `future` the
@@ -31,6 +55,9 @@ pub struct SampleSpec {
     /// `None`: the disc of radius `range_m`.
     #[serde(default)]
     pub lane_extent: Option<[f64; 4]>,
+    /// Where velocities and accelerations come from. Default [`Kinematics::Recorded`].
+    #[serde(default)]
+    pub kinematics: Kinematics,
 }
 
 impl SampleSpec {
@@ -45,6 +72,7 @@ impl SampleSpec {
             max_lanes: 0,
             lane_points: 0,
             lane_extent: None,
+            kinematics: Kinematics::Recorded,
         }
     }
 
@@ -60,6 +88,7 @@ impl SampleSpec {
             max_lanes: 8,
             lane_points: 20,
             lane_extent: None,
+            kinematics: Kinematics::Recorded,
         }
     }
 
@@ -80,6 +109,7 @@ impl SampleSpec {
             max_lanes: 64,
             lane_points: 20,
             lane_extent: Some([-20.0, 80.0, -50.0, 50.0]),
+            kinematics: Kinematics::Recorded,
         }
     }
 
@@ -94,6 +124,7 @@ impl SampleSpec {
             max_lanes: 128,
             lane_points: 20,
             lane_extent: None,
+            kinematics: Kinematics::Recorded,
         }
     }
 
@@ -110,6 +141,7 @@ impl SampleSpec {
             max_lanes: 0,
             lane_points: 0,
             lane_extent: None,
+            kinematics: Kinematics::Recorded,
         }
     }
 
@@ -175,6 +207,14 @@ impl SampleSpec {
                     "must be finite [x_min, x_max, y_min, y_max] with min < max",
                 );
             }
+        }
+        if let Kinematics::Smoothed { window_s } = self.kinematics
+            && !(window_s.is_finite() && window_s > 0.0)
+        {
+            return bad(
+                "kinematics",
+                "the smoothing window must be finite and > 0 s",
+            );
         }
         Ok(())
     }

@@ -95,6 +95,7 @@ pub fn crowd_samples(
         max_lanes: 0,
         lane_points: 0,
         lane_extent: None,
+        kinematics: crate::spec::Kinematics::Recorded,
     };
     let frames: Vec<i64> = (0..steps as i64).map(|t| t * 10).collect();
     targets.map(|t| index.build(t, &frames, &spec)).collect()

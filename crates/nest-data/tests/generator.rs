@@ -14,8 +14,8 @@ use approx::assert_abs_diff_eq;
 use nest_data::DataError;
 use nest_data::highd::format;
 use nest_data::highd::generator::{
-    GeneratorConfig, IdmParams, LaneChangeAccelerations, MobilParams, RecordingSummary, Side,
-    ballistic_update, generate, simulate, write_recording,
+    GeneratorConfig, IdmParams, LaneChangeAccelerations, MobilParams, PositionNoise,
+    RecordingSummary, Side, ballistic_update, generate, simulate, write_recording,
 };
 
 fn scratch(name: &str) -> PathBuf {
@@ -982,4 +982,129 @@ fn a_speed_limit_is_written_and_bounds_the_speeds() {
         assert!(m.f(k, "maxXVelocity") <= 1.15 * limit + 0.01);
     }
     assert!(files.summary.mean_speed < limit * 1.1 && files.summary.mean_speed > 15.0);
+}
+
+/// The position errors `noisy − clean` of every row of two simulations of the same recording,
+/// per track, after checking that the traffic (ids, frames, velocities) is the same.
+fn position_errors(noise: Option<PositionNoise>, seed: u64) -> Vec<Vec<[f64; 2]>> {
+    let base = GeneratorConfig {
+        duration: 40.0,
+        density: 20.0,
+        ..GeneratorConfig::default()
+    };
+    let clean = simulate(&base, 1, seed).unwrap();
+    let noisy = simulate(
+        &GeneratorConfig {
+            position_noise: noise,
+            ..base
+        },
+        1,
+        seed,
+    )
+    .unwrap();
+    assert_eq!(clean.tracks.len(), noisy.tracks.len());
+    clean
+        .tracks
+        .iter()
+        .zip(&noisy.tracks)
+        .map(|(c, n)| {
+            assert_eq!((c.id, c.rows.len()), (n.id, n.rows.len()));
+            c.rows
+                .iter()
+                .zip(&n.rows)
+                .map(|(a, b)| {
+                    assert_eq!(a.frame, b.frame);
+                    assert_eq!(a.x_velocity, b.x_velocity);
+                    assert_eq!(a.x_acceleration, b.x_acceleration);
+                    [b.x - a.x, b.y - a.y]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Standard deviation and lag-1 autocorrelation (within tracks) of one coordinate's errors.
+fn error_stats(errors: &[Vec<[f64; 2]>], c: usize) -> (f64, f64, f64) {
+    let all: Vec<f64> = errors.iter().flatten().map(|e| e[c]).collect();
+    let n = all.len() as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let var = all.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n;
+    let (mut num, mut pairs) = (0.0, 0.0);
+    for track in errors {
+        for w in track.windows(2) {
+            num += (w[0][c] - mean) * (w[1][c] - mean);
+            pairs += 1.0;
+        }
+    }
+    (mean, var.sqrt(), num / pairs / var)
+}
+
+#[test]
+fn position_noise_is_gauss_markov_with_the_configured_sigma_and_correlation() {
+    let (sigma, tau) = (0.05, 0.5);
+    let errors = position_errors(
+        Some(PositionNoise {
+            sigma_m: sigma,
+            correlation_s: tau,
+        }),
+        3,
+    );
+    let rho = (-1.0f64 / (25.0 * tau)).exp(); // 0.923 at the 25 Hz frames
+    for c in 0..2 {
+        let (mean, sd, r1) = error_stats(&errors, c);
+        assert!(mean.abs() < 0.01, "mean {mean}");
+        assert!((sd / sigma - 1.0).abs() < 0.1, "sd {sd}");
+        assert!(
+            (r1 - rho).abs() < 0.02,
+            "lag-1 correlation {r1} against {rho}"
+        );
+    }
+    // White noise: no correlation between frames.
+    let white = position_errors(
+        Some(PositionNoise {
+            sigma_m: 0.1,
+            correlation_s: 0.0,
+        }),
+        3,
+    );
+    let (_, sd, r1) = error_stats(&white, 0);
+    assert!((sd / 0.1 - 1.0).abs() < 0.05, "sd {sd}");
+    assert!(r1.abs() < 0.03, "lag-1 correlation {r1}");
+}
+
+#[test]
+fn zero_noise_changes_nothing_and_the_noise_is_seeded() {
+    let zero = position_errors(
+        Some(PositionNoise {
+            sigma_m: 0.0,
+            correlation_s: 0.3,
+        }),
+        5,
+    );
+    assert!(zero.iter().flatten().all(|e| e == &[0.0, 0.0]));
+    let noise = Some(PositionNoise {
+        sigma_m: 0.05,
+        correlation_s: 0.3,
+    });
+    let (a, b) = (position_errors(noise, 5), position_errors(noise, 5));
+    assert_eq!(a, b);
+    assert_ne!(a, position_errors(noise, 6));
+}
+
+#[test]
+fn bad_position_noise_is_refused_by_name() {
+    for (sigma_m, correlation_s, field) in [
+        (-0.1, 0.0, "position_noise.sigma_m"),
+        (f64::NAN, 0.0, "position_noise.sigma_m"),
+        (0.05, -1.0, "position_noise.correlation_s"),
+    ] {
+        let config = GeneratorConfig {
+            position_noise: Some(PositionNoise {
+                sigma_m,
+                correlation_s,
+            }),
+            ..GeneratorConfig::default()
+        };
+        assert_eq!(field_of(config), field);
+    }
 }

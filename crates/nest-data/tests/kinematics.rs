@@ -48,6 +48,7 @@ fn constant_acceleration_along_a_heading() {
         max_lanes: 0,
         lane_points: 0,
         lane_extent: None,
+        kinematics: nest_data::Kinematics::Recorded,
     };
     let window: Vec<i64> = (0..10).map(|k| 2 * k as i64).collect();
     let sample = SceneIndex::new(scene).build(0, &window, &spec).unwrap();
@@ -86,5 +87,119 @@ fn constant_acceleration_along_a_heading() {
     for (k, p) in sample.future.iter().enumerate() {
         let t = t_cur + (k + 1) as f64 * dt;
         assert!((f64::from(p[0]) - (s(t) - s(t_cur))).abs() < 1e-4 && p[1].abs() < 1e-4);
+    }
+}
+
+/// A one-track scene at 10 Hz with the given positions (x only, y = 0) and wrong recorded
+/// velocity and acceleration columns (the smoothed kinematics must not read them).
+fn scene_with(frames: Vec<i64>, x: Vec<f64>) -> Scene {
+    let n = frames.len();
+    let mut track = Track::from_positions("1", AgentClass::Vehicle, frames, x, vec![0.0; n]);
+    track.vx = Some(vec![99.0; n]);
+    track.vy = Some(vec![99.0; n]);
+    track.ax = Some(vec![99.0; n]);
+    track.ay = Some(vec![99.0; n]);
+    Scene {
+        meta: SceneMeta {
+            dataset: "synthetic".into(),
+            split: Split::Test,
+            scene_id: "smooth".into(),
+            file: "none".into(),
+            frame_rate: 10.0,
+        },
+        tracks: vec![track],
+        lanes: Vec::new(),
+    }
+}
+
+fn smoothed_spec(window_s: f64) -> SampleSpec {
+    SampleSpec {
+        history: 3,
+        future: 2,
+        rate_hz: 5.0,
+        range_m: 50.0,
+        max_agents: 4,
+        max_lanes: 0,
+        lane_points: 0,
+        lane_extent: None,
+        kinematics: nest_data::Kinematics::Smoothed { window_s },
+    }
+}
+
+#[test]
+fn smoothed_kinematics_recover_a_constant_acceleration_exactly() {
+    // x(t) = 2 + 5 t − 0.75 t² (decelerating at 1.5 m/s², still moving forwards).
+    let (v0, a) = (5.0, -1.5);
+    let frames: Vec<i64> = (0..30).collect();
+    let x = frames
+        .iter()
+        .map(|&f| {
+            let t = f as f64 / 10.0;
+            2.0 + v0 * t + 0.5 * a * t * t
+        })
+        .collect();
+    let scene = scene_with(frames, x);
+    // Steps at frames 10, 12, 14 (current), then 16, 18.
+    let window: Vec<i64> = (5..10).map(|k| 2 * k).collect();
+    let sample = SceneIndex::new(scene)
+        .build(0, &window, &smoothed_spec(0.8))
+        .unwrap();
+    for (k, f) in sample.target().features.iter().enumerate() {
+        let t = window[k] as f64 / 10.0;
+        assert!(
+            (f64::from(f[FEAT_VX]) - (v0 + a * t)).abs() < 1e-4,
+            "vx at step {k}: {}",
+            f[FEAT_VX]
+        );
+        assert!((f64::from(f[FEAT_AX]) - a).abs() < 1e-3, "ax at step {k}");
+        assert!(f64::from(f[FEAT_VY]).abs() < 1e-6 && f64::from(f[FEAT_AY]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn smoothed_kinematics_are_the_causal_least_squares_quadratic() {
+    // The current step (frame 8) has the window [4, 8] (0.4 s): positions 0, 0.5, 0.7, 1.6,
+    // 2.0 at t = −0.4 .. 0 s. The least-squares quadratic (numpy.linalg.lstsq on [1, t, t²])
+    // has slope 6.528571428571424 and second derivative 7.142857142857123 at t = 0.
+    let frames: Vec<i64> = (0..12).collect();
+    let mut x = vec![0.0; 12];
+    x[4..9].copy_from_slice(&[0.0, 0.5, 0.7, 1.6, 2.0]);
+    // After the current frame the track jumps: a causal fit never sees it.
+    x[9..12].copy_from_slice(&[50.0, -50.0, 70.0]);
+    let scene = scene_with(frames, x);
+    let window: Vec<i64> = vec![4, 6, 8, 10, 11];
+    let sample = SceneIndex::new(scene)
+        .build(0, &window, &smoothed_spec(0.4))
+        .unwrap();
+    let current = sample.target().features[2];
+    // The target frame's x axis is the (smoothed) velocity's direction, world +x here.
+    assert!(sample.transform.heading.abs() < 1e-12);
+    assert!((f64::from(current[FEAT_VX]) - 6.528571428571424).abs() < 1e-4);
+    assert!((f64::from(current[FEAT_AX]) - 7.142857142857123).abs() < 1e-3);
+    // The first step (frame 4) has the window [0, 4]: five zeros, so zero velocity.
+    let first = sample.target().features[0];
+    assert!(f64::from(first[FEAT_VX]).abs() < 1e-6);
+}
+
+#[test]
+fn a_window_of_two_positions_falls_back_to_finite_differences() {
+    // A 0.1 s window holds two positions: the fit needs three, so the features are the finite
+    // differences over the sampled steps (0.2 s apart), as without smoothing.
+    let frames: Vec<i64> = (0..12).collect();
+    let x: Vec<f64> = frames.iter().map(|&f| (f as f64 / 10.0).powi(2)).collect();
+    let scene = scene_with(frames, x.clone());
+    let window: Vec<i64> = vec![4, 6, 8, 10, 11];
+    let sample = SceneIndex::new(scene)
+        .build(0, &window, &smoothed_spec(0.1))
+        .unwrap();
+    let vx = f64::from(sample.target().features[2][FEAT_VX]);
+    assert!((vx - (x[8] - x[6]) / 0.2).abs() < 1e-5, "{vx}");
+}
+
+#[test]
+fn a_bad_smoothing_window_is_refused() {
+    for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let err = smoothed_spec(w).validate().unwrap_err().to_string();
+        assert!(err.contains("kinematics"), "{err}");
     }
 }

@@ -251,6 +251,28 @@ pub enum SizeTarget {
     Members(f64),
 }
 
+/// What the mode probabilities `P` are trained towards ([`crate::loss`], step 3): the
+/// cross-entropy's target distribution over the `K` modes.
+///
+/// JSON: `"winner"` or `{"distance": {"temperature": 0.5}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ModeTarget {
+    /// One-hot on the winner `k* = argmin_k ADE_k`: `P_k` learns how often mode `k` is the
+    /// closest, which with many similar modes (20 on pedestrians) is nearly uniform and does
+    /// not rank them. Every checkpoint before issue 32 was trained with it.
+    #[default]
+    Winner,
+    /// A soft target by distance to the truth, `q_k = softmax_k(−ADE_k / T)` (the distance-
+    /// based soft assignment of mixture predictors): `P_k` learns `E[q_k | x]`, which for
+    /// larger `T` ranks the modes by their expected error, so the most probable mode is the
+    /// one expected closest. `T` in metres, finite and > 0; `T → 0` is [`ModeTarget::Winner`].
+    Distance {
+        /// `T`, metres.
+        temperature: f64,
+    },
+}
+
 /// Which vertices the interaction feature `F_i` is read from (see [`crate::pooling`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -410,6 +432,20 @@ pub struct NestConfig {
     /// so no loss term can lift it: highway, docs/design). Default 0 (the plain sigmoid; the
     /// highway preset uses 0.05). Training only; must lie in `[0, 0.25]`.
     pub alpha_slope_floor: f64,
+    /// What the mode probabilities are trained towards ([`crate::loss`]). Default
+    /// [`ModeTarget::Winner`] (every checkpoint before issue 32). Training only.
+    pub mode_target: ModeTarget,
+    /// `w_c`: the weight of a *central mode*, generator 0's Laplace NLL added on every sample
+    /// whether it wins or not ([`crate::loss`], step 2): one generator trained as a regression
+    /// head towards the conditional median, beside the `K − 1` others that specialise by
+    /// winner-takes-all. Default 0 (off, every checkpoint before issue 32). Training only;
+    /// finite and `>= 0`.
+    pub central_mode_weight: f64,
+    /// Where the agents' velocity and acceleration features come from
+    /// ([`nest_data::Kinematics`]); [`NestConfig::sample_spec`] puts it into the spec, so the
+    /// model reads them the same way in training, evaluation and inference. Default
+    /// [`nest_data::Kinematics::Recorded`] (every checkpoint before issue 32).
+    pub kinematics: nest_data::Kinematics,
 }
 
 /// The settings every shipped checkpoint shares (issue 12's groups), at the default sizes;
@@ -452,6 +488,9 @@ impl Default for NestConfig {
             }),
             ablation: Ablation::Full,
             alpha_slope_floor: 0.0,
+            mode_target: ModeTarget::Winner,
+            central_mode_weight: 0.0,
+            kinematics: nest_data::Kinematics::Recorded,
         }
     }
 }
@@ -536,7 +575,8 @@ impl NestConfig {
     }
 
     /// The dataset spec this model reads: `base` with `max_agents` lowered to
-    /// [`NestConfig::max_agents`] when that is set.
+    /// [`NestConfig::max_agents`] when that is set and the model's
+    /// [`NestConfig::kinematics`].
     ///
     /// # Errors
     /// [`ModelError::Config`] when the spec's history or future length differs from `t_h` /
@@ -552,6 +592,7 @@ impl NestConfig {
             });
         }
         let mut spec = base.clone();
+        spec.kinematics = self.kinematics;
         if let Some(n) = self.max_agents {
             spec.max_agents = spec.max_agents.min(n);
         }
@@ -730,6 +771,31 @@ impl NestConfig {
                 }
                 _ => {}
             }
+        }
+        if let ModeTarget::Distance { temperature } = self.mode_target
+            && !positive(temperature)
+        {
+            return fail(
+                "mode_target",
+                format!(
+                    "the distance target's temperature must be finite and > 0, got {temperature}"
+                ),
+            );
+        }
+        if let nest_data::Kinematics::Smoothed { window_s } = self.kinematics
+            && !positive(window_s)
+        {
+            return fail(
+                "kinematics",
+                format!("the smoothing window must be finite and > 0 s, got {window_s}"),
+            );
+        }
+        let wc = self.central_mode_weight;
+        if !(wc.is_finite() && wc >= 0.0) {
+            return fail(
+                "central_mode_weight",
+                format!("must be finite and >= 0, got {wc}"),
+            );
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {
             return fail(

@@ -65,7 +65,7 @@ pub use attention::MultiHeadAttention;
 pub use checkpoint::Checkpoint;
 pub use config::{
     ANCHOR_SIGMA, Ablation, AlphaContext, Clustering, ClusteringMode, ClusteringScore, Decoder,
-    NestConfig, Readout, SizePrior, SizeTarget, VertexUpdate,
+    ModeTarget, NestConfig, Readout, SizePrior, SizeTarget, VertexUpdate,
 };
 pub use diagnostics::HypergraphMode;
 pub use encoder::{AgentEncoder, TransformerEncoderLayer, target_feature};

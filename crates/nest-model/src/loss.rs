@@ -1,5 +1,5 @@
 //! The training loss: winner-takes-all Laplace negative log-likelihood plus the
-//! cross-entropy of the mode probabilities towards the winner.
+//! cross-entropy of the mode probabilities towards the winner (or a soft target by distance).
 //!
 //! Paper: *Multi-modal Predictor* and *Problem Formulation* (Laplace parameters per mode and
 //! step, mode probabilities `P_i`); the paper does not state its loss, this is the standard
@@ -11,7 +11,14 @@
 //! 2. `NLL = (1/n) Σ_t m_t Σ_{c∈{x,y}} [ln(2 b_{k*,t,c}) + |y_{t,c} − μ_{k*,t,c}| / b_{k*,t,c}]`,
 //!    the negative log-likelihood of the two independent Laplace coordinates, averaged over
 //!    the valid steps;
-//! 3. `CE = −log_softmax(logits)_{k*}` (stable: computed from logits, not from `P`).
+//! 3. `CE = −Σ_k q_k log_softmax(logits)_k` (stable: computed from logits, not from `P`)
+//!    towards the target distribution `q` of [`NestLoss::mode_target`]: one-hot on `k*`
+//!    ([`ModeTarget::Winner`], `CE = −log P_{k*}`), or by distance,
+//!    `q_k = softmax_k(−ADE_k / T)` ([`ModeTarget::Distance`], detached like the winner).
+//!
+//! Central mode ([`NestLoss::central_mode_weight`] `w_c > 0`): step 2 adds `w_c · NLL_0`, the
+//! NLL of generator 0 on every sample (its weight is then `w_c` plus its winner-takes-all
+//! weight): one mode trained as a regression head.
 //!
 //! Relaxed winner-takes-all ([`NestLoss::wta_epsilon`] `ε > 0`, Rupprecht et al., ICCV 2017):
 //! step 2 becomes `NLL = (1 − ε) NLL_{k*} + ε/(K − 1) Σ_{k ≠ k*} NLL_k`, so a generator that
@@ -42,7 +49,7 @@
 
 use candle_core::{D, DType, Tensor};
 
-use crate::config::{NestConfig, SizePrior, SizeTarget};
+use crate::config::{ModeTarget, NestConfig, SizePrior, SizeTarget};
 use crate::error::Result;
 use crate::norm::check_shape;
 use crate::predictor::Prediction;
@@ -54,7 +61,8 @@ pub struct LossParts {
     pub total: Tensor,
     /// Scalar Laplace NLL of the winning modes.
     pub nll: Tensor,
-    /// Scalar cross-entropy of `P` towards the winning modes.
+    /// Scalar cross-entropy of `P` towards the target distribution (the winning modes, or
+    /// the distance target).
     pub ce: Tensor,
     /// `[B]` u32 index of each sample's winning mode (lowest `ADE`; the cross-entropy's target).
     pub winner: Tensor,
@@ -75,6 +83,11 @@ pub struct NestLoss {
     /// The hyperedge-size prior ([`membership_prior`]), added by [`crate::NestModel::loss`].
     /// Default `None` (off).
     pub size_prior: Option<SizePrior>,
+    /// The cross-entropy's target over the modes. Default [`ModeTarget::Winner`].
+    pub mode_target: ModeTarget,
+    /// `w_c`, the weight of generator 0's NLL on every sample (the central mode), `>= 0`.
+    /// Default 0 (off).
+    pub central_mode_weight: f64,
 }
 
 impl Default for NestLoss {
@@ -83,18 +96,23 @@ impl Default for NestLoss {
             ce_weight: 1.0,
             wta_epsilon: 0.0,
             size_prior: None,
+            mode_target: ModeTarget::Winner,
+            central_mode_weight: 0.0,
         }
     }
 }
 
 impl NestLoss {
     /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
-    /// [`NestConfig::size_prior`], `ce_weight` 1.
+    /// [`NestConfig::size_prior`], [`NestConfig::mode_target`],
+    /// [`NestConfig::central_mode_weight`], `ce_weight` 1.
     pub fn for_config(cfg: &NestConfig) -> Self {
         NestLoss {
             ce_weight: 1.0,
             wta_epsilon: cfg.wta_epsilon,
             size_prior: cfg.size_prior,
+            mode_target: cfg.mode_target,
+            central_mode_weight: cfg.central_mode_weight,
         }
     }
 
@@ -178,14 +196,26 @@ impl NestLoss {
             let eps = self.wta_epsilon;
             let others = one_hot.affine(-1.0, 1.0)?; // [B, K]
             let w = ((&one_hot * (1.0 - eps))? + (others * (eps / (k - 1) as f64))?)?;
-            (nll_modes * w)?.sum(1)?
+            (&nll_modes * w)?.sum(1)?
         } else {
-            (nll_modes * &one_hot)?.sum(1)? // [B]
+            (&nll_modes * &one_hot)?.sum(1)? // [B]
+        };
+        let nll_b = if self.central_mode_weight > 0.0 {
+            let central = nll_modes.narrow(1, 0, 1)?.squeeze(1)?; // [B]
+            (nll_b + (central * self.central_mode_weight)?)?
+        } else {
+            nll_b
         };
 
-        // 3. Cross-entropy towards the winner.
+        // 3. Cross-entropy towards the target distribution over the modes.
+        let target = match self.mode_target {
+            ModeTarget::Winner => one_hot,
+            ModeTarget::Distance { temperature } => {
+                candle_nn::ops::softmax(&ade.affine(-1.0 / temperature, 0.0)?, D::Minus1)?
+            }
+        }; // [B, K], rows sum to 1, no gradient (`ade` is detached)
         let log_p = candle_nn::ops::log_softmax(&prediction.logits, D::Minus1)?;
-        let ce_b = (log_p * &one_hot)?.sum(1)?.neg()?; // [B]
+        let ce_b = (log_p * &target)?.sum(1)?.neg()?; // [B]
 
         let (nll, ce) = match norm {
             None => {

@@ -370,6 +370,27 @@ fn validate_names_the_offending_field() {
             },
             "size_prior",
         ),
+        (
+            NestConfig {
+                mode_target: nest_model::ModeTarget::Distance { temperature: 0.0 },
+                ..base.clone()
+            },
+            "mode_target",
+        ),
+        (
+            NestConfig {
+                central_mode_weight: -0.5,
+                ..base.clone()
+            },
+            "central_mode_weight",
+        ),
+        (
+            NestConfig {
+                central_mode_weight: f64::INFINITY,
+                ..base.clone()
+            },
+            "central_mode_weight",
+        ),
     ];
     for (cfg, expected) in cases {
         match cfg.validate() {
@@ -415,4 +436,23 @@ fn ablation_switches_follow_the_paper_table() {
     };
     assert_eq!(single.predictor_modes(), 1);
     assert_eq!(NestConfig::eth_ucy().predictor_modes(), 20);
+}
+
+#[test]
+fn the_mode_target_reads_from_json_and_defaults_to_the_winner() {
+    let cfg = NestConfig::from_json(
+        r#"{"modes": 20, "mode_target": {"distance": {"temperature": 0.5}}, "central_mode_weight": 1.0}"#,
+    )
+    .unwrap();
+    assert_eq!(
+        cfg.mode_target,
+        nest_model::ModeTarget::Distance { temperature: 0.5 }
+    );
+    assert_eq!(cfg.central_mode_weight, 1.0);
+    // A configuration without them (every checkpoint before issue 32) trains as before.
+    let old = NestConfig::from_json(r#"{"modes": 20}"#).unwrap();
+    assert_eq!(old.mode_target, nest_model::ModeTarget::Winner);
+    assert_eq!(old.central_mode_weight, 0.0);
+    let back = NestConfig::from_json(&cfg.to_json().unwrap()).unwrap();
+    assert_eq!(back, cfg);
 }

@@ -204,3 +204,104 @@ fn relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1() {
     let grad = flat(g.get(&loc).unwrap());
     assert!(grad[..4].iter().any(|&x| x != 0.0), "{grad:?}");
 }
+
+#[test]
+fn the_distance_target_weights_the_cross_entropy_by_softmax_of_minus_ade_over_t() {
+    use nest_model::ModeTarget;
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    // ADE: mode 0 1.5, mode 1 0.25 (see nll_and_ce_match_the_hand_computation).
+    let t = 0.5;
+    let q0 = 1.0 / (1.0 + ((1.5f64 - 0.25) / t).exp()); // e^{-3} / (e^{-3} + e^{-0.5})
+    let q1 = 1.0 - q0;
+    let lse = (0.3f64.exp() + (-0.2f64).exp()).ln();
+    let want = -(q0 * (0.3 - lse) + q1 * (-0.2 - lse));
+    let soft = NestLoss {
+        mode_target: ModeTarget::Distance { temperature: t },
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close_to(scalar(&soft.ce), want, 1e-6);
+    // The NLL, winner and min ADE are those of the hard target.
+    let hard = NestLoss::default().forward(&p, &future, &mask).unwrap();
+    close_to(scalar(&soft.nll), scalar(&hard.nll), 1e-7);
+    assert_eq!(soft.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    // A small temperature is the winner's one-hot; a large one is uniform.
+    let sharp = NestLoss {
+        mode_target: ModeTarget::Distance { temperature: 1e-3 },
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close_to(scalar(&sharp.ce), ce_of_mode_1(), 1e-6);
+    let flat_t = NestLoss {
+        mode_target: ModeTarget::Distance { temperature: 1e6 },
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close_to(
+        scalar(&flat_t.ce),
+        -0.5 * ((0.3 - lse) + (-0.2 - lse)),
+        1e-5,
+    );
+    // The gradient of the logits is P − q: it pushes P towards the soft target.
+    let logits = Var::from_tensor(&p.logits).unwrap();
+    let p2 = Prediction {
+        logits: logits.as_tensor().clone(),
+        ..p
+    };
+    let parts = NestLoss {
+        mode_target: ModeTarget::Distance { temperature: t },
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    let g = parts.total.backward().unwrap();
+    let grad = flat(g.get(&logits).unwrap());
+    let p0 = (0.3 - lse).exp();
+    close_to(grad[0] as f64, p0 - q0, 1e-6);
+    close_to(grad[1] as f64, (1.0 - p0) - q1, 1e-6);
+}
+
+#[test]
+fn the_central_mode_adds_generator_0s_nll_on_every_sample() {
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    let ln2 = 2f64.ln();
+    let nll_1 = ln2 + 0.25; // the winner's, as in relaxed_wta_weights_the_losers_by_epsilon_over_k_minus_1
+    let nll_0 = 2.0 * ln2 + 1.5;
+    let w = 0.7;
+    let loc = Var::from_tensor(&p.loc).unwrap();
+    let p2 = Prediction {
+        loc: loc.as_tensor().clone(),
+        ..p
+    };
+    let parts = NestLoss {
+        central_mode_weight: w,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    close_to(scalar(&parts.nll), nll_1 + w * nll_0, 1e-6);
+    // With the relaxed WTA the two weights add: (1 − ε) NLL_1 + (ε + w) NLL_0.
+    let eps = 0.2;
+    let both = NestLoss {
+        central_mode_weight: w,
+        wta_epsilon: eps,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    close_to(
+        scalar(&both.nll),
+        (1.0 - eps) * nll_1 + (eps + w) * nll_0,
+        1e-6,
+    );
+    // Generator 0 loses, and still gets a gradient: d/dμ of w |y − μ| / b at step 1, x
+    // (μ = 0, y = 2, b = 1) is −w / (n = 2).
+    let g = parts.total.backward().unwrap();
+    let grad = flat(g.get(&loc).unwrap());
+    close_to(grad[2] as f64, -w / 2.0, 1e-6);
+}

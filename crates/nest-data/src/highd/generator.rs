@@ -86,7 +86,10 @@
 //! # Determinism
 //! Recording `id` draws from `ChaCha8Rng::seed_from_u64(seed)` on stream `id`
 //! (`set_stream`), and every step iterates vehicles in a fixed order, so the same configuration
-//! and seed give byte-identical files; recordings are generated in parallel (rayon).
+//! and seed give byte-identical files; recordings are generated in parallel (rayon). The
+//! measurement noise ([`PositionNoise`]) draws from its own stream, `2³² + id` of the same
+//! seed, each track from its own offset in it, so a recording without noise is the same as
+//! before and the noise does not change the traffic.
 
 mod config;
 mod idm;
@@ -100,7 +103,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-pub use config::{FRAME_RATE, GeneratorConfig};
+pub use config::{FRAME_RATE, GeneratorConfig, PositionNoise};
 pub use idm::{IdmParams, MIN_GAP, ballistic_update};
 pub use mobil::{LaneChangeAccelerations, MobilParams, Side};
 pub use output::{Class, RecordingSummary, Track, TrackMeta, TrackRow};
@@ -123,11 +126,62 @@ fn recording_rng(seed: u64, id: u32) -> ChaCha8Rng {
     rng
 }
 
+/// The measurement noise's random stream of track `track` of recording `id` under `seed`:
+/// stream `2³² + id`, from word `track · 2⁴⁰` (a track draws far fewer words).
+fn noise_rng(seed: u64, id: u32, track: u32) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream((1u64 << 32) + u64::from(id));
+    rng.set_word_pos(u128::from(track) << 40);
+    rng
+}
+
+/// Adds `noise` to the positions of `track` (see [`PositionNoise`]).
+fn add_noise(track: &mut Track, noise: &PositionNoise, mut rng: ChaCha8Rng) {
+    use rand_distr::{Distribution, StandardNormal};
+    if noise.sigma_m == 0.0 {
+        return;
+    }
+    let rho = if noise.correlation_s > 0.0 {
+        (-1.0 / (FRAME_RATE * noise.correlation_s)).exp()
+    } else {
+        0.0
+    };
+    let innovation = (1.0 - rho * rho).sqrt() * noise.sigma_m;
+    let mut draw = || -> f64 { StandardNormal.sample(&mut rng) };
+    let (mut ex, mut ey) = (draw() * noise.sigma_m, draw() * noise.sigma_m);
+    for (k, row) in track.rows.iter_mut().enumerate() {
+        if k > 0 {
+            ex = rho * ex + innovation * draw();
+            ey = rho * ey + innovation * draw();
+        }
+        row.x += ex;
+        row.y += ey;
+    }
+}
+
+/// Runs recording `id`, passing each track, with the configuration's measurement noise, to
+/// `sink` as the simulation emits it.
+fn run_recording(
+    config: &GeneratorConfig,
+    id: u32,
+    seed: u64,
+    sink: &mut dyn FnMut(Track) -> Result<()>,
+) -> Result<()> {
+    let noise = config.position_noise;
+    sim::Simulation::new(config, recording_rng(seed, id)).run(&mut |mut track| {
+        if let Some(n) = &noise {
+            let rng = noise_rng(seed, id, track.id);
+            add_noise(&mut track, n, rng);
+        }
+        sink(track)
+    })
+}
+
 /// Simulates recording `id` of `config` under `seed` without writing it.
 pub fn simulate(config: &GeneratorConfig, id: u32, seed: u64) -> Result<Recording> {
     config.validate()?;
     let mut tracks = Vec::new();
-    sim::Simulation::new(config, recording_rng(seed, id)).run(&mut |track| {
+    run_recording(config, id, seed, &mut |track| {
         tracks.push(track);
         Ok(())
     })?;
@@ -152,7 +206,7 @@ pub fn write_recording(
 ) -> Result<RecordingSummary> {
     config.validate()?;
     let mut writer = output::RecordingWriter::create(dir, id)?;
-    sim::Simulation::new(config, recording_rng(seed, id)).run(&mut |track| writer.push(track))?;
+    run_recording(config, id, seed, &mut |track| writer.push(track))?;
     writer.finish(config)
 }
 

@@ -70,6 +70,27 @@ pub struct GeneratorConfig {
     pub downstream_margin: f64,
     /// Integration steps per 25 Hz frame (1..=10): `dt = 0.04 s / substeps`.
     pub substeps: u32,
+    /// Measurement noise on the written box positions ([`PositionNoise`]); `None` (the
+    /// default, every recording before issue 32): the simulator's exact positions.
+    pub position_noise: Option<PositionNoise>,
+}
+
+/// Tracker-like measurement noise added to the written `x`, `y` of every row (the recorded
+/// velocities and accelerations stay the simulator's exact states): per track and coordinate a
+/// stationary Gauss-Markov (AR(1)) error `e_t = ρ e_{t−1} + √(1 − ρ²) σ ξ_t`, `ξ_t ~ N(0, 1)`,
+/// `ρ = exp(−Δt / τ)` at the 25 Hz frames (`τ = 0`: white noise), `e_0 ~ N(0, σ²)`. Real
+/// trackers' errors are of that kind: a few centimetres to decimetres, correlated over frames,
+/// which differencing turns into velocity and, above all, acceleration noise
+/// ([`crate::Kinematics::Smoothed`] is the model side's answer).
+///
+/// JSON: `{"sigma_m": 0.05, "correlation_s": 0.1}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PositionNoise {
+    /// `σ`, the stationary standard deviation of each coordinate's error (m), in `[0, 5]`.
+    pub sigma_m: f64,
+    /// `τ`, the error's correlation time (s), in `[0, 60]`; 0 is white noise.
+    pub correlation_s: f64,
 }
 
 impl Default for GeneratorConfig {
@@ -94,6 +115,7 @@ impl Default for GeneratorConfig {
             upstream_margin: 100.0,
             downstream_margin: 150.0,
             substeps: 1,
+            position_noise: None,
         }
     }
 }
@@ -199,6 +221,15 @@ impl GeneratorConfig {
                 "substeps",
                 format!("{} is not within 1..=10", self.substeps),
             ));
+        }
+        if let Some(noise) = self.position_noise {
+            check_range("position_noise.sigma_m", noise.sigma_m, 0.0, 5.0)?;
+            check_range(
+                "position_noise.correlation_s",
+                noise.correlation_s,
+                0.0,
+                60.0,
+            )?;
         }
         if self.equilibrium_speed() < 0.5 {
             return Err(invalid(
