@@ -413,6 +413,8 @@ impl Opened {
             Opened::Highd(d) => {
                 let s = d.stats();
                 skipped.insert("vehicles_too_short".into(), s.vehicles_too_short);
+                // Read, not skipped: creeping against the direction under the tolerance.
+                counts.insert("rows_backward_creep".into(), s.backward_creep_rows);
                 (s.files, s.agents, s.samples, Some(s.traffic.clone()))
             }
             Opened::Av2(d) => {

@@ -382,3 +382,68 @@ fn absurd_positions_and_integer_tokens_are_rejected_as_written() {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+/// Sets `xVelocity` (column 7) of track line `line` (1-based; line 2 is vehicle 1, direction 2
+/// (towards +x), frame 1).
+fn set_x_velocity(line: usize, vx: &'static str) -> impl Fn(&mut Vec<String>) {
+    move |rows: &mut Vec<String>| {
+        let mut f: Vec<String> = rows[line - 1].split(',').map(str::to_string).collect();
+        f[6] = vx.to_string();
+        rows[line - 1] = f.join(",");
+    }
+}
+
+#[test]
+fn creeping_backwards_under_the_tolerance_is_read_and_counted() {
+    use nest_data::highd::reader::DIRECTION_TOLERANCE;
+    assert_eq!(DIRECTION_TOLERANCE, 1.0);
+    let dir = temp_dir("creep");
+    // Vehicle 1 drives towards +x (direction 2); two of its rows creep backwards, one row of
+    // vehicle 2 (direction 1, towards -x) creeps towards +x.
+    write_recording(&dir, 1, |rows| {
+        set_x_velocity(2, "-0.9")(rows);
+        set_x_velocity(3, "-0.3")(rows);
+        set_x_velocity(2 + FRAMES as usize, "0.9")(rows);
+    });
+    let rec = read_recording(&dir, 1, Split::Train).unwrap();
+    assert_eq!(rec.backward_creep_rows, 3);
+    // The row's velocity is kept as written (mapped: direction 2 keeps x's sign).
+    let v1 = rec.scenes[1].tracks.iter().find(|t| t.id == "1").unwrap();
+    assert_eq!(v1.vx.as_ref().unwrap()[0], -0.9);
+    let data = Highd::load(
+        &dir,
+        Split::Test,
+        &SampleSpec::highd(),
+        &HighdOptions {
+            stride: 1,
+            recordings: Some(vec![1]),
+        },
+    )
+    .unwrap();
+    assert_eq!(data.stats().backward_creep_rows, 3);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn moving_backwards_at_the_tolerance_or_faster_is_a_contradiction() {
+    for vx in ["-1.1", "-1"] {
+        let dir = temp_dir(&format!("backwards{vx}"));
+        write_recording(&dir, 1, set_x_velocity(5, vx));
+        match read_recording(&dir, 1, Split::Train) {
+            Err(DataError::Parse {
+                path,
+                row,
+                column,
+                message,
+            }) => {
+                assert!(path.ends_with("01_tracksMeta.csv"), "{}", path.display());
+                assert_eq!((row, column.as_str()), (2, "drivingDirection"), "{message}");
+                assert!(message.starts_with("vehicle 1:"), "{message}");
+                assert!(message.contains(&format!("xVelocity {}", vx.parse::<f64>().unwrap())));
+                assert!(message.ends_with("01_tracks.csv:5"), "{message}");
+            }
+            other => panic!("{vx}: expected a parse error, got {other:?}"),
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -28,8 +28,9 @@
 //! an unknown class or driving direction, time going backwards or a duplicate (id, frame) row,
 //! and a track row whose vehicle is not in `tracksMeta`. The metadata is checked against the
 //! tracks: a `tracksMeta` row whose `drivingDirection` contradicts the sign of the vehicle's
-//! `xVelocity` (direction 1 drives towards −x, 2 towards +x; a row slower than
-//! [`DIRECTION_MIN_SPEED`] says nothing), or whose `initialFrame`, `finalFrame` or `numFrames`
+//! `xVelocity` (direction 1 drives towards −x, 2 towards +x; a row moving against its
+//! direction slower than [`DIRECTION_TOLERANCE`] is no contradiction: it is counted in
+//! [`Recording::backward_creep_rows`] and read as it is), or whose `initialFrame`, `finalFrame` or `numFrames`
 //! (when the columns are present) disagree with the vehicle's rows, is a [`DataError::Parse`]
 //! naming the `tracksMeta` file, its line, the field and the vehicle id.
 
@@ -46,8 +47,17 @@ use crate::split::Split;
 use crate::track::{AgentClass, MAX_COORDINATE_M, Track, check_coordinate};
 use crate::windows::{Windows, dataset_of_windows};
 
-/// Below this |xVelocity| (m/s) a track row does not tell the driving direction.
-pub const DIRECTION_MIN_SPEED: f64 = 0.5;
+/// The speed (m/s) against its `drivingDirection` below which a track row does not
+/// contradict the direction: 1 m/s.
+///
+/// Vehicles in stop-and-go traffic creep, and the tracker's velocity estimate of a standing
+/// vehicle jitters around zero: real highD recordings have cars at |xVelocity| of 0.5-1 m/s
+/// against their direction for a few frames, and rejecting the whole recording for them
+/// loses hours of valid traffic. At 1 m/s or more against the direction the row is a real
+/// contradiction (a wrong `drivingDirection`, or a mirrored track), an error. Rows in the band
+/// `0 < |xVelocity| < DIRECTION_TOLERANCE` against the direction are counted
+/// ([`Recording::backward_creep_rows`], [`HighdStats::backward_creep_rows`]).
+pub const DIRECTION_TOLERANCE: f64 = 1.0;
 
 /// Spacing of the lane centreline points, metres.
 pub const LANE_POINT_SPACING: f64 = 5.0;
@@ -120,6 +130,9 @@ pub struct Recording {
     pub scenes: [Scene; 2],
     /// Statistics over all rows.
     pub traffic: TrafficStats,
+    /// Track rows moving against their vehicle's `drivingDirection` slower than
+    /// [`DIRECTION_TOLERANCE`] (read, not an error).
+    pub backward_creep_rows: usize,
 }
 
 /// A CSV file with its header map, for column lookups by name.
@@ -454,6 +467,7 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
     let mut rows: BTreeMap<i64, Rows> = BTreeMap::new();
     let mut traffic = TrafficStats::default();
     let (mut speed_sum, mut thw_sum, mut thw_n) = (0.0, 0.0, 0usize);
+    let mut backward_creep_rows = 0usize;
     let mut record = csv::StringRecord::new();
     while csv
         .reader
@@ -501,9 +515,12 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
         r.x.push(coordinate(x_c, "x", w)?);
         r.y.push(coordinate(y_c, "y", h)?);
         let vx = num(vx_c, "xVelocity")?;
-        if r.direction_line.is_none() && vx.abs() >= DIRECTION_MIN_SPEED {
-            let d = vehicles.get(&id).map_or(0, |v| v.direction);
-            if (d == 1) != (vx < 0.0) {
+        let d = vehicles.get(&id).map_or(0, |v| v.direction);
+        let against = if d == 1 { vx > 0.0 } else { vx < 0.0 };
+        if against {
+            if vx.abs() < DIRECTION_TOLERANCE {
+                backward_creep_rows += 1;
+            } else if r.direction_line.is_none() {
                 r.direction_line = Some((line, vx));
             }
         }
@@ -593,6 +610,7 @@ pub fn parse_recording(files: [(&Path, &[u8]); 3], split: Split) -> Result<Recor
         meta,
         scenes,
         traffic,
+        backward_creep_rows,
     })
 }
 
@@ -768,6 +786,9 @@ pub struct HighdStats {
     pub vehicles_too_short: usize,
     /// Traffic over all read recordings (rows-weighted means).
     pub traffic: TrafficStats,
+    /// Track rows moving against their direction slower than [`DIRECTION_TOLERANCE`], read
+    /// as they are (summed over the recordings).
+    pub backward_creep_rows: usize,
 }
 
 /// A highD split as a dataset of samples.
@@ -834,6 +855,7 @@ impl Highd {
             stats.recordings.push(id);
             stats.files += 3;
             traffic.add(&rec.traffic);
+            stats.backward_creep_rows += rec.backward_creep_rows;
             let every = windows.step * options.stride as i64;
             for scene in rec.scenes {
                 let counts = windows.push_tracks(scene, every, |_| true);
