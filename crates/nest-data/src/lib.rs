@@ -14,7 +14,9 @@
 //!   prediction-challenge split, map-expansion lanes) and [`ngsim`] (the NGSIM-layout `.mat`
 //!   files of CS-LSTM / STDAN / BAT, read with a MATLAB level-5 reader, and the raw US-101 /
 //!   I-80 trajectory files), [`argoverse1`] (Argoverse 1.1 forecasting sequence CSVs, the
-//!   released layout or a numbered folder with the project's fixed split).
+//!   released layout or a numbered folder with the project's fixed split), [`commonroad`]
+//!   (CommonRoad 2020a scenario XML: obstacles' trajectories and lanelets; nine real NGSIM
+//!   US-101 scenarios bundled as a test set).
 //!
 //! Splits are by recording, scene or file, never by random window. Every random choice is
 //! seeded. Bad input is a [`DataError`] naming the file, the row and the column.
@@ -24,6 +26,7 @@ pub mod av2;
 pub mod batch;
 pub mod batch_file;
 pub mod cache;
+pub mod commonroad;
 pub mod dataset;
 mod error;
 pub mod eth_ucy;
@@ -48,5 +51,5 @@ pub use frame::Frame2;
 pub use sample::{AgentHistory, LaneSample, Sample, SceneIndex};
 pub use scene::{MapLane, Scene, SceneMeta};
 pub use spec::SampleSpec;
-pub use split::Split;
+pub use split::{Selection, Split};
 pub use track::{AgentClass, Track};

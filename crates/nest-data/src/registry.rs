@@ -1,5 +1,14 @@
 //! Opening a dataset by name: the adapters behind one enum, with their counts, so that every
 //! task (inspect, export, train, eval) selects data the same way.
+//!
+//! # Selections
+//! A [`Source`] reads a [`Selection`]: one part of the dataset's split, or
+//! [`Selection::All`], every recording, scene or file at once (read as test data: its samples
+//! carry [`Split::Test`]). `all` is available where a folder of recordings makes sense as one
+//! test set: `highd` (every recording of the folder), `ngsim-csv` (every file, every vehicle a
+//! target) and `commonroad` (a test set only: `all` or `test`, both every scenario). The
+//! datasets with a fixed protocol split (`eth_ucy`, `av2` (see its `every_scenario` option),
+//! `nuscenes`, `ngsim-mat`, `argoverse1`) refuse it with an error that says so.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -9,6 +18,7 @@ use serde::Serialize;
 use crate::argoverse1::{Argoverse1, Argoverse1Options};
 use crate::av2::{Av2, Av2Options};
 use crate::cache::{CacheOutcome, SampleCache};
+use crate::commonroad::{CommonRoad, CommonRoadOptions};
 use crate::dataset::{Dataset, build_all};
 use crate::error::{DataError, Result};
 use crate::eth_ucy::{EthUcy, Fold, bundled_root};
@@ -17,23 +27,25 @@ use crate::ngsim::{CsvOptions, NgsimCsv, NgsimMat};
 use crate::nuscenes::{Nuscenes, NuscenesOptions};
 use crate::sample::Sample;
 use crate::spec::SampleSpec;
-use crate::split::Split;
+use crate::split::{Selection, Split};
 
 /// What to open.
 #[derive(Debug, Clone)]
 pub struct Source {
-    /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat`, `ngsim-csv` or `argoverse1`.
+    /// `eth_ucy`, `highd`, `av2`, `nuscenes`, `ngsim-mat`, `ngsim-csv`, `argoverse1` or
+    /// `commonroad`.
     pub dataset: String,
     /// The data directory; `None` means the bundled copy (ETH/UCY; for `av2` the bundled
     /// scenario folder of the split). For `av2` the dataset root with `train/`, `val/`,
     /// `test/` (the split's folder is read), or one scenario folder or a folder of them; for
     /// `nuscenes` the dataroot; for NGSIM one file or a folder of them; for `argoverse1` the
-    /// folder holding `train/`, `val/`, `test_obs/` or a folder of numbered sequences.
+    /// folder holding `train/`, `val/`, `test_obs/` or a folder of numbered sequences; for
+    /// `commonroad` one scenario `.xml` file or a folder of them.
     pub path: Option<PathBuf>,
     /// ETH/UCY fold.
     pub fold: Option<Fold>,
-    /// The split.
-    pub split: Split,
+    /// The split, or every recording (see the [module docs](self)).
+    pub split: Selection,
     /// highD options.
     pub highd: HighdOptions,
     /// Argoverse 2 options.
@@ -44,6 +56,8 @@ pub struct Source {
     pub ngsim: CsvOptions,
     /// Argoverse 1 options.
     pub argoverse1: Argoverse1Options,
+    /// CommonRoad options (stride in spec steps).
+    pub commonroad: CommonRoadOptions,
 }
 
 /// An opened dataset.
@@ -63,6 +77,8 @@ pub enum Opened {
     NgsimCsv(NgsimCsv),
     /// Argoverse 1 sequences.
     Argoverse1(Argoverse1),
+    /// CommonRoad scenarios.
+    CommonRoad(CommonRoad),
 }
 
 impl Source {
@@ -72,7 +88,7 @@ impl Source {
     /// [`DataError::InvalidConfig`] for an unknown dataset.
     pub fn default_spec(&self) -> Result<SampleSpec> {
         match self.dataset.as_str() {
-            "ngsim-mat" | "ngsim-csv" => Ok(SampleSpec::ngsim()),
+            "ngsim-mat" | "ngsim-csv" | "commonroad" => Ok(SampleSpec::ngsim()),
             other => SampleSpec::preset(other),
         }
     }
@@ -89,7 +105,12 @@ impl Source {
                     missing("fold", "eth_ucy needs --fold eth|hotel|univ|zara1|zara2")
                 })?;
                 let root = self.path.clone().unwrap_or_else(bundled_root);
-                Ok(Opened::EthUcy(EthUcy::load(&root, fold, self.split, spec)?))
+                Ok(Opened::EthUcy(EthUcy::load(
+                    &root,
+                    fold,
+                    self.part()?,
+                    spec,
+                )?))
             }
             "highd" => {
                 let path = self
@@ -98,14 +119,14 @@ impl Source {
                     .ok_or_else(|| missing("path", "highd needs --path DIR"))?;
                 Ok(Opened::Highd(Highd::load(
                     path,
-                    self.split,
+                    self.split.label(),
                     spec,
-                    &self.highd,
+                    &self.highd_options(path)?,
                 )?))
             }
             "av2" => Ok(Opened::Av2(Av2::from_scenarios(
                 &self.av2_scenarios()?,
-                self.split,
+                self.part()?,
                 spec,
                 &self.av2,
             )?)),
@@ -116,7 +137,7 @@ impl Source {
                     .ok_or_else(|| missing("path", "nuscenes needs --path DATAROOT"))?;
                 Ok(Opened::Nuscenes(Nuscenes::load(
                     path,
-                    self.split,
+                    self.part()?,
                     spec,
                     &self.nuscenes,
                 )?))
@@ -126,28 +147,80 @@ impl Source {
                     .path
                     .as_deref()
                     .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
-                Ok(Opened::NgsimMat(NgsimMat::load(path, self.split, spec)?))
+                Ok(Opened::NgsimMat(NgsimMat::load(path, self.part()?, spec)?))
             }
             "ngsim-csv" => {
                 let path = self
                     .path
                     .as_deref()
                     .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
-                Ok(Opened::NgsimCsv(NgsimCsv::load(
-                    path,
-                    self.split,
-                    spec,
-                    &self.ngsim,
-                )?))
+                Ok(Opened::NgsimCsv(match self.split {
+                    Selection::All => NgsimCsv::load_all(path, spec, &self.ngsim)?,
+                    Selection::Split(split) => NgsimCsv::load(path, split, spec, &self.ngsim)?,
+                }))
             }
             "argoverse1" => Ok(Opened::Argoverse1(Argoverse1::load(
                 self.argoverse1_path()?,
-                self.split,
+                self.part()?,
                 spec,
                 &self.argoverse1,
             )?)),
+            "commonroad" => Ok(Opened::CommonRoad(CommonRoad::load(
+                self.commonroad_path()?,
+                spec,
+                &self.commonroad,
+            )?)),
             other => Err(unknown(other)),
         }
+    }
+
+    /// The one part of a dataset with a fixed split protocol: [`Selection::All`] is refused.
+    fn part(&self) -> Result<Split> {
+        self.split.split().ok_or_else(|| DataError::InvalidConfig {
+            what: "dataset",
+            field: "split",
+            reason: format!(
+                "split all (every recording) is not available for {}: its train / val / test \
+                 split is the protocol's{}; all is for highd, ngsim-csv and commonroad",
+                self.dataset,
+                if self.dataset == "av2" {
+                    " (for every scenario whatever the split, use --every-scenario)"
+                } else {
+                    ""
+                }
+            ),
+        })
+    }
+
+    /// The highD options of the selection: for [`Selection::All`] every recording of `dir`
+    /// (unless the options name them).
+    fn highd_options(&self, dir: &Path) -> Result<HighdOptions> {
+        let mut options = self.highd.clone();
+        if self.split == Selection::All && options.recordings.is_none() {
+            options.recordings = Some(crate::highd::reader::recording_ids(dir)?);
+        }
+        Ok(options)
+    }
+
+    /// The CommonRoad path, for the selections of a test set (`all`, `test`).
+    fn commonroad_path(&self) -> Result<&Path> {
+        if let Selection::Split(s @ (Split::Train | Split::Val)) = self.split {
+            return Err(DataError::InvalidConfig {
+                what: "dataset",
+                field: "split",
+                reason: format!(
+                    "commonroad has no {s} split: its scenarios are a test set only \
+                     (--split all, or test: every scenario)"
+                ),
+            });
+        }
+        self.path.as_deref().ok_or_else(|| {
+            missing(
+                "path",
+                "commonroad needs --path FILE.xml|DIR (the bundled US-101 scenarios: \
+                 crates/nest-data/data/commonroad/us101)",
+            )
+        })
     }
 }
 
@@ -164,7 +237,7 @@ impl Source {
                     .fold
                     .ok_or_else(|| missing("fold", "eth_ucy needs --fold"))?;
                 let root = self.path.clone().unwrap_or_else(bundled_root);
-                Ok(crate::eth_ucy::fold_files(fold, self.split)
+                Ok(crate::eth_ucy::fold_files(fold, self.part()?)
                     .iter()
                     .map(|f| root.join(f))
                     .collect())
@@ -174,11 +247,11 @@ impl Source {
                     .path
                     .as_deref()
                     .ok_or_else(|| missing("path", "highd needs --path DIR"))?;
-                let ids = match &self.highd.recordings {
-                    Some(ids) => ids.clone(),
-                    None => crate::highd::split_recordings(
+                let ids = match (&self.highd_options(dir)?.recordings, self.split) {
+                    (Some(ids), _) => ids.clone(),
+                    (None, split) => crate::highd::split_recordings(
                         &crate::highd::reader::recording_ids(dir)?,
-                        self.split,
+                        split.label(),
                     ),
                 };
                 Ok(ids
@@ -203,22 +276,25 @@ impl Source {
                     .path
                     .as_deref()
                     .ok_or_else(|| missing("path", "ngsim-mat needs --path FILE.mat|DIR"))?;
-                crate::ngsim::mat::mat_files(path, self.split)
+                crate::ngsim::mat::mat_files(path, self.part()?)
             }
             "ngsim-csv" => {
                 let path = self
                     .path
                     .as_deref()
                     .ok_or_else(|| missing("path", "ngsim-csv needs --path FILE|DIR"))?;
-                Ok(crate::ngsim::csv::select_files(
-                    &crate::ngsim::csv::csv_files(path)?,
-                    self.split,
-                    self.ngsim.split_by,
-                ))
+                let files = crate::ngsim::csv::csv_files(path)?;
+                Ok(match self.split {
+                    Selection::All => files,
+                    Selection::Split(split) => {
+                        crate::ngsim::csv::select_files(&files, split, self.ngsim.split_by)
+                    }
+                })
             }
             "argoverse1" => {
-                Ok(crate::argoverse1::sequence_files(self.argoverse1_path()?, self.split)?.0)
+                Ok(crate::argoverse1::sequence_files(self.argoverse1_path()?, self.part()?)?.0)
             }
+            "commonroad" => crate::commonroad::scenario_files(self.commonroad_path()?),
             other => Err(unknown(other)),
         }
     }
@@ -242,8 +318,10 @@ impl Source {
         match &self.path {
             None if self.av2.every_scenario => crate::av2::bundled_root(),
             Some(p) if self.av2.every_scenario => p.clone(),
-            None => crate::av2::bundled_root().join(self.split.name()),
-            Some(p) if p.join(self.split.name()).is_dir() => p.join(self.split.name()),
+            None => crate::av2::bundled_root().join(self.split.label().name()),
+            Some(p) if p.join(self.split.label().name()).is_dir() => {
+                p.join(self.split.label().name())
+            }
             Some(p) => p.clone(),
         }
     }
@@ -289,6 +367,9 @@ impl Source {
         if self.dataset == "argoverse1" {
             options += &format!(" extra_targets={}", self.argoverse1.extra_targets);
         }
+        if self.dataset == "commonroad" {
+            options += &format!(" commonroad_stride={}", self.commonroad.stride);
+        }
         let key = cache.key(&self.dataset, &options, spec, &self.source_files()?)?;
         let (samples, outcome) =
             cache.load_or_build(&self.dataset, key, || build_all(&self.open(spec)?))?;
@@ -301,7 +382,7 @@ fn unknown(dataset: &str) -> DataError {
         what: "dataset",
         field: "dataset",
         reason: format!(
-            "unknown dataset {dataset:?} (expected eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1)"
+            "unknown dataset {dataset:?} (expected eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv, argoverse1 or commonroad)"
         ),
     }
 }
@@ -324,6 +405,7 @@ impl Dataset for Opened {
             Opened::NgsimMat(d) => d.len(),
             Opened::NgsimCsv(d) => d.len(),
             Opened::Argoverse1(d) => d.len(),
+            Opened::CommonRoad(d) => d.len(),
         }
     }
 
@@ -336,6 +418,7 @@ impl Dataset for Opened {
             Opened::NgsimMat(d) => d.get(i),
             Opened::NgsimCsv(d) => d.get(i),
             Opened::Argoverse1(d) => d.get(i),
+            Opened::CommonRoad(d) => d.get(i),
         }
     }
 }
@@ -386,7 +469,8 @@ impl Opened {
     ///
     /// # Errors
     /// The first sample that fails to build.
-    pub fn inspect(&self, dataset: &str, split: Split) -> Result<Inspection> {
+    pub fn inspect(&self, dataset: &str, split: impl Into<Selection>) -> Result<Inspection> {
+        let split = split.into();
         let samples = build_all(self)?;
         let agents_per: Vec<usize> = samples.iter().map(|s| s.agents.len()).collect();
         let mut skipped = BTreeMap::new();
@@ -469,6 +553,16 @@ impl Opened {
                 }
                 without_future = Some(s.samples_without_future);
                 (s.sequences, s.agents, s.sequences, None)
+            }
+            Opened::CommonRoad(d) => {
+                let s = d.stats();
+                skipped.insert("obstacles_too_short".into(), s.obstacles_too_short);
+                skipped.insert("static_obstacles".into(), s.static_obstacles);
+                lanes = Some(s.lanes);
+                for (kind, n) in &s.obstacle_types {
+                    counts.insert(format!("obstacles_{kind}"), *n);
+                }
+                (s.files, s.agents, s.samples, None)
             }
         };
         Ok(Inspection {

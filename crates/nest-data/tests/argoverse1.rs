@@ -156,7 +156,7 @@ fn the_registry_opens_and_inspects_argoverse1() {
         dataset: "argoverse1".into(),
         path,
         fold: None,
-        split,
+        split: split.into(),
         highd: Default::default(),
         av2: Default::default(),
         nuscenes: Default::default(),
@@ -164,6 +164,7 @@ fn the_registry_opens_and_inspects_argoverse1() {
         argoverse1: Argoverse1Options {
             extra_targets: true,
         },
+        commonroad: Default::default(),
     };
     let s = source(Some(fixture("released")), Split::Train);
     let spec = s.default_spec().unwrap();

@@ -252,12 +252,13 @@ fn a_folder_of_scenarios_and_the_inspect_summary() {
             dataset: "av2".into(),
             path: Some(bundled_root().join(split)),
             fold: None,
-            split: split.parse().unwrap(),
+            split: split.parse::<Split>().unwrap().into(),
             highd: Default::default(),
             av2: Av2Options::default(),
             nuscenes: Default::default(),
             ngsim: Default::default(),
             argoverse1: Default::default(),
+            commonroad: Default::default(),
         };
         let spec = source.default_spec().unwrap();
         let report = source
@@ -596,7 +597,7 @@ fn every_scenario_reads_the_whole_root_with_any_window() {
             dataset: "av2".into(),
             path: None,
             fold: None,
-            split,
+            split: split.into(),
             highd: Default::default(),
             av2: Av2Options {
                 scored_targets: false,
@@ -605,6 +606,7 @@ fn every_scenario_reads_the_whole_root_with_any_window() {
             nuscenes: Default::default(),
             ngsim: Default::default(),
             argoverse1: Default::default(),
+            commonroad: Default::default(),
         };
         assert_eq!(source.source_files().unwrap().len(), 8, "{split}");
         let spec = SampleSpec {

@@ -169,12 +169,13 @@ fn a_file_without_tracks_is_reported_and_its_tracks_rebuilt_from_traj() {
         dataset: "ngsim-mat".into(),
         path: Some(fixture("traj_only_z.mat")),
         fold: None,
-        split: Split::Test,
+        split: Split::Test.into(),
         highd: Default::default(),
         av2: Default::default(),
         nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
         argoverse1: Default::default(),
+        commonroad: Default::default(),
     };
     let report = source
         .open(&source.default_spec().unwrap())
@@ -203,12 +204,13 @@ fn folders_select_the_split_by_file_name() {
         dataset: "ngsim-mat".into(),
         path: Some(dir.clone()),
         fold: None,
-        split: Split::Train,
+        split: Split::Train.into(),
         highd: Default::default(),
         av2: Default::default(),
         nuscenes: Default::default(),
         ngsim: CsvOptions::default(),
         argoverse1: Default::default(),
+        commonroad: Default::default(),
     };
     assert_eq!(
         source.source_files().unwrap(),

@@ -579,6 +579,39 @@ impl NgsimCsv {
         spec: &SampleSpec,
         options: &CsvOptions,
     ) -> Result<Self> {
+        Self::build(recordings, Some(split), spec, options)
+    }
+
+    /// Loads every file of `path` with every vehicle a target, whatever
+    /// [`CsvOptions::split_by`] (the split `all`: the data as a test set; scenes carry
+    /// [`Split::Test`]).
+    ///
+    /// # Errors
+    /// As [`NgsimCsv::load`].
+    pub fn load_all(path: &Path, spec: &SampleSpec, options: &CsvOptions) -> Result<Self> {
+        let files = csv_files(path)?;
+        if files.is_empty() {
+            return Err(DataError::InvalidConfig {
+                what: "ngsim-csv",
+                field: "path",
+                reason: format!("no trajectory file in {}", path.display()),
+            });
+        }
+        let recs = files
+            .iter()
+            .map(|f| read_csv(f, Split::Test))
+            .collect::<Result<Vec<_>>>()?;
+        Self::build(recs, None, spec, options)
+    }
+
+    /// The samples of `recordings`: under [`CsvSplit::VehicleId`] the targets are the
+    /// vehicles of `split` (every vehicle for `None`).
+    fn build(
+        recordings: Vec<NgsimRecording>,
+        split: Option<Split>,
+        spec: &SampleSpec,
+        options: &CsvOptions,
+    ) -> Result<Self> {
         let step = frame_step(spec, "ngsim-csv")?;
         if options.stride == 0 {
             return Err(DataError::InvalidConfig {
@@ -603,7 +636,8 @@ impl NgsimCsv {
                     .unwrap_or(0);
                 let in_split = |track: &Track| {
                     let id = track.id.parse::<i64>().unwrap_or(0);
-                    options.split_by != CsvSplit::VehicleId || vehicle_in_split(id, max_id, split)
+                    options.split_by != CsvSplit::VehicleId
+                        || split.is_none_or(|split| vehicle_in_split(id, max_id, split))
                 };
                 // Current frames every `stride` 10 Hz frames.
                 let counts = windows.push_tracks(scene, options.stride as i64, in_split);

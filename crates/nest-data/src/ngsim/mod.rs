@@ -67,6 +67,14 @@ pub(crate) fn frame_step(spec: &SampleSpec, what: &'static str) -> Result<i64> {
     Ok(ratio.round() as i64)
 }
 
+/// 10 Hz NGSIM frames per step of `spec` (2 for [`SampleSpec::ngsim`]'s 5 Hz).
+///
+/// # Errors
+/// As the adapters: an invalid spec or a rate that does not divide 10 Hz.
+pub fn frames_per_step(spec: &SampleSpec) -> Result<usize> {
+    Ok(frame_step(spec, "ngsim")? as usize)
+}
+
 /// The files of `path`: the file itself, or the files of the folder that `keep` accepts,
 /// sorted by name.
 pub(crate) fn files_of(
