@@ -55,7 +55,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let nearest;
     let predictor: &dyn Predictor = if args.name == "nn" {
         let train = nest_data::registry::Source {
-            split: Split::Train,
+            split: Split::Train.into(),
             ..source.clone()
         };
         let (samples, _) = train.samples(&spec, None)?;

@@ -8,6 +8,7 @@
 //! cargo xtask data inspect --dataset ngsim-mat --path TestSet.mat --split test
 //! cargo xtask data inspect --dataset ngsim-csv --path DIR --split test [--ngsim-split file]
 //! cargo xtask data inspect --dataset argoverse1 --path DIR --split val [--extra-targets]
+//! cargo xtask data inspect --dataset commonroad --path crates/nest-data/data/commonroad/us101 --split all
 //! cargo xtask data export --dataset eth_ucy --fold zara1 --split test --out zara1.jsonl [--cache DIR]
 //! cargo xtask data batch --checkpoint weights/eth_ucy-zara1.safetensors --split test --samples 8 --out b.safetensors
 //! cargo xtask data generate-highd --out DIR --recordings 3 --seed 1 --duration 300 --lanes 3 --density 25
@@ -25,13 +26,14 @@ use std::path::PathBuf;
 use anyhow::Context;
 use nest_data::argoverse1::Argoverse1Options;
 use nest_data::av2::Av2Options;
+use nest_data::commonroad::CommonRoadOptions;
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::highd::generator::{GeneratorConfig, generate as generate_highd};
 use nest_data::ngsim::{CsvOptions, CsvSplit};
 use nest_data::nuscenes::NuscenesOptions;
 use nest_data::registry::{ExportedSample, Source};
-use nest_data::{SampleCache, Split};
+use nest_data::{SampleCache, Selection};
 
 /// Arguments of `cargo xtask data`.
 #[derive(clap::Args)]
@@ -115,7 +117,7 @@ struct GenerateArgs {
 /// Which data to open (shared by the tasks that read a dataset split).
 #[derive(clap::Args)]
 pub struct SourceArgs {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv, argoverse1 or commonroad.
     #[arg(long)]
     dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy; for av2: the bundled scenario
@@ -127,11 +129,12 @@ pub struct SourceArgs {
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
     #[arg(long)]
     fold: Option<String>,
-    /// train, val or test.
+    /// train, val, test, or all (every recording / scenario / file: highd, ngsim-csv,
+    /// commonroad).
     #[arg(long, default_value = "test")]
     split: String,
-    /// Between consecutive current frames of a vehicle: highD 5 Hz steps; ngsim-csv 10 Hz
-    /// frames (1 = every row, as CS-LSTM).
+    /// Between consecutive current frames of a vehicle: highD and commonroad 5 Hz steps;
+    /// ngsim-csv 10 Hz frames (1 = every row, as CS-LSTM).
     #[arg(long, default_value_t = 1)]
     stride: usize,
     /// av2: the scored tracks (category 2) are targets too, besides the focal track.
@@ -164,7 +167,7 @@ impl SourceArgs {
             dataset: self.dataset.clone(),
             path: self.path.clone(),
             fold: self.fold.as_deref().map(str::parse::<Fold>).transpose()?,
-            split: self.split.parse::<Split>()?,
+            split: self.split.parse::<Selection>()?,
             highd: HighdOptions {
                 stride: self.stride,
                 recordings: None,
@@ -183,6 +186,9 @@ impl SourceArgs {
             },
             argoverse1: Argoverse1Options {
                 extra_targets: self.extra_targets,
+            },
+            commonroad: CommonRoadOptions {
+                stride: self.stride,
             },
         })
     }

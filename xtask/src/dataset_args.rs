@@ -1,6 +1,13 @@
 //! The dataset arguments shared by the tasks that read a dataset (`train`, `eval`,
 //! `diagnose`, `predict`): [`DatasetArgs`] (`--dataset`, `--path`, `--fold`, `--stride`)
-//! and how they become samples, and the `--target-only` reduction ([`keep_target_only`]).
+//! and how they become samples of a [`Selection`] (a split, or `all`: every recording of a
+//! highd / ngsim-csv / commonroad source), and the `--target-only` reduction
+//! ([`keep_target_only`]).
+//!
+//! `--stride` counts steps of the sample spec between consecutive current frames of a
+//! vehicle, for every dataset that has it: highD and CommonRoad take it as it is, NGSIM CSV
+//! (whose option counts 10 Hz frames) gets `stride × 10 Hz / rate` frames (× 2 at the 5 Hz
+//! of the NGSIM spec), so `--stride 5` is 1 s between current frames on all three.
 //!
 //! A low module: it imports no other task module, so the tasks share it without importing
 //! each other.
@@ -11,13 +18,13 @@ use anyhow::{Context, bail};
 use nest_data::eth_ucy::Fold;
 use nest_data::highd::HighdOptions;
 use nest_data::registry::Source;
-use nest_data::{Sample, Split};
+use nest_data::{Sample, SampleSpec, Selection, Split};
 use nest_model::NestConfig;
 
 /// Which dataset to read (the splits are chosen by the task).
 #[derive(clap::Args, Clone)]
 pub struct DatasetArgs {
-    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv or argoverse1.
+    /// eth_ucy, highd, av2, nuscenes, ngsim-mat, ngsim-csv, argoverse1 or commonroad.
     #[arg(long)]
     pub dataset: String,
     /// Data directory (default for eth_ucy: the bundled copy).
@@ -26,7 +33,8 @@ pub struct DatasetArgs {
     /// ETH/UCY fold: eth, hotel, univ, zara1, zara2.
     #[arg(long)]
     pub fold: Option<String>,
-    /// highD: steps between consecutive current frames of a vehicle.
+    /// highd, ngsim-csv, commonroad: spec steps between consecutive current frames of a
+    /// vehicle.
     #[arg(long, default_value_t = 1)]
     pub stride: usize,
     /// argoverse1: in the *train* split, every other track observed at all 50 steps is a
@@ -46,8 +54,9 @@ pub struct DatasetArgs {
 }
 
 impl DatasetArgs {
-    /// The nest-data source of one split.
-    pub fn source(&self, split: Split) -> anyhow::Result<Source> {
+    /// The nest-data source of one split (or of `all`).
+    pub fn source(&self, split: impl Into<Selection>) -> anyhow::Result<Source> {
+        let split = split.into();
         Ok(Source {
             dataset: self.dataset.clone(),
             path: self.path.clone(),
@@ -62,9 +71,15 @@ impl DatasetArgs {
                 every_scenario: self.every_scenario,
             },
             nuscenes: Default::default(),
-            ngsim: Default::default(),
+            ngsim: nest_data::ngsim::CsvOptions {
+                stride: self.stride * nest_data::ngsim::frames_per_step(&SampleSpec::ngsim())?,
+                ..Default::default()
+            },
             argoverse1: nest_data::argoverse1::Argoverse1Options {
-                extra_targets: self.extra_targets && split == Split::Train,
+                extra_targets: self.extra_targets && split == Selection::Split(Split::Train),
+            },
+            commonroad: nest_data::commonroad::CommonRoadOptions {
+                stride: self.stride,
             },
         })
     }
@@ -77,8 +92,14 @@ impl DatasetArgs {
         }
     }
 
-    /// Every sample of one split as `config`'s model reads it, built in parallel.
-    pub fn samples(&self, split: Split, config: &NestConfig) -> anyhow::Result<Vec<Sample>> {
+    /// Every sample of one split (or of `all`) as `config`'s model reads it, built in
+    /// parallel.
+    pub fn samples(
+        &self,
+        split: impl Into<Selection>,
+        config: &NestConfig,
+    ) -> anyhow::Result<Vec<Sample>> {
+        let split = split.into();
         let source = self.source(split)?;
         let mut base = source.default_spec()?;
         if self.model_window {
@@ -123,4 +144,45 @@ fn describe_files(source: &Source) -> String {
 /// Leaves every sample with only its target agent ([`Sample::keep_target_only`]).
 pub fn keep_target_only(samples: &mut [Sample]) {
     samples.iter_mut().for_each(Sample::keep_target_only);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(dataset: &str, stride: usize) -> DatasetArgs {
+        DatasetArgs {
+            dataset: dataset.into(),
+            path: None,
+            fold: None,
+            stride,
+            extra_targets: false,
+            every_scenario: false,
+            model_window: false,
+        }
+    }
+
+    /// `--stride` is spec steps everywhere: 3 steps of 5 Hz are 6 NGSIM 10 Hz frames.
+    #[test]
+    fn stride_reaches_highd_ngsim_csv_and_commonroad_in_spec_steps() {
+        for dataset in ["highd", "ngsim-csv", "commonroad"] {
+            let s = args(dataset, 3).source(Selection::All).unwrap();
+            assert_eq!(s.highd.stride, 3, "{dataset}");
+            assert_eq!(s.ngsim.stride, 6, "{dataset}");
+            assert_eq!(s.commonroad.stride, 3, "{dataset}");
+            assert_eq!(s.split, Selection::All);
+        }
+        let s = args("ngsim-csv", 1).source(Split::Test).unwrap();
+        assert_eq!(s.ngsim.stride, 2);
+        assert_eq!(s.split, Selection::Split(Split::Test));
+    }
+
+    #[test]
+    fn extra_targets_only_in_the_train_split() {
+        let mut a = args("argoverse1", 1);
+        a.extra_targets = true;
+        assert!(a.source(Split::Train).unwrap().argoverse1.extra_targets);
+        assert!(!a.source(Split::Test).unwrap().argoverse1.extra_targets);
+        assert!(!a.source(Selection::All).unwrap().argoverse1.extra_targets);
+    }
 }

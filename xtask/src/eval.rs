@@ -26,7 +26,7 @@ use anyhow::{Context, bail};
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use nest_data::registry::Source;
-use nest_data::{Sample, Split};
+use nest_data::{Sample, Selection, Split};
 use nest_eval::predictions::{PredictionRecord, write_predictions};
 use nest_eval::predictor::{predict_dataset, predict_dataset_with};
 use nest_eval::report::{
@@ -294,8 +294,8 @@ impl Rows {
 /// The data a checkpoint runs on, defaulting to what its metadata records (`eval`, `diagnose`).
 #[derive(clap::Args)]
 pub struct CheckpointData {
-    /// eth_ucy, highd, argoverse1, av2, nuscenes, ngsim-mat or ngsim-csv (default: the dataset recorded in the
-    /// checkpoint).
+    /// eth_ucy, highd, argoverse1, av2, nuscenes, ngsim-mat, ngsim-csv or commonroad
+    /// (default: the dataset recorded in the checkpoint).
     #[arg(long)]
     pub dataset: Option<String>,
     /// Data directory (default for eth_ucy: the bundled copy).
@@ -304,10 +304,12 @@ pub struct CheckpointData {
     /// ETH/UCY fold (default: the checkpoint's).
     #[arg(long)]
     pub fold: Option<String>,
-    /// highD: steps between consecutive current frames of a vehicle.
+    /// highd, ngsim-csv, commonroad: spec steps between consecutive current frames of a
+    /// vehicle (5 = 1 s at 5 Hz).
     #[arg(long, default_value_t = 5)]
     pub stride: usize,
-    /// train, val or test.
+    /// train, val, test, or all: every recording / scenario / file of the source, as a test
+    /// set (highd, ngsim-csv, commonroad).
     #[arg(long, default_value = "test")]
     pub split: String,
     /// av2: every scenario under `--path` (default: the bundled root), whatever the split:
@@ -355,8 +357,8 @@ impl CheckpointData {
         })
     }
 
-    /// The split.
-    pub fn split(&self) -> anyhow::Result<Split> {
+    /// The split (or `all`).
+    pub fn split(&self) -> anyhow::Result<Selection> {
         Ok(self.split.parse()?)
     }
 }
@@ -369,12 +371,13 @@ fn check_same_rate(trained: &str, read: &str) -> anyhow::Result<()> {
             dataset: name.to_string(),
             path: None,
             fold: None,
-            split: Split::Test,
+            split: Split::Test.into(),
             highd: Default::default(),
             av2: Default::default(),
             nuscenes: Default::default(),
             ngsim: Default::default(),
             argoverse1: Default::default(),
+            commonroad: Default::default(),
         };
         Ok(source.default_spec()?.rate_hz)
     };
@@ -691,6 +694,32 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Per horizon in `seconds`, the samples whose ground truth is valid at its step
+/// (`round(seconds / dt)`, 1-based, as nest-eval's RMSE): the denominators of the RMSE
+/// column, the same for every row.
+fn horizon_counts(samples: &[Sample], seconds: &[f64]) -> Vec<u64> {
+    seconds
+        .iter()
+        .map(|&s| {
+            samples
+                .iter()
+                .filter(|x| {
+                    let step = (s / x.dt).round().max(0.0) as usize;
+                    step >= 1 && x.future_mask.get(step - 1).copied().unwrap_or(false)
+                })
+                .count() as u64
+        })
+        .collect()
+}
+
+/// nest-eval's per-horizon RMSE table with a last row of the samples per horizon.
+fn horizon_table(rows: &[ReportRow], seconds: &[f64], counts: &[u64]) -> String {
+    let mut out = horizon_markdown(rows, seconds);
+    let cells: Vec<String> = counts.iter().map(u64::to_string).collect();
+    out.push_str(&format!("| samples | {} |\n", cells.join(" | ")));
+    out
+}
+
 /// `"eth_ucy-zara1"` → (`"eth_ucy"`, `Some("zara1")`).
 fn split_dataset(recorded: &str) -> (String, Option<String>) {
     match recorded.split_once('-') {
@@ -780,9 +809,12 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
     let horizon = samples
         .first()
         .map_or(0.0, |s| s.dt * s.future.len() as f64);
+    let counts = horizon_counts(&samples, &seconds);
     if horizon >= 5.0 - 1e-9 {
-        println!("RMSE of the most probable mode (m)\n");
-        println!("{}", horizon_markdown(&rows, &seconds));
+        println!(
+            "RMSE of the most probable mode (m); samples: those with ground truth at the horizon\n"
+        );
+        println!("{}", horizon_table(&rows, &seconds, &counts));
     }
     let draws = if args.draws > 1 {
         Some(one_draws(args, &model, fast.as_ref(), &samples, &records)?)
@@ -802,6 +834,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
             "target_only": args.target_only,
             "rows": metrics_json(&rows),
             "rmse": nest_eval::report::horizon_json(&rows, &seconds),
+            "rmse_samples": counts,
         });
         if let (Some(draws), Some(map)) = (draws, value.as_object_mut()) {
             map.insert("draws".into(), draws);
@@ -1265,5 +1298,36 @@ mod tests {
         );
         assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
         assert_eq!(mean_sd(&[4.0]), (4.0, 0.0));
+    }
+
+    /// Counts per horizon: a sample counts at `s` seconds when its future step `s / dt` is
+    /// valid. Two samples at 5 Hz, one valid for 1 s (5 steps), one for all 25.
+    #[test]
+    fn horizon_counts_are_the_samples_with_ground_truth_there() {
+        let mut samples = nest_data::synthetic::crowd_samples(4, 0..2, 16, 25, 1).unwrap();
+        for (s, valid) in samples.iter_mut().zip([5usize, 25]) {
+            s.dt = 0.2;
+            s.future_mask = (0..25).map(|k| k < valid).collect();
+        }
+        assert_eq!(
+            horizon_counts(&samples, &[1.0, 2.0, 3.0, 4.0, 5.0]),
+            vec![2, 1, 1, 1, 1]
+        );
+        assert_eq!(horizon_counts(&samples, &[0.0, 6.0]), vec![0, 0]);
+    }
+
+    #[test]
+    fn split_all_parses_and_stride_is_kept() {
+        let a = parse(&[
+            "--checkpoint",
+            "x.safetensors",
+            "--split",
+            "all",
+            "--stride",
+            "2",
+        ]);
+        assert_eq!(a.data.split().unwrap(), Selection::All);
+        assert_eq!(a.data.stride, 2);
+        assert!(parse(&["--split", "every"]).data.split().is_err());
     }
 }

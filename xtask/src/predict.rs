@@ -30,7 +30,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use candle_core::Device;
-use nest_data::{Batch, Sample, Split};
+use nest_data::{Batch, Sample, Selection};
 use nest_eval::diagnose::{DiagnoseOptions, diagnose};
 use nest_eval::predictor::predict_dataset_with;
 use nest_eval::scene::{FigureFormat, SceneFigure, SceneOptions, write_figure};
@@ -167,7 +167,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         model = model.with_eval_seed(seed);
     }
     let config = ckpt.config;
-    let split: Split = args.split.parse()?;
+    let split: Selection = args.split.parse()?;
     let samples = args.data.samples(split, &config)?;
     let what = format!("the {split} split of {}", args.data.run_name());
     let chosen = find_sample(&samples, &args.sample, &what)?;
@@ -284,7 +284,7 @@ mod tests {
         let config = small(Ablation::Full);
         let samples = args(&ckpt, "0", png.clone())
             .data
-            .samples(Split::Test, &config)
+            .samples(nest_data::Split::Test, &config)
             .unwrap();
         let id = samples[41].id.clone();
         let svg = dir.join("scene.svg");
