@@ -447,3 +447,36 @@ fn moving_backwards_at_the_tolerance_or_faster_is_a_contradiction() {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+#[test]
+fn split_all_reads_every_recording_as_test_data() {
+    let dir = temp_dir("split-all");
+    for id in 1..=3 {
+        write_recording(&dir, id, |_| {});
+    }
+    let source = nest_data::registry::Source {
+        dataset: "highd".into(),
+        path: Some(dir.clone()),
+        fold: None,
+        split: nest_data::Selection::All,
+        highd: HighdOptions::default(),
+        av2: Default::default(),
+        nuscenes: Default::default(),
+        ngsim: Default::default(),
+        argoverse1: Default::default(),
+        commonroad: Default::default(),
+    };
+    let spec = SampleSpec::highd();
+    let all = source.open(&spec).unwrap();
+    let parts: usize = Split::ALL
+        .iter()
+        .map(|&s| Highd::load(&dir, s, &spec, &HighdOptions::default()).map_or(0, |d| d.len()))
+        .sum();
+    // Three recordings: train 1, val 2, test 3; all of them together.
+    assert_eq!(all.len(), parts);
+    assert_eq!(source.source_files().unwrap().len(), 9);
+    let inspection = all.inspect("highd", nest_data::Selection::All).unwrap();
+    assert_eq!((inspection.files, inspection.split.as_str()), (9, "all"));
+    assert_eq!(inspection.counts["rows_backward_creep"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -644,3 +644,67 @@ fn no_prefix_or_byte_flip_of_the_fixtures_panics() {
         assert!(err.is_err(), "{name}");
     }
 }
+
+#[test]
+fn csv_split_all_takes_every_vehicle_of_every_file() {
+    // `all` is the union of the three vehicle-id parts: every vehicle a target.
+    let parts: usize = Split::ALL.iter().map(|&s| csv_split(s).len()).sum();
+    let agents: usize = Split::ALL
+        .iter()
+        .map(|&s| csv_split(s).stats().agents)
+        .sum();
+    let all = NgsimCsv::load_all(
+        &fixture("trajectories-fixture.csv"),
+        &SampleSpec::ngsim(),
+        &CsvOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(all.len(), parts);
+    assert_eq!(all.stats().agents, agents);
+    assert!(all.scenes().all(|s| s.meta.split == Split::Test));
+    // Through the registry, with the file rule too (all files, not the split's share).
+    for split_by in [CsvSplit::VehicleId, CsvSplit::File] {
+        let source = Source {
+            dataset: "ngsim-csv".into(),
+            path: Some(fixture("trajectories-fixture.csv")),
+            fold: None,
+            split: nest_data::Selection::All,
+            highd: Default::default(),
+            av2: Default::default(),
+            nuscenes: Default::default(),
+            ngsim: CsvOptions {
+                stride: 1,
+                split_by,
+            },
+            argoverse1: Default::default(),
+            commonroad: Default::default(),
+        };
+        assert_eq!(source.source_files().unwrap().len(), 1);
+        assert_eq!(source.open(&SampleSpec::ngsim()).unwrap().len(), parts);
+    }
+    // Stride 4 frames keeps the current frames 0, 4, 8, ... frames after each track's first.
+    let strided = NgsimCsv::load_all(
+        &fixture("trajectories-fixture.csv"),
+        &SampleSpec::ngsim(),
+        &CsvOptions {
+            stride: 4,
+            split_by: CsvSplit::VehicleId,
+        },
+    )
+    .unwrap();
+    let first: BTreeMap<String, i64> = all
+        .scenes()
+        .flat_map(|s| s.tracks.iter())
+        .map(|t| (t.id.clone(), t.frames[0]))
+        .collect();
+    let key = |s: &Sample| (s.target().id.clone(), s.frame);
+    let want: Vec<(String, i64)> = build_all(&all)
+        .unwrap()
+        .iter()
+        .map(key)
+        .filter(|(id, c)| (c - first[id] - 30) % 4 == 0)
+        .collect();
+    let got: Vec<(String, i64)> = build_all(&strided).unwrap().iter().map(key).collect();
+    assert!(!got.is_empty() && got.len() < parts);
+    assert_eq!(got, want);
+}
