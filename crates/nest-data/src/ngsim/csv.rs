@@ -43,6 +43,8 @@
 //! are targets; every vehicle of the file is a possible surrounding agent (only histories of
 //! surrounding agents enter a sample). [`CsvSplit::File`] splits by file instead (names
 //! sorted; the last ⌈20 %⌉ test, the ⌈10 %⌉ before them val, as for highD).
+//! [`NgsimCsv::load_all`] (the registry's split `all`) reads every file with every vehicle a
+//! target, as test data.
 //!
 //! # Errors
 //! [`DataError::Parse`] with file, line and column for a missing column, a malformed or
