@@ -494,3 +494,36 @@ fn the_us101_scenarios_have_the_counted_obstacles_samples_and_plausible_speeds()
     assert_eq!(samples.len(), 4333);
     assert!(samples.iter().all(|s| s.split == Split::Test));
 }
+
+/// Prefixes and single-byte corruptions of a fixture parse to a scenario or an error, never a
+/// panic, and a scenario that parses builds its samples (the fuzz target's property, on a
+/// deterministic sweep).
+#[test]
+fn no_prefix_or_corruption_of_a_fixture_panics() {
+    let text = std::fs::read_to_string(fixtures().join("second.xml")).unwrap();
+    let spec = SampleSpec {
+        history: 3,
+        future: 2,
+        ..SampleSpec::ngsim()
+    };
+    let check = |t: &str| {
+        if let Ok(sc) = parse_scenario(Path::new("x.xml"), t, Split::Test) {
+            if let Ok(ds) = CommonRoad::from_scenarios(vec![sc], &spec, &Default::default()) {
+                for i in 0..ds.len().min(4) {
+                    ds.get(i).unwrap();
+                }
+            }
+        }
+    };
+    let bytes = text.as_bytes();
+    for end in (0..bytes.len()).step_by(13) {
+        check(std::str::from_utf8(&bytes[..end]).unwrap());
+    }
+    for at in (0..bytes.len()).step_by(29) {
+        for b in [b'<', b'>', b'"', b'-', b'9', b' '] {
+            let mut c = bytes.to_vec();
+            c[at] = b;
+            check(std::str::from_utf8(&c).unwrap());
+        }
+    }
+}
