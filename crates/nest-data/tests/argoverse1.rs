@@ -152,7 +152,7 @@ fn a_numbered_folder_is_split_by_sequence_number() {
 
 #[test]
 fn the_registry_opens_and_inspects_argoverse1() {
-    let source = |path: Option<PathBuf>, split| Source {
+    let source = |path: Option<PathBuf>, split: Split| Source {
         dataset: "argoverse1".into(),
         path,
         fold: None,
