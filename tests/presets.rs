@@ -166,3 +166,35 @@ fn the_shipped_checkpoints_are_of_format_1_and_fold_into_the_presets() {
         assert!(err.contains("format 1"), "{err}");
     }
 }
+
+/// The ETH/UCY folds of issue 32 (`weights/eth_ucy-central-<fold>.safetensors`) were trained
+/// with `weights/eth_ucy-central.json` (zara1: `weights/eth_ucy-central-zara1.json`), which
+/// are the shipped folds' settings with the central mode (weight 1) and the distance target
+/// (`T` = 0.5 m) and nothing else.
+#[test]
+fn the_central_mode_folds_differ_from_the_shipped_settings_in_the_mode_loss_alone() {
+    let device = Device::Cpu;
+    let with_loss = |base: NestConfig| NestConfig {
+        mode_target: nest::model::ModeTarget::Distance { temperature: 0.5 },
+        central_mode_weight: 1.0,
+        ..base
+    };
+    assert_eq!(
+        settings("eth_ucy-central.json"),
+        with_loss(settings("eth_ucy-groups.json"))
+    );
+    assert_eq!(
+        settings("eth_ucy-central-zara1.json"),
+        with_loss(settings("eth_ucy-zara1.json"))
+    );
+    for fold in ["eth", "hotel", "univ", "zara1", "zara2"] {
+        let path = root().join(format!("weights/eth_ucy-central-{fold}.safetensors"));
+        let ckpt = Checkpoint::read(&path, &device).unwrap();
+        let own = if fold == "zara1" {
+            "eth_ucy-central-zara1.json"
+        } else {
+            "eth_ucy-central.json"
+        };
+        assert_eq!(ckpt.config, settings(own), "{fold}");
+    }
+}

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone
-# argoverse1 argoverse1-study (default:
+# argoverse1 argoverse1-study central highway-noise (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -154,5 +154,39 @@ if has argoverse1-study; then
     argoverse1_run argoverse1-target-seed$s $s 8 --ablation F --target-only
     argoverse1_run argoverse1-B-seed$s $s 8 --ablation B
     argoverse1_run argoverse1-C-seed$s $s 8 --ablation C
+  done
+fi
+
+# 7. Issue 32, the most probable mode: the five ETH/UCY folds with the central mode (generator 0's
+#    NLL on every sample, weight 1) and the distance target of the mode probabilities
+#    (softmax(-ADE / 0.5 m)), chosen on the validation splits of eth and univ against the
+#    central mode alone, the distance target alone and a weight of 0.3 (weights/README.md,
+#    "The most probable mode"); otherwise the settings and budget of step 2
+#    (weights/eth_ucy-central.json, zara1 weights/eth_ucy-central-zara1.json). 6-14 min per fold
+#    on the 2 cores beside other runs. Shipped beside the folds of step 2, which stay the default.
+if has central; then
+  for f in eth hotel univ zara1 zara2; do
+    cfg=weights/eth_ucy-central.json
+    [[ $f == zara1 ]] && cfg=weights/eth_ucy-central-zara1.json
+    rm -rf runs/eth_ucy-central-$f
+    $X train --dataset eth_ucy --fold $f --config $cfg --epochs 8 \
+      --train-limit 0 --val-limit 1000 --seed 0 --out runs/eth_ucy-central-$f
+    cp runs/eth_ucy-central-$f/best.safetensors weights/eth_ucy-central-$f.safetensors
+  done
+fi
+
+# 8. Issue 32, a highway model for real tracks (not shipped: it is worse than constant velocity
+#    on the US-101 scenarios, weights/README.md): generated recordings with tracker-like
+#    measurement noise on the positions (sigma 0.05 m, correlation 0.5 s; the same traffic as
+#    runs/highd-gen), full NEST with the central mode and the distance target, trained on
+#    differenced kinematics (weights/highway-noise.json) and on the causal quadratic's
+#    (weights/highway-noise-smoothed.json), the budget of step 3 (17-22 min each).
+if has highway-noise; then
+  [[ -f runs/highd-gen-noise/generator.json ]] || $X data generate-highd --out runs/highd-gen-noise \
+    --recordings 5 --seed 7 --duration 300 --position-noise 0.05 --noise-correlation 0.5
+  for v in noise noise-smoothed; do
+    rm -rf runs/highd-$v-F-seed0
+    $X train --dataset highd --path runs/highd-gen-noise --stride 5 --config weights/highway-$v.json \
+      --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$v-F-seed0
   done
 fi

@@ -19,7 +19,9 @@
 //! from the nearest step that had one otherwise. Nothing is interpolated across a gap: a step
 //! without an annotation stays masked.
 //!
-//! With [`Kinematics::Smoothed`] the recorded columns are not read: at each annotated step
+//! With [`Kinematics::Differenced`] the recorded columns are not read and every velocity and
+//! acceleration is those finite differences. With [`Kinematics::Smoothed`] the recorded
+//! columns are not read either: at each annotated step
 //! (frame `f`) the track's positions at its native frames in `[f − W, f]` (`W` the window in
 //! frames) are fit by least squares with `p(t) = c₀ + c₁ t + c₂ t²`, `t` in seconds from `f`
 //! (so `t ≤ 0`), and the features are `v = c₁`, `a = 2 c₂` at `t = 0`; a step with fewer than
@@ -408,6 +410,9 @@ fn recorded(
     Some(steps.iter().map(|s| s.map(|r| [a[r], b[r]])).collect())
 }
 
+/// A world 2-vector per sampled step, `None` where the step is not annotated.
+type Steps2 = Vec<Option<[f64; 2]>>;
+
 /// World velocities and accelerations at the sampled steps (see the module docs,
 /// "Kinematics"): recorded, or finite differences of the positions and of those velocities;
 /// with [`Kinematics::Smoothed`] the causal quadratic fit where it has three positions.
@@ -417,7 +422,7 @@ fn kinematics(
     frames: &[i64],
     rate: f64,
     how: Kinematics,
-) -> (Vec<Option<[f64; 2]>>, Vec<Option<[f64; 2]>>) {
+) -> (Steps2, Steps2) {
     let from_positions = || {
         let pos: Vec<Option<[f64; 2]>> = steps
             .iter()
@@ -430,6 +435,11 @@ fn kinematics(
             let vel = recorded(&track.vx, &track.vy, steps).unwrap_or_else(from_positions);
             let acc = recorded(&track.ax, &track.ay, steps)
                 .unwrap_or_else(|| finite_differences(&vel, frames, rate));
+            (vel, acc)
+        }
+        Kinematics::Differenced => {
+            let vel = from_positions();
+            let acc = finite_differences(&vel, frames, rate);
             (vel, acc)
         }
         Kinematics::Smoothed { window_s } => {

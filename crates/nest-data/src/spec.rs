@@ -8,7 +8,7 @@ use crate::error::{DataError, Result};
 /// Where the agents' velocity and acceleration features come from ([`crate::sample`],
 /// "Kinematics").
 ///
-/// JSON: `"recorded"` or `{"smoothed": {"window_s": 1.0}}`.
+/// JSON: `"recorded"`, `"differenced"` or `{"smoothed": {"window_s": 1.0}}`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Kinematics {
@@ -16,6 +16,13 @@ pub enum Kinematics {
     /// finite differences of the positions over the sampled steps. Every spec before issue 32.
     #[default]
     Recorded,
+    /// Finite differences of the positions over the sampled steps (and of those velocities),
+    /// as [`Kinematics::Recorded`] takes them where a dataset records no velocities, whatever
+    /// the dataset records: the same estimator on a simulator's exact states and on real
+    /// tracker output, so that a model trained on generated data with measurement noise sees
+    /// features as noisy as real data gives it (and starts from the velocity the
+    /// constant-velocity baseline uses).
+    Differenced,
     /// From the positions alone, whatever the dataset records: at each observed step a
     /// least-squares quadratic `p(t) = p + v t + a t² / 2` through the track's positions at its
     /// native rate in the last `window_s` seconds up to that step (causal: nothing after the

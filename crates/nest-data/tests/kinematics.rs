@@ -203,3 +203,31 @@ fn a_bad_smoothing_window_is_refused() {
         assert!(err.contains("kinematics"), "{err}");
     }
 }
+
+#[test]
+fn differenced_kinematics_ignore_the_recorded_columns() {
+    // x = t² at 10 Hz, sampled at 5 Hz: backward differences over 0.2 s, whatever the
+    // recorded (wrong) columns say.
+    let frames: Vec<i64> = (0..12).collect();
+    let x: Vec<f64> = frames.iter().map(|&f| (f as f64 / 10.0).powi(2)).collect();
+    let scene = scene_with(frames, x.clone());
+    let window: Vec<i64> = vec![4, 6, 8, 10, 11];
+    let spec = SampleSpec {
+        kinematics: nest_data::Kinematics::Differenced,
+        ..smoothed_spec(1.0)
+    };
+    let sample = SceneIndex::new(scene).build(0, &window, &spec).unwrap();
+    let f = sample.target().features[2];
+    let v = |a: usize, b: usize| (x[b] - x[a]) / 0.2;
+    assert!((f64::from(f[FEAT_VX]) - v(6, 8)).abs() < 1e-5);
+    assert!((f64::from(f[FEAT_AX]) - (v(6, 8) - v(4, 6)) / 0.2).abs() < 1e-3);
+    // Recorded: the (wrong) columns, rotated into the target frame.
+    let recorded = SampleSpec {
+        kinematics: nest_data::Kinematics::Recorded,
+        ..spec
+    };
+    let scene = scene_with((0..12).collect(), x);
+    let sample = SceneIndex::new(scene).build(0, &window, &recorded).unwrap();
+    let f = sample.target().features[2];
+    assert!((f64::from(f[FEAT_VX]).hypot(f64::from(f[FEAT_VY])) - 99.0 * 2f64.sqrt()).abs() < 1e-3);
+}
