@@ -176,7 +176,7 @@ fn the_central_mode_folds_differ_from_the_shipped_settings_in_the_mode_loss_alon
     let device = Device::Cpu;
     let with_loss = |base: NestConfig| NestConfig {
         mode_target: nest::model::ModeTarget::Distance { temperature: 0.5 },
-        central_mode_weight: 1.0,
+        central_mode_weight: 3.0,
         ..base
     };
     assert_eq!(

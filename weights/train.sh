@@ -158,12 +158,12 @@ if has argoverse1-study; then
 fi
 
 # 7. Issue 32, the most probable mode: the five ETH/UCY folds with the central mode (generator 0's
-#    NLL on every sample, weight 1) and the distance target of the mode probabilities
-#    (softmax(-ADE / 0.5 m)), chosen on the validation splits of eth and univ against the
-#    central mode alone, the distance target alone and a weight of 0.3 (weights/README.md,
-#    "The most probable mode"); otherwise the settings and budget of step 2
-#    (weights/eth_ucy-central.json, zara1 weights/eth_ucy-central-zara1.json). 6-14 min per fold
-#    on the 2 cores beside other runs. Shipped beside the folds of step 2, which stay the default.
+#    NLL on every sample, weight 3) and the distance target of the mode probabilities
+#    (softmax(-ADE / 0.5 m)), chosen on the validation splits against the central mode alone,
+#    the distance target alone and weights 0.3 and 1 (weights/README.md, "The most probable
+#    mode"); otherwise the settings and budget of step 2
+#    (weights/eth_ucy-central.json, zara1 weights/eth_ucy-central-zara1.json). 2.5-10 min per fold
+#    on the 2 cores. Shipped beside the folds of step 2, which stay the default.
 if has central; then
   for f in eth hotel univ zara1 zara2; do
     cfg=weights/eth_ucy-central.json
