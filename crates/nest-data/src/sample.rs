@@ -289,7 +289,9 @@ impl SceneIndex {
 
         let target_steps = steps_of(track, hist_frames);
         let how = spec.kinematics;
-        let heading = target_heading(track, cur_row, &target_steps, hist_frames, rate, how);
+        // The target's kinematics, computed once for its heading and its features.
+        let target_kin = kinematics(track, &target_steps, hist_frames, rate, how);
+        let heading = target_heading(track, cur_row, &target_steps, &target_kin.0);
         let transform = Frame2::new([track.x[cur_row], track.y[cur_row]], heading);
         let origin = transform.origin;
 
@@ -316,18 +318,12 @@ impl SceneIndex {
         candidates.truncate(keep);
 
         let mut agents = Vec::with_capacity(candidates.len() + 1);
-        agents.push(history_of(
-            track,
-            &target_steps,
-            hist_frames,
-            rate,
-            &transform,
-            how,
-        ));
+        agents.push(history_of(track, &target_steps, target_kin, &transform));
         for &(_, ti) in &candidates {
             let t = &scene.tracks[ti];
             let steps = steps_of(t, hist_frames);
-            agents.push(history_of(t, &steps, hist_frames, rate, &transform, how));
+            let kin = kinematics(t, &steps, hist_frames, rate, how);
+            agents.push(history_of(t, &steps, kin, &transform));
         }
 
         let mut future = Vec::with_capacity(tf);
@@ -464,12 +460,7 @@ fn kinematics(
 /// The causal least-squares quadratic through `track`'s positions at the rows whose frame lies
 /// in `[frames[row] − window, frames[row]]`: `[v, a]` (world, per second) at `frames[row]`, or
 /// `None` with fewer than three positions or a degenerate system.
-pub(crate) fn quadratic_fit_at(
-    track: &Track,
-    row: usize,
-    window: i64,
-    rate: f64,
-) -> Option<[[f64; 2]; 2]> {
+fn quadratic_fit_at(track: &Track, row: usize, window: i64, rate: f64) -> Option<[[f64; 2]; 2]> {
     let end = *track.frames.get(row)?;
     // Normal equations of [1, t, t²] (t ≤ 0, seconds), summed over the window's rows.
     let (mut m, mut bx, mut by, mut n) = ([[0.0f64; 3]; 3], [0.0f64; 3], [0.0f64; 3], 0usize);
@@ -549,18 +540,17 @@ fn headings(track: &Track, steps: &[Option<usize>], vel: &[Option<[f64; 2]>]) ->
         .collect()
 }
 
+/// The target's heading at `cur_row` from its recorded heading, else its velocities at the
+/// sampled steps `vel`, else its displacement (see the module docs).
 fn target_heading(
     track: &Track,
     cur_row: usize,
     steps: &[Option<usize>],
-    frames: &[i64],
-    rate: f64,
-    how: Kinematics,
+    vel: &[Option<[f64; 2]>],
 ) -> f64 {
     if let Some(h) = &track.heading {
         return h[cur_row];
     }
-    let (vel, _) = kinematics(track, steps, frames, rate, how);
     if let Some(Some(v)) = vel.last() {
         if v[0].hypot(v[1]) > HEADING_MIN_SPEED {
             return v[1].atan2(v[0]);
@@ -578,15 +568,14 @@ fn target_heading(
     }
 }
 
+/// The history of `track` at its sampled `steps` in the frame `tf`, with its world velocities
+/// and accelerations `(vel, acc)` there (from [`kinematics`]).
 fn history_of(
     track: &Track,
     steps: &[Option<usize>],
-    frames: &[i64],
-    rate: f64,
+    (vel, acc): (Steps2, Steps2),
     tf: &Frame2,
-    how: Kinematics,
 ) -> AgentHistory {
-    let (vel, acc) = kinematics(track, steps, frames, rate, how);
     let head = headings(track, steps, &vel);
     let mut features = Vec::with_capacity(steps.len());
     let mut mask = Vec::with_capacity(steps.len());
