@@ -87,12 +87,72 @@ impl Batch {
         })
     }
 
-    /// Pads and stacks `samples` onto `device`.
+    /// Pads and stacks `samples` onto `device`: the [`Collated`] buffers of
+    /// [`Collated::new`] as tensors.
     ///
     /// # Errors
     /// [`DataError::InvalidConfig`] for an empty slice or samples of different history,
     /// future or lane-point lengths; [`DataError::Tensor`] when the device fails.
     pub fn collate(samples: &[Sample], device: &Device) -> Result<Batch> {
+        Collated::new(samples)?.into_batch(device)
+    }
+}
+
+/// A collated batch as flat row-major buffers before they become tensors: what
+/// [`Batch::collate`] puts on a device, and what a caller that hands the buffers to another
+/// array library (the Python module's numpy arrays) takes without a copy.
+///
+/// # Shapes
+/// `agents [B, N, T_h, 8]`, `agent_mask [B, N, T_h]`, `agent_valid [B, N]`,
+/// `agent_class [B, N]`, `lanes [B, L, P, 4]`, `lane_valid [B, L]`, `future [B, T_f, 2]`,
+/// `future_mask [B, T_f]` (see the [module docs](self)); `L = P = 0` without lanes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collated {
+    /// `B`.
+    pub b: usize,
+    /// `N`, the most agents of any sample (at least 1).
+    pub n: usize,
+    /// `T_h`.
+    pub th: usize,
+    /// `T_f`.
+    pub tf: usize,
+    /// `L`, the most lanes of any sample.
+    pub l: usize,
+    /// `P`, points per lane (0 without lanes).
+    pub p: usize,
+    /// `[B, N, T_h, 8]`.
+    pub agents: Vec<f32>,
+    /// `[B, N, T_h]`.
+    pub agent_mask: Vec<f32>,
+    /// `[B, N]`.
+    pub agent_valid: Vec<f32>,
+    /// `[B, N]`.
+    pub agent_class: Vec<u32>,
+    /// `[B, L, P, 4]` (empty without lanes).
+    pub lanes: Vec<f32>,
+    /// `[B, L]` (empty without lanes).
+    pub lane_valid: Vec<f32>,
+    /// `[B, T_f, 2]`.
+    pub future: Vec<f32>,
+    /// `[B, T_f]`.
+    pub future_mask: Vec<f32>,
+    /// The samples' ids, `[B]`.
+    pub sample_ids: Vec<String>,
+    /// Each sample's real agents' ids, `[B][n_b]`.
+    pub agent_ids: Vec<Vec<String>>,
+    /// Each sample's target frame, `[B]`.
+    pub transforms: Vec<Frame2>,
+    /// Seconds between steps.
+    pub dt: f64,
+}
+
+impl Collated {
+    /// Pads and stacks `samples` into flat buffers.
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] for an empty slice or samples of different history,
+    /// future or lane-point lengths.
+    pub fn new(samples: &[Sample]) -> Result<Collated> {
         let first = samples.first().ok_or_else(|| DataError::InvalidConfig {
             what: "batch",
             field: "samples",
@@ -190,23 +250,25 @@ impl Batch {
             }
         }
         let has_lanes = l > 0 && p > 0;
-        Ok(Batch {
-            agents: Tensor::from_vec(agents, (b, n, th, AGENT_FEATURES), device)?,
-            agent_mask: Tensor::from_vec(agent_mask, (b, n, th), device)?,
-            agent_valid: Tensor::from_vec(agent_valid, (b, n), device)?,
-            agent_class: Tensor::from_vec(agent_class, (b, n), device)?,
-            lanes: if has_lanes {
-                Some(Tensor::from_vec(lanes, (b, l, p, LANE_FEATURES), device)?)
-            } else {
-                None
-            },
-            lane_valid: if has_lanes {
-                Some(Tensor::from_vec(lane_valid, (b, l), device)?)
-            } else {
-                None
-            },
-            future: Tensor::from_vec(future, (b, tf, 2), device)?,
-            future_mask: Tensor::from_vec(future_mask, (b, tf), device)?,
+        if !has_lanes {
+            lanes.clear();
+            lane_valid.clear();
+        }
+        Ok(Collated {
+            b,
+            n,
+            th,
+            tf,
+            l: if has_lanes { l } else { 0 },
+            p: if has_lanes { p } else { 0 },
+            agents,
+            agent_mask,
+            agent_valid,
+            agent_class,
+            lanes,
+            lane_valid,
+            future,
+            future_mask,
             sample_ids: samples.iter().map(|s| s.id.clone()).collect(),
             agent_ids: samples
                 .iter()
@@ -214,6 +276,46 @@ impl Batch {
                 .collect(),
             transforms: samples.iter().map(|s| s.transform).collect(),
             dt: first.dt,
+        })
+    }
+
+    /// Whether the batch has lanes (`L > 0` and `P > 0`).
+    pub fn has_lanes(&self) -> bool {
+        self.l > 0 && self.p > 0
+    }
+
+    /// The buffers as tensors on `device` (moved, not copied, on the CPU).
+    ///
+    /// # Errors
+    /// [`DataError::Tensor`] when the device fails.
+    pub fn into_batch(self, device: &Device) -> Result<Batch> {
+        let (b, n, th, tf, l, p) = (self.b, self.n, self.th, self.tf, self.l, self.p);
+        let has_lanes = self.has_lanes();
+        Ok(Batch {
+            agents: Tensor::from_vec(self.agents, (b, n, th, AGENT_FEATURES), device)?,
+            agent_mask: Tensor::from_vec(self.agent_mask, (b, n, th), device)?,
+            agent_valid: Tensor::from_vec(self.agent_valid, (b, n), device)?,
+            agent_class: Tensor::from_vec(self.agent_class, (b, n), device)?,
+            lanes: if has_lanes {
+                Some(Tensor::from_vec(
+                    self.lanes,
+                    (b, l, p, LANE_FEATURES),
+                    device,
+                )?)
+            } else {
+                None
+            },
+            lane_valid: if has_lanes {
+                Some(Tensor::from_vec(self.lane_valid, (b, l), device)?)
+            } else {
+                None
+            },
+            future: Tensor::from_vec(self.future, (b, tf, 2), device)?,
+            future_mask: Tensor::from_vec(self.future_mask, (b, tf), device)?,
+            sample_ids: self.sample_ids,
+            agent_ids: self.agent_ids,
+            transforms: self.transforms,
+            dt: self.dt,
         })
     }
 }

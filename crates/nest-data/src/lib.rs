@@ -43,7 +43,7 @@ pub mod synthetic;
 pub mod track;
 mod windows;
 
-pub use batch::Batch;
+pub use batch::{Batch, Collated};
 pub use cache::SampleCache;
 pub use dataset::{Dataset, Loader};
 pub use error::{DataError, Result};
