@@ -15,10 +15,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use nest_data::eth_ucy::Fold;
-use nest_data::highd::HighdOptions;
-use nest_data::registry::Source;
-use nest_data::{Sample, SampleSpec, Selection, Split};
+use nest_data::registry::{Source, SourceOptions};
+use nest_data::{Sample, Selection};
 use nest_model::NestConfig;
 
 /// Which dataset to read (the splits are chosen by the task).
@@ -56,32 +54,17 @@ pub struct DatasetArgs {
 impl DatasetArgs {
     /// The nest-data source of one split (or of `all`).
     pub fn source(&self, split: impl Into<Selection>) -> anyhow::Result<Source> {
-        let split = split.into();
-        Ok(Source {
-            dataset: self.dataset.clone(),
-            path: self.path.clone(),
-            fold: self.fold.as_deref().map(str::parse::<Fold>).transpose()?,
-            split,
-            highd: HighdOptions {
+        Ok(Source::with_options(
+            &self.dataset,
+            self.path.clone(),
+            self.fold.as_deref(),
+            split.into(),
+            SourceOptions {
                 stride: self.stride,
-                recordings: None,
-            },
-            av2: nest_data::av2::Av2Options {
-                scored_targets: false,
+                extra_targets: self.extra_targets,
                 every_scenario: self.every_scenario,
             },
-            nuscenes: Default::default(),
-            ngsim: nest_data::ngsim::CsvOptions {
-                stride: self.stride * nest_data::ngsim::frames_per_step(&SampleSpec::ngsim())?,
-                ..Default::default()
-            },
-            argoverse1: nest_data::argoverse1::Argoverse1Options {
-                extra_targets: self.extra_targets && split == Selection::Split(Split::Train),
-            },
-            commonroad: nest_data::commonroad::CommonRoadOptions {
-                stride: self.stride,
-            },
-        })
+        )?)
     }
 
     /// `eth_ucy-zara1`, `highd`, ...
@@ -149,6 +132,7 @@ pub fn keep_target_only(samples: &mut [Sample]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nest_data::Split;
 
     fn args(dataset: &str, stride: usize) -> DatasetArgs {
         DatasetArgs {

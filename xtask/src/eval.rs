@@ -33,8 +33,8 @@ use nest_eval::report::{
     ReportRow, argoverse_json, argoverse_markdown, horizon_markdown, metrics_json, metrics_markdown,
 };
 use nest_eval::{
-    Accumulator, ArgoverseConfig, Baseline, BaselinePredictor, MetricsConfig, NearestNeighbour,
-    NearestNeighbourOptions, Predictor, Summary,
+    ArgoverseConfig, Baseline, BaselinePredictor, NearestNeighbour, NearestNeighbourOptions,
+    Predictor, Summary,
 };
 use nest_model::checkpoint::Checkpoint;
 use nest_model::{FastNest, HypergraphMode, NestModel};
@@ -427,17 +427,7 @@ pub fn summarise_with(
     ks: &[usize],
     argoverse: Option<&ArgoverseConfig>,
 ) -> anyhow::Result<Summary> {
-    let dt = records.first().map_or(1.0, |r| r.dt);
-    let mut config = MetricsConfig::new(ks, dt)?;
-    if let Some(av) = argoverse {
-        config = config.with_argoverse(av.clone());
-    }
-    let mut acc = Accumulator::new(config);
-    for r in records {
-        acc.push_sample(r.class.as_deref(), &r.gt, &r.modes)
-            .with_context(|| format!("scoring sample {}", r.sample_id))?;
-    }
-    Ok(acc.summary())
+    Ok(nest_eval::summarise_records(records, ks, argoverse)?)
 }
 
 /// The model and the baselines of `choice` on `samples` (`nn`: the nearest-neighbour

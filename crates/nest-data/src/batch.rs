@@ -18,6 +18,8 @@
 //! `lanes` and `lane_valid` are `None` when no sample of the batch has a lane, so a dataset
 //! without maps skips the lane branch cleanly.
 
+use std::borrow::Borrow;
+
 use candle_core::{Device, Tensor};
 
 use crate::error::{DataError, Result};
@@ -147,13 +149,14 @@ pub struct Collated {
 }
 
 impl Collated {
-    /// Pads and stacks `samples` into flat buffers.
+    /// Pads and stacks `samples` (owned, or references into a dataset) into flat buffers.
     ///
     /// # Errors
     /// [`DataError::InvalidConfig`] for an empty slice or samples of different history,
     /// future or lane-point lengths.
-    pub fn new(samples: &[Sample]) -> Result<Collated> {
-        let first = samples.first().ok_or_else(|| DataError::InvalidConfig {
+    pub fn new<S: Borrow<Sample>>(samples: &[S]) -> Result<Collated> {
+        let samples: Vec<&Sample> = samples.iter().map(Borrow::borrow).collect();
+        let first = *samples.first().ok_or_else(|| DataError::InvalidConfig {
             what: "batch",
             field: "samples",
             reason: "cannot collate an empty batch".into(),

@@ -81,6 +81,75 @@ pub enum Opened {
     CommonRoad(CommonRoad),
 }
 
+/// The reading options a user chooses (the command line's `--stride`, `--extra-targets`,
+/// `--every-scenario`; the Python module's keyword arguments), mapped onto each adapter's
+/// options by [`Source::with_options`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SourceOptions {
+    /// highd, ngsim-csv, commonroad: spec steps between consecutive current frames of a
+    /// vehicle (NGSIM CSV, whose option counts 10 Hz frames, gets `stride × 10 Hz / rate`).
+    pub stride: usize,
+    /// argoverse1: in the *train* split, every other track observed at all 50 steps is a
+    /// target too (validation and test keep the protocol's AGENT only).
+    pub extra_targets: bool,
+    /// av2: every scenario under the path, whatever its split folder.
+    pub every_scenario: bool,
+}
+
+impl Default for SourceOptions {
+    fn default() -> Self {
+        SourceOptions {
+            stride: 1,
+            extra_targets: false,
+            every_scenario: false,
+        }
+    }
+}
+
+impl Source {
+    /// The source of `dataset` at `path` (`None`: the bundled copy where there is one), ETH/UCY
+    /// `fold` by name, one `split` (or all), with the user's `options`.
+    ///
+    /// # Errors
+    /// [`DataError::InvalidConfig`] for an unknown fold name or a zero stride.
+    pub fn with_options(
+        dataset: &str,
+        path: Option<PathBuf>,
+        fold: Option<&str>,
+        split: Selection,
+        options: SourceOptions,
+    ) -> Result<Source> {
+        if options.stride == 0 {
+            return Err(missing("stride", "the stride must be at least 1"));
+        }
+        Ok(Source {
+            dataset: dataset.to_string(),
+            path,
+            fold: fold.map(str::parse::<Fold>).transpose()?,
+            split,
+            highd: HighdOptions {
+                stride: options.stride,
+                recordings: None,
+            },
+            av2: Av2Options {
+                scored_targets: false,
+                every_scenario: options.every_scenario,
+            },
+            nuscenes: NuscenesOptions::default(),
+            ngsim: CsvOptions {
+                stride: options.stride * crate::ngsim::frames_per_step(&SampleSpec::ngsim())?,
+                ..CsvOptions::default()
+            },
+            argoverse1: Argoverse1Options {
+                extra_targets: options.extra_targets && split == Selection::Split(Split::Train),
+            },
+            commonroad: CommonRoadOptions {
+                stride: options.stride,
+            },
+        })
+    }
+}
+
 impl Source {
     /// The protocol's spec for this dataset.
     ///

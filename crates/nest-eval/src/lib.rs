@@ -53,6 +53,8 @@ pub use error::{EvalError, Result};
 pub use hypergraph::{HyperedgeRecord, SampleHypergraph};
 pub use metrics::{ArgoverseChoice, Mode, SampleMetrics, argoverse_rank_modes, rank_modes};
 pub use nearest::{NearestNeighbour, NearestNeighbourOptions};
-pub use predictions::{PredictionRecord, ScoreOptions, ScoreReport, score_file, score_file_report};
+pub use predictions::{
+    PredictionRecord, ScoreOptions, ScoreReport, score_file, score_file_report, summarise_records,
+};
 pub use predictor::{BaselinePredictor, Predicted, Predictor};
 pub use report::ReportRow;

@@ -414,3 +414,29 @@ pub fn write_predictions<'a>(
     }
     std::fs::write(&path, text).map_err(|e| EvalError::io(path, e))
 }
+
+/// The [`Summary`](crate::Summary) of `records` as `cargo xtask eval` reports it: minADE /
+/// minFDE / MR at `ks`, RMSE at 1..5 s at the records' step (the first record's `dt`), and
+/// with `argoverse` the Argoverse 1 leaderboard metrics; exact sums, so the numbers do not
+/// depend on the order of the records' scoring threads.
+///
+/// # Errors
+/// [`EvalError::Config`] for bad `ks`; [`EvalError::Invalid`] naming the first sample that
+/// cannot be scored.
+pub fn summarise_records(
+    records: &[PredictionRecord],
+    ks: &[usize],
+    argoverse: Option<&crate::accumulate::ArgoverseConfig>,
+) -> Result<crate::Summary> {
+    let dt = records.first().map_or(1.0, |r| r.dt);
+    let mut config = MetricsConfig::new(ks, dt)?;
+    if let Some(av) = argoverse {
+        config = config.with_argoverse(av.clone());
+    }
+    let mut acc = Accumulator::new(config);
+    for r in records {
+        acc.push_sample(r.class.as_deref(), &r.gt, &r.modes)
+            .map_err(|e| EvalError::Invalid(format!("scoring sample {}: {e}", r.sample_id)))?;
+    }
+    Ok(acc.summary())
+}

@@ -79,7 +79,7 @@ pub use fusion::ContextFusion;
 pub use init::{SeededInit, seeded_var_builder};
 pub use lane::LaneEncoder;
 pub use loss::{LossNorm, LossParts, NestLoss, membership_prior};
-pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations};
+pub use model::{ModelOutput, NestModel, PairwiseInteraction, decode_locations, world_modes};
 pub use norm::LayerNorm;
 pub use pooling::{HypergraphPooling, Pooled};
 pub use predictor::{MultiModalPredictor, Prediction};

@@ -496,7 +496,7 @@ pub(crate) fn check_horizon(batch: &Batch, t_f: usize) -> nest_eval::Result<usiz
 /// # Shapes
 /// `loc`, `scale [B, K, t_f, 2]`, `probs [B, K]` (flat, row-major), `transforms [B]` →
 /// `B` lists of `K` modes.
-pub(crate) fn world_modes(
+pub fn world_modes(
     loc: &[f64],
     scale: &[f64],
     probs: &[f64],
