@@ -47,12 +47,47 @@ fn dependencies(manifest: &toml::Table) -> Vec<String> {
         .collect()
 }
 
+/// The four library crates, then the Python module's crate.
+const LIBRARIES: [&str; 4] = ["nest-data", "nest-eval", "nest-hypergraph", "nest-model"];
+
 #[test]
-fn the_four_crates_exist() {
-    assert_eq!(
-        crates(),
-        ["nest-data", "nest-eval", "nest-hypergraph", "nest-model"]
-    );
+fn the_crates_exist() {
+    let mut expected: Vec<&str> = LIBRARIES.to_vec();
+    expected.push("nest-py");
+    assert_eq!(crates(), expected);
+}
+
+/// The Python module builds with the Rust toolchain alone: an abi3 PyO3 (no interpreter
+/// needed), the cdylib never linked against libpython (`PYO3_BUILD_EXTENSION_MODULE` in the
+/// workspace's cargo environment), no Rust test harness in nest-py (it would link libpython),
+/// and no other crate depending on PyO3.
+#[test]
+fn the_python_module_needs_no_python_to_build() {
+    let config = read(".cargo/config.toml");
+    assert!(config.contains(r#"PYO3_BUILD_EXTENSION_MODULE = "1""#));
+    let workspace = toml("Cargo.toml");
+    let pyo3 = &workspace["workspace"]["dependencies"]["pyo3"];
+    let features: Vec<&str> = pyo3["features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|f| f.as_str())
+        .collect();
+    assert!(features.iter().any(|f| f.starts_with("abi3")), "{features:?}");
+    let py = toml("crates/nest-py/Cargo.toml");
+    assert_eq!(py["lib"]["test"].as_bool(), Some(false));
+    assert_eq!(py["lib"]["crate-type"].as_array().unwrap().len(), 1);
+    for name in LIBRARIES {
+        let deps = dependencies(&toml(&format!("crates/{name}/Cargo.toml")));
+        assert!(
+            !deps.iter().any(|d| d == "pyo3" || d == "numpy"),
+            "{name}: {deps:?}"
+        );
+    }
+    let lib = read("crates/nest-py/src/lib.rs");
+    for exception in ["NestError", "DataError", "ModelError", "EvalError"] {
+        assert!(lib.contains(exception), "nest-py: {exception}");
+    }
 }
 
 #[test]
@@ -74,7 +109,7 @@ fn every_module_has_a_doc_header() {
 
 #[test]
 fn every_library_crate_has_one_error_enum_and_a_result_alias() {
-    for name in crates() {
+    for name in LIBRARIES {
         let error = read(format!("crates/{name}/src/error.rs"));
         assert_eq!(
             error.matches("thiserror::Error)]").count(),

@@ -75,9 +75,10 @@ enum Command {
 /// Arguments of `data batch`.
 #[derive(clap::Args)]
 struct BatchArgs {
-    /// The checkpoint whose configuration decides the sample spec (agents kept, t_h, t_f).
+    /// The checkpoint whose configuration decides the sample spec (agents kept, t_h, t_f);
+    /// without it the dataset protocol's spec (`--dataset` is then needed).
     #[arg(long)]
-    checkpoint: PathBuf,
+    checkpoint: Option<PathBuf>,
     #[command(flatten)]
     data: crate::eval::CheckpointData,
     /// Samples in the batch: indices `i · n / samples` of the split's `n` samples.
@@ -213,11 +214,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 fn write_batch(args: &BatchArgs) -> anyhow::Result<()> {
-    let ckpt = nest_model::Checkpoint::read(&args.checkpoint, &candle_core::Device::Cpu)
-        .with_context(|| format!("reading checkpoint {}", args.checkpoint.display()))?;
-    let data = args.data.resolve(&ckpt, &args.checkpoint)?;
     let split = args.data.split()?;
-    let all = data.samples(split, &ckpt.config)?;
+    let (data, all) = match &args.checkpoint {
+        Some(path) => {
+            let ckpt = nest_model::Checkpoint::read(path, &candle_core::Device::Cpu)
+                .with_context(|| format!("reading checkpoint {}", path.display()))?;
+            let data = args.data.resolve(&ckpt, path)?;
+            let all = data.samples(split, &ckpt.config)?;
+            (data, all)
+        }
+        None => {
+            let data = args.data.protocol()?;
+            let all = data.protocol_samples(split)?;
+            (data, all)
+        }
+    };
     let n = all.len();
     let k = args.samples.clamp(1, n);
     let picked: Vec<nest_data::Sample> = (0..k).map(|i| all[i * n / k].clone()).collect();
@@ -229,7 +240,9 @@ fn write_batch(args: &BatchArgs) -> anyhow::Result<()> {
         ("split".to_string(), split.to_string()),
         (
             "checkpoint".to_string(),
-            args.checkpoint.display().to_string(),
+            args.checkpoint
+                .as_ref()
+                .map_or_else(|| "none (protocol spec)".to_string(), |p| p.display().to_string()),
         ),
     ]);
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {

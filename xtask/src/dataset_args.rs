@@ -90,17 +90,38 @@ impl DatasetArgs {
             base.future = config.t_f;
         }
         let spec = config.sample_spec(&base)?;
+        self.samples_of(&source, split, &spec)
+    }
+
+    /// Every sample of `source` (the selection `split` of these arguments) with `spec`.
+    fn samples_of(
+        &self,
+        source: &Source,
+        split: Selection,
+        spec: &nest_data::SampleSpec,
+    ) -> anyhow::Result<Vec<Sample>> {
         let (samples, _) = source
-            .samples(&spec, None)
+            .samples(spec, None)
             .with_context(|| format!("reading the {split} split of {}", self.dataset))?;
         if samples.is_empty() {
             bail!(
                 "no samples in the {split} split of {} ({})",
                 self.run_name(),
-                describe_files(&source)
+                describe_files(source)
             );
         }
         Ok(samples)
+    }
+}
+
+impl DatasetArgs {
+    /// Every sample of one split (or of `all`) with the dataset protocol's sample spec (no
+    /// model), built in parallel.
+    pub fn protocol_samples(&self, split: impl Into<Selection>) -> anyhow::Result<Vec<Sample>> {
+        let split = split.into();
+        let source = self.source(split)?;
+        let spec = source.default_spec()?;
+        self.samples_of(&source, split, &spec)
     }
 }
 

@@ -357,6 +357,25 @@ impl CheckpointData {
         })
     }
 
+    /// The dataset of the arguments alone (no checkpoint: `--dataset` is required).
+    pub fn protocol(&self) -> anyhow::Result<DatasetArgs> {
+        let Some(dataset) = self.dataset.clone() else {
+            bail!("without --checkpoint, --dataset is needed");
+        };
+        if self.model_window {
+            bail!("--model-window needs the model's --checkpoint");
+        }
+        Ok(DatasetArgs {
+            dataset,
+            path: self.path.clone(),
+            fold: self.fold.clone(),
+            stride: self.stride,
+            extra_targets: self.extra_targets,
+            every_scenario: self.every_scenario,
+            model_window: false,
+        })
+    }
+
     /// The split (or `all`).
     pub fn split(&self) -> anyhow::Result<Selection> {
         Ok(self.split.parse()?)
