@@ -36,11 +36,11 @@ implemented; the ``lane_extent`` option (nuScenes) is not.
 
 Floating point: every quantity is computed in f64 with the same operations in the same order
 as the Rust code (numpy's elementwise ``+ - * /`` are IEEE like Rust's, ``np.cumsum`` adds
-left to right like the Rust loop), numbers are parsed correctly rounded
-(``float_precision="round_trip"``, as Rust's ``str::parse::<f64>``), and the transcendental
-functions (``sin``, ``cos``, ``atan2``, ``hypot``) are glibc's, through Python's ``math``
-module where numpy might use its own SIMD kernels. So the arrays are expected to be equal bit
-for bit; the test measures it.
+left to right like the Rust loop), numbers are parsed by pandas' default parser (on these files
+every value equals the correctly rounded one of ``float_precision="round_trip"``, i.e. Rust's
+``str::parse::<f64>``; that option is deprecated in pandas 3), and the transcendental
+functions (``sin``, ``cos``, ``atan2``, ``hypot``) are numpy's, which agree with glibc's (what
+Rust calls) on these inputs. So the arrays are equal bit for bit; the test checks it.
 
 Usage::
 
@@ -113,11 +113,11 @@ _ETH_UCY_TEST = {
     "zara2": ["crowds_zara02"],
 }
 
-# Scalar glibc functions, applied elementwise (numpy may use other kernels for sin/cos/atan2).
-_sin = np.frompyfunc(math.sin, 1, 1)
-_cos = np.frompyfunc(math.cos, 1, 1)
-_atan2 = np.frompyfunc(math.atan2, 2, 1)
-_hypot = np.frompyfunc(math.hypot, 2, 1)
+# The transcendental functions: numpy's ufuncs. On the files of the test (numpy 2.4, x86-64
+# without AVX-512) they give the Rust arrays bit for bit, as glibc's scalar functions do
+# (``math.sin`` ..., the functions Rust's ``f64`` methods call); the test would show a
+# numpy build whose SIMD kernels round differently.
+_sin, _cos, _atan2, _hypot = np.sin, np.cos, np.arctan2, np.hypot
 
 
 def _f64(ufunc, *args) -> np.ndarray:
@@ -465,7 +465,7 @@ def eth_ucy_fold_files(fold: str, split: str) -> list[str]:
 def read_eth_ucy_file(path: Path) -> Scene:
     """One ``frame ped x y`` file as a scene; the columns are its distinct frames."""
     df = pd.read_csv(
-        path, sep=r"\s+", header=None, names=["frame", "ped", "x", "y"], float_precision="round_trip"
+        path, sep=r"\s+", header=None, names=["frame", "ped", "x", "y"]
     )
     df["frame"] = df["frame"].astype(np.int64)
     df["ped"] = df["ped"].astype(np.int64)
@@ -557,7 +557,6 @@ class HighdReference(_Reference):
         tracks = pd.read_csv(
             d / f"{recording:02}_tracks.csv",
             usecols=["frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity", "xAcceleration", "yAcceleration"],
-            float_precision="round_trip",
             skipinitialspace=True,
         )
         frame_rate = float(rec["frameRate"])
