@@ -13,14 +13,17 @@ For each it measures, medians over ``--repeats``:
 (a) the reference, ``python/scripts/reference_windowing.py``: reading the raw files with pandas
     and building every sample with numpy, collated in batches of 64 in order (one thread);
 (b) ``nest_rs.Dataset(..., checkpoint=...)`` (parsing and building every sample, in parallel)
-    plus iterating ``ds.batches(batch_size=64, shuffle=False)``; also in a child process with
+    plus iterating ``ds.batches(batch_size=64, shuffle=True, seed=0, epoch=1)`` (a training
+    epoch's order); also in a child process with
     ``RAYON_NUM_THREADS=1`` (one thread, as the reference);
 (c) one training step of the PyTorch twin (``nest_torch.bench_worker.train_step``: train
     forward, loss, backward, clipping, AdamW) at batch 64 with one torch thread, on 64 samples
     of the same data (drawn with seed 0).
 
-Before timing, the arrays of every batch of the reference and of ``nest_rs`` are checked
-equal (sample ids, agent ids, target frames, every tensor, ``np.array_equal``). The loader's
+Before timing, the arrays of the reference and of ``nest_rs`` are checked equal (sample ids,
+agent ids, target frames, every tensor, ``np.array_equal``): every batch of
+``ds.batches(64, shuffle=False)`` against the reference's in-order batches, and the first
+shuffled batches of (b) against the reference's collation of the same samples. The loader's
 share of a training step is ``(a or b seconds) / batches / step seconds``: the construction
 amortised over one epoch plus the batch iteration; ``share_iteration`` counts the iteration
 only (what every later epoch costs).
@@ -64,6 +67,8 @@ sys.modules[_spec.name] = rw
 _spec.loader.exec_module(rw)
 
 BATCH = 64
+#: Shuffled batches of nest_rs checked against the reference (every in-order batch is).
+SHUFFLED_CHECKED = 20
 ETH_ROOT = REPO / "crates" / "nest-data" / "data" / "eth_ucy"
 CASES = {
     "univ-test": {
@@ -126,7 +131,7 @@ def time_module(nest_rs, name: str, highd: Path) -> dict:
     t0 = time.perf_counter()
     ds = module_dataset(nest_rs, name, highd)
     t1 = time.perf_counter()
-    batches = sum(1 for _ in ds.batches(batch_size=BATCH, shuffle=False))
+    batches = sum(1 for _ in ds.batches(batch_size=BATCH, shuffle=True, seed=0, epoch=1))
     t2 = time.perf_counter()
     return {"construct_s": t1 - t0, "iterate_s": t2 - t1, "total_s": t2 - t0, "samples": len(ds), "batches": batches}
 
@@ -178,7 +183,16 @@ def check_module(nest_rs, name: str, highd: Path) -> dict:
         n += 1
     if n != len(it) or n != -(-len(ref) // BATCH):
         raise AssertionError(f"{name}: {n} batches compared, nest_rs yields {len(it)}")
-    return {"against": "nest_rs.Dataset.batches(64, shuffle=False)", "batches": n, "samples": len(ref), "equal": True}
+    # The shuffled batches that (b) times: the reference collates the same samples.
+    shuffled = 0
+    position = {sid: i for i, sid in enumerate(ds.sample_ids)}
+    for b in ds.batches(batch_size=BATCH, shuffle=True, seed=0, epoch=1):
+        compare(ref.collate([position[s] for s in b["sample_ids"]]), b, f"{name} shuffled batch {shuffled}")
+        shuffled += 1
+        if shuffled == SHUFFLED_CHECKED:
+            break
+    return {"against": "nest_rs.Dataset.batches(64): every batch of shuffle=False, the first "
+            f"{shuffled} of shuffle=True seed=0 epoch=1", "batches": n, "samples": len(ref), "equal": True}
 
 
 def check_xtask(xtask: Path, name: str, highd: Path, tmp: Path) -> dict:
