@@ -279,6 +279,7 @@ def versions(nest_rs) -> dict:
         "pandas": pandas.__version__,
         "torch": torch.__version__,
         "nest_rs": None if nest_rs is None else getattr(nest_rs, "__version__", "unknown"),
+        "nest_rs_file": None if nest_rs is None else getattr(nest_rs, "__file__", None),
         "git_commit": commit,
         "git_dirty": dirty,
     }
