@@ -73,7 +73,10 @@ fn the_python_module_needs_no_python_to_build() {
         .iter()
         .filter_map(|f| f.as_str())
         .collect();
-    assert!(features.iter().any(|f| f.starts_with("abi3")), "{features:?}");
+    assert!(
+        features.iter().any(|f| f.starts_with("abi3")),
+        "{features:?}"
+    );
     let py = toml("crates/nest-py/Cargo.toml");
     assert_eq!(py["lib"]["test"].as_bool(), Some(false));
     assert_eq!(py["lib"]["crate-type"].as_array().unwrap().len(), 1);

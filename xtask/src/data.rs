@@ -240,9 +240,10 @@ fn write_batch(args: &BatchArgs) -> anyhow::Result<()> {
         ("split".to_string(), split.to_string()),
         (
             "checkpoint".to_string(),
-            args.checkpoint
-                .as_ref()
-                .map_or_else(|| "none (protocol spec)".to_string(), |p| p.display().to_string()),
+            args.checkpoint.as_ref().map_or_else(
+                || "none (protocol spec)".to_string(),
+                |p| p.display().to_string(),
+            ),
         ),
     ]);
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {

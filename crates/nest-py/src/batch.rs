@@ -20,7 +20,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods}
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::{data_err, value_err};
+use crate::error::{data_err, value_err};
 
 /// `values` as a numpy array of `shape` (moved, not copied).
 fn array<'py, T: numpy::Element>(

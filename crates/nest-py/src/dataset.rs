@@ -16,7 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::batch::to_dict;
-use crate::{data_err, model_err, value_err};
+use crate::error::{data_err, model_err, value_err};
 
 /// A selection's samples (see the [module docs](self)).
 #[pyclass(module = "nest_rs", frozen)]

@@ -16,8 +16,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::dataset::{Dataset, to_python};
+use crate::error::{eval_err, value_err};
 use crate::predictor::Predictor;
-use crate::{eval_err, value_err};
 
 /// The dict of one summary row (see the [module docs](self)).
 fn summary_dict<'py>(

@@ -19,7 +19,7 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::batch::from_dict;
 use crate::dataset::to_python;
-use crate::{data_err, model_err};
+use crate::error::{data_err, model_err};
 
 /// A loaded checkpoint's fast path (see the [module docs](self)).
 #[pyclass(module = "nest_rs", frozen)]
