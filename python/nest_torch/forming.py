@@ -302,6 +302,8 @@ class HypergraphForming(nn.Module):
         if self.small_world:
             if sampling == "eval":
                 eta = torch.from_numpy(eta_matrix(seed, list(sample_ids), n, s)).to(device)
+            elif hasattr(generator, "unit"):  # KeyedDraws: per-sample keyed draws
+                eta = generator.unit("eta", (n, s)).to(device)  # type: ignore[union-attr]
             else:
                 eta = unit_draws((b, n, s), generator).to(device)
 

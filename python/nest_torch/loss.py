@@ -12,6 +12,9 @@ Per sample with future ``y [t_f, 2]``, mask ``m [t_f]``, ``n = Σ_t m_t``:
 
 Batch values are means over the samples with a valid step; ``total = NLL + ce_weight · CE``
 (+ the size prior's ``weight ·`` :func:`membership_prior` of the hypergraph's memberships).
+With a :class:`LossNorm` (``norm=``, ``NestLoss::forward_normed``) the means are sums over this
+batch divided by ``norm``'s counts instead of the batch's own: a shard's (a DDP rank's) share
+of a larger batch's loss, so that the shards' losses and gradients add up to the whole batch's.
 
 Shapes: ``loc``, ``scale [B, K, t_f, 2]``, ``logits [B, K]``, ``future [B, t_f, 2]``,
 ``future_mask [B, t_f]`` → scalars; ``winner``, ``min_ade [B]``.
@@ -30,7 +33,7 @@ from .batch import Batch
 from .config import NestConfig, SizePrior
 from .model import NestModel, NestOutput
 
-__all__ = ["LossParts", "NestLoss", "membership_prior", "model_loss"]
+__all__ = ["LossNorm", "LossParts", "NestLoss", "membership_prior", "model_loss"]
 
 
 @dataclass
@@ -44,6 +47,39 @@ class LossParts:
     winner: Tensor
     min_ade: Tensor
     prior: Tensor
+
+
+@dataclass(frozen=True)
+class LossNorm:
+    """The denominators of a batch's loss (``nest_model::loss::LossNorm``): ``samples`` with an
+    annotated future step (the NLL and CE means) and, of the samples with at least two valid
+    agents, the ``(sample, hyperedge)`` ``cells`` and the valid ``agents`` (the size prior's
+    two means). They add over the shards of a batch (``+``)."""
+
+    samples: float = 0.0
+    cells: float = 0.0
+    agents: float = 0.0
+
+    @classmethod
+    def of(cls, batch: Batch, hyperedges: int) -> "LossNorm":
+        """The counts of ``batch`` for a model with ``hyperedges`` hyperedges."""
+        has = (batch.future_mask.to(torch.float32).sum(1) > 0.0).sum()
+        n = batch.agent_valid.to(torch.float32).sum(1)
+        eligible = n >= 2.0
+        return cls(
+            samples=float(has),
+            cells=float(eligible.sum()) * hyperedges,
+            agents=float(n[eligible].to(torch.float64).sum()),
+        )
+
+    def __add__(self, other: "LossNorm") -> "LossNorm":
+        return LossNorm(
+            self.samples + other.samples, self.cells + other.cells, self.agents + other.agents
+        )
+
+    def to_list(self) -> list[float]:
+        """``[samples, cells, agents]`` (what a DDP all-reduce sums)."""
+        return [self.samples, self.cells, self.agents]
 
 
 @dataclass
@@ -73,9 +109,16 @@ class NestLoss:
         )
 
     def __call__(
-        self, loc: Tensor, scale: Tensor, logits: Tensor, future: Tensor, future_mask: Tensor
+        self,
+        loc: Tensor,
+        scale: Tensor,
+        logits: Tensor,
+        future: Tensor,
+        future_mask: Tensor,
+        norm: Optional[LossNorm] = None,
     ) -> LossParts:
-        """The loss of a prediction against the target futures (see the module docs)."""
+        """The loss of a prediction against the target futures (see the module docs); with
+        ``norm`` the means are over its ``samples`` instead of this batch's."""
         b, k, tf, _ = loc.shape
         mask = future_mask.reshape(b, 1, tf)
         count = future_mask.sum(1, keepdim=True)  # [B, 1]
@@ -104,9 +147,14 @@ class NestLoss:
             target = torch.softmax(-ade / self.distance_temperature, dim=-1)
         log_p = torch.log_softmax(logits, dim=-1)
         ce_b = -(log_p * target).sum(1)
-        n_samples = has.sum().clamp(min=1.0)
-        nll = (nll_b * has).sum() / n_samples
-        ce = (ce_b * has).sum() / n_samples
+        if norm is None:
+            n_samples = has.sum().clamp(min=1.0)
+            nll = (nll_b * has).sum() / n_samples
+            ce = (ce_b * has).sum() / n_samples
+        else:
+            inv = 1.0 / max(norm.samples, 1.0)
+            nll = (nll_b * has).sum() * inv
+            ce = (ce_b * has).sum() * inv
         total = nll + ce * self.ce_weight
         return LossParts(total, nll, ce, winner, min_ade, loc.new_zeros(()))
 
@@ -116,11 +164,13 @@ def membership_prior(
     agent_valid: Tensor,
     density: float = 0.3,
     members: Optional[float] = None,
+    norm: Optional[LossNorm] = None,
 ) -> Tensor:
     """The hyperedge-size prior plus the coverage term (``loss.rs``'s ``prior``).
 
     ``membership [B, N, s]`` (soft, 0 on padded rows), ``agent_valid [B, N]`` → scalar. With
-    ``members = m`` the target fraction is ``ρ_b = min(m / n_b, 1)``, else ``density``.
+    ``members = m`` the target fraction is ``ρ_b = min(m / n_b, 1)``, else ``density``. With
+    ``norm`` the two means are over its ``cells`` and ``agents`` instead of this batch's.
     """
     b, n, s = membership.shape
     valid = agent_valid.to(membership.dtype)
@@ -134,11 +184,15 @@ def membership_prior(
     else:
         rho = (count1.reciprocal() * members).clamp(0.0, 1.0)
     sq = (m - rho).square() * eligible
-    cells = (eligible.sum() * s).clamp(min=1.0)
-    size = sq.sum() / cells
     agents = valid * eligible
     uncovered = (1.0 - p.sum(2)).relu().square() * agents
-    coverage = uncovered.sum() / agents.sum().clamp(min=1.0)
+    if norm is None:
+        cells = (eligible.sum() * s).clamp(min=1.0)
+        size = sq.sum() / cells
+        coverage = uncovered.sum() / agents.sum().clamp(min=1.0)
+    else:
+        size = sq.sum() * (1.0 / max(norm.cells, 1.0))
+        coverage = uncovered.sum() * (1.0 / max(norm.agents, 1.0))
     return size + coverage
 
 
@@ -149,12 +203,16 @@ def model_loss(
     sampling: str = "train",
     generator: Optional[torch.Generator] = None,
     seed: Optional[int] = None,
+    norm: Optional[LossNorm] = None,
 ) -> tuple[NestOutput, LossParts]:
     """``NestModel::loss``: the forward pass, the loss, and the weighted size prior of the
-    hypergraph's memberships when ``criterion.size_prior`` is set (and there is a hypergraph)."""
+    hypergraph's memberships when ``criterion.size_prior`` is set (and there is a hypergraph).
+
+    ``norm``: the means over these counts (``NestModel::loss_normed``), see :class:`LossNorm`.
+    ``generator`` may be a ``torch.Generator`` or a :class:`~nest_torch.draws.KeyedDraws`."""
     criterion = criterion or NestLoss.for_config(model.config)
     out = model(batch, sampling=sampling, seed=seed, generator=generator)
-    parts = criterion(out.loc, out.scale, out.logits, batch.future, batch.future_mask)
+    parts = criterion(out.loc, out.scale, out.logits, batch.future, batch.future_mask, norm)
     size = criterion.size_prior
     if size is not None and out.hypergraph is not None:
         prior = membership_prior(
@@ -162,6 +220,7 @@ def model_loss(
             batch.agent_valid,
             0.3 if size.fraction is None else size.fraction,
             size.members,
+            norm,
         )
         parts.total = parts.total + prior * size.weight
         parts.prior = prior

@@ -238,7 +238,8 @@ class NestModel(nn.Module):
             sampling: ``"eval"`` (deterministic, ``η`` from ``seed`` and the sample ids) or
                 ``"train"`` (``η`` and Gumbel noise from ``generator``).
             seed: the evaluation seed (default :attr:`eval_seed`).
-            generator: the training generator (``None``: torch's default generator).
+            generator: the training generator (``None``: torch's default generator), or a
+                :class:`~nest_torch.draws.KeyedDraws` (each sample's draws from its own key).
         """
         if sampling not in ("eval", "train"):
             raise ValueError(f"sampling must be 'eval' or 'train', got {sampling!r}")

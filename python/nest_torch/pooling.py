@@ -81,7 +81,7 @@ class HypergraphPooling(nn.Module):
         valid = agent_valid.to(fa.dtype)
         vmask = valid.reshape(b * n, 1)
         v = fa.reshape(b * n, d) * vmask
-        for layer in self.layers:
+        for h, layer in enumerate(self.layers):
             if nnz == 0:
                 agg = torch.zeros_like(v)
             else:
@@ -96,7 +96,11 @@ class HypergraphPooling(nn.Module):
                 ip = layer.personality(ia)
                 logits = layer.intention(ia)  # [m, K]
                 if noise:
-                    u = unit_draws((m, self.intentions), gumbel).to(logits.device)
+                    if hasattr(gumbel, "unit"):  # KeyedDraws: [B, s, K] per sample
+                        u = gumbel.unit(f"gumbel/{h}", (graph.hyperedges, self.intentions))
+                        u = u.reshape(m, self.intentions).to(logits.device)
+                    else:
+                        u = unit_draws((m, self.intentions), gumbel).to(logits.device)
                     u = u.clamp(max=1.0 - torch.finfo(torch.float32).eps)
                     logits = logits + (-torch.log(-torch.log(u))).to(logits.dtype)
                 ii = torch.softmax(logits * (1.0 / self.tau), dim=-1)
