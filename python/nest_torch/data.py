@@ -232,7 +232,3 @@ def open_dataset(dataset: str, split: str, fold: Optional[str] = None,
     if stride is not None:
         kwargs["stride"] = stride
     return nest_rs.Dataset(dataset, **kwargs)
-
-
-def _json(v: Any) -> str:
-    return json.dumps(v, sort_keys=True)

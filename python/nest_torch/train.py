@@ -58,7 +58,7 @@ from safetensors.torch import save_file
 
 from .bench_worker import make_optimizer
 from .config import NestConfig
-from .data import batch_from_dict, open_dataset
+from .data import BatchFileDataset, batch_from_dict, open_dataset, shard
 from .draws import KeyedDraws
 from .io import _default_mode, load, read_checkpoint, save
 from .loss import LossNorm, NestLoss, model_loss
@@ -94,7 +94,7 @@ TRAIN_FLAGS = {
 RUN_FLAGS = {
     "dataset": "--dataset", "path": "--path", "fold": "--fold", "stride": "--stride",
     "batch_file": "--batch-file", "val_batch_file": "--val-batch-file",
-    "checkpoint": "--checkpoint",
+    "checkpoint": "--checkpoint", "train_limit": "--train-limit",
 }
 
 
@@ -271,6 +271,8 @@ def parse_args(argv: Optional[list[str]]) -> argparse.Namespace:
     p.add_argument("--warmup-fraction", type=float)
     p.add_argument("--clip-norm", type=float)
     p.add_argument("--seed", type=int)
+    p.add_argument("--train-limit", type=int,
+                   help="train on at most this many evenly spaced training samples (0: all)")
     p.add_argument("--val-limit", type=int, help="validate on at most this many evenly spaced samples (0: all)")
     p.add_argument("--val-batch-size", type=int)
     p.add_argument("--no-val", action="store_true", help="no validation split (every epoch is the best)")
@@ -305,7 +307,8 @@ def options_of(args: argparse.Namespace, world: int, stored: Optional[dict] = No
 def run_options_of(args: argparse.Namespace, stored: Optional[dict] = None) -> dict[str, Any]:
     r = dict(stored) if stored is not None else {
         "dataset": args.dataset, "path": args.path, "fold": args.fold,
-        "stride": args.stride if args.stride is not None else 5, "train_limit": 0,
+        "stride": args.stride if args.stride is not None else 5,
+        "train_limit": args.train_limit or 0,
         "target_only": False, "extra_targets": False, "checkpoint": args.checkpoint,
         "batch_file": args.batch_file, "val_batch_file": args.val_batch_file,
         "trainer": TRAINER, "draws": "keyed: run seed, step, sample id",
@@ -352,6 +355,32 @@ def spaced(n: int, limit: int) -> list[int]:
     if limit == 0 or limit >= n:
         return list(range(n))
     return [i * n // limit for i in range(limit)]
+
+
+class TrainData:
+    """The training samples: the whole source (its own ``batches``, the native loader's order
+    and sharding) or, with a ``limit``, its evenly spaced subset, ordered by
+    :meth:`~nest_torch.data.BatchFileDataset.order`'s keyed ``torch.randperm`` (not
+    ``nest_data::Loader::order``), sharded by :func:`~nest_torch.data.shard`, collated by
+    ``source.collate``."""
+
+    def __init__(self, source: Any, limit: int) -> None:
+        self.source = source
+        self.subset = None if limit == 0 or limit >= len(source) else spaced(len(source), limit)
+
+    def __len__(self) -> int:
+        return len(self.source) if self.subset is None else len(self.subset)
+
+    def batches(self, batch_size: int, shuffle: bool, seed: int, epoch: int, drop_last: bool,
+                rank: int, world_size: int):
+        if self.subset is None:
+            return self.source.batches(batch_size=batch_size, shuffle=shuffle, seed=seed,
+                                       epoch=epoch, drop_last=drop_last, rank=rank,
+                                       world_size=world_size)
+        perm = BatchFileDataset.order(self, shuffle, seed, epoch)  # type: ignore[arg-type]
+        order = [self.subset[i] for i in perm]
+        idx = shard(order, batch_size, rank, world_size, drop_last)
+        return (self.source.collate(i) for i in idx)
 
 
 # --------------------------------------------------------------------------- validation
@@ -532,6 +561,7 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
     finally:
         if tmp_ckpt is not None:
             os.unlink(tmp_ckpt)
+    data = TrainData(data, int(run.get("train_limit") or 0))
     n = len(data)
     if n < world:
         raise RunError(f"{n} training samples for {world} processes")
