@@ -597,7 +597,15 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
     if shared["resume"]:
         meta["run.resume_command"] = command_line()
     meta.update({"run.trainer": TRAINER, "run.processes": str(world),
-                 "run.dataset": str(run.get("dataset") or run.get("batch_file"))})
+                 "run.train_limit": str(run.get("train_limit") or 0)})
+    # `cargo xtask eval`'s default dataset: DatasetArgs::run_name (a batch file's run: the
+    # starting checkpoint's, if it records one).
+    if run.get("dataset"):
+        meta["run.dataset"] = run["dataset"] + (f"-{run['fold']}" if run.get("fold") else "")
+    elif run.get("checkpoint") and "run.dataset" in getattr(model, "metadata", {}):
+        meta["run.dataset"] = model.metadata["run.dataset"]  # type: ignore[attr-defined]
+    else:
+        meta.pop("run.dataset", None)
 
     record: dict[str, Any] = state["log"][-1] if state["log"] else {}
     while state["epochs_done"] < int(opts["epochs"]):
