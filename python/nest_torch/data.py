@@ -34,6 +34,7 @@ from .batch import Batch
 
 __all__ = [
     "BatchFileDataset",
+    "IndexedBatches",
     "NestDataset",
     "ShardedBatchSampler",
     "batch_from_dict",
@@ -134,7 +135,21 @@ class BatchFileDataset:
     def batches(self, batch_size: int, shuffle: bool = True, seed: int = 0, epoch: int = 1,
                 drop_last: bool = False, rank: int = 0, world_size: int = 1):
         idx = shard(self.order(shuffle, seed, epoch), batch_size, rank, world_size, drop_last)
-        return [self.collate(i) for i in idx]
+        return IndexedBatches(self, idx)
+
+
+class IndexedBatches:
+    """Batches of a source by index lists (``nest_rs.BatchIterator``'s interface: ``len``,
+    iteration collating lazily, ``indices``)."""
+
+    def __init__(self, source: Any, indices: list[list[int]]) -> None:
+        self.source, self.indices = source, indices
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return (self.source.collate(i) for i in self.indices)
 
 
 def loader_order(ds: Any, shuffle: bool, seed: int, epoch: int) -> list[int]:
@@ -143,12 +158,15 @@ def loader_order(ds: Any, shuffle: bool, seed: int, epoch: int) -> list[int]:
     if hasattr(ds, "order") and callable(ds.order):
         return [int(i) for i in ds.order(shuffle, seed, epoch)]
     n = len(ds)
+    it = ds.batches(batch_size=max(n, 1), shuffle=shuffle, seed=seed, epoch=epoch,
+                    drop_last=False, rank=0, world_size=1)
+    if hasattr(it, "indices"):  # nest_rs.BatchIterator: the indices, nothing collated
+        return [int(i) for b in it.indices for i in b]
     index = {sid: i for i, sid in enumerate(ds.sample_ids)}
     if len(index) != n:
         raise ValueError("sample ids are not unique: the order cannot be read off the loader")
     out: list[int] = []
-    for b in ds.batches(batch_size=n, shuffle=shuffle, seed=seed, epoch=epoch,
-                        drop_last=False, rank=0, world_size=1):
+    for b in it:
         out.extend(index[s] for s in b["sample_ids"])
     return out
 
@@ -197,6 +215,11 @@ class ShardedBatchSampler(Sampler[list[int]]):
         self.epoch = int(epoch)
 
     def _batches(self) -> list[list[int]]:
+        it = self.source.batches(batch_size=self.batch_size, shuffle=self.shuffle,
+                                 seed=self.seed, epoch=self.epoch, drop_last=self.drop_last,
+                                 rank=self.rank, world_size=self.world_size)
+        if hasattr(it, "indices"):  # nest_rs.BatchIterator: the native sharded order itself
+            return [[int(i) for i in b] for b in it.indices]
         order = loader_order(self.source, self.shuffle, self.seed, self.epoch)
         return shard(order, self.batch_size, self.rank, self.world_size, self.drop_last)
 

@@ -58,7 +58,7 @@ from safetensors.torch import save_file
 
 from .bench_worker import make_optimizer
 from .config import NestConfig
-from .data import BatchFileDataset, batch_from_dict, open_dataset, shard
+from .data import BatchFileDataset, IndexedBatches, batch_from_dict, open_dataset, shard
 from .draws import KeyedDraws
 from .io import _default_mode, load, read_checkpoint, save
 from .loss import LossNorm, NestLoss, model_loss
@@ -379,8 +379,7 @@ class TrainData:
                                        world_size=world_size)
         perm = BatchFileDataset.order(self, shuffle, seed, epoch)  # type: ignore[arg-type]
         order = [self.subset[i] for i in perm]
-        idx = shard(order, batch_size, rank, world_size, drop_last)
-        return (self.source.collate(i) for i in idx)
+        return IndexedBatches(self.source, shard(order, batch_size, rank, world_size, drop_last))
 
 
 # --------------------------------------------------------------------------- validation
@@ -429,14 +428,8 @@ def validate(model: NestModel, val: Any, limit: int, batch_size: int, ckpt: Path
 
 
 def _metrics_at(summary: dict, k: int) -> dict:
-    """The row of ``K = k`` in a ``nest_rs.metrics`` summary (``{"at": {k: {...}}}`` or a list)."""
-    at = summary.get("at", summary.get("k", summary))
-    if isinstance(at, dict):
-        row = at.get(str(k), at.get(k, at))
-    else:
-        row = next((r for r in at if r.get("k") == k), {})
-    return {"min_ade": row.get("min_ade", row.get(f"min_ade_{k}")),
-            "min_fde": row.get("min_fde", row.get(f"min_fde_{k}"))}
+    """``minADE_k`` / ``minFDE_k`` of a ``nest_rs.metrics`` row (``xtask eval --json``'s)."""
+    return {"min_ade": summary.get(f"minADE_{k}"), "min_fde": summary.get(f"minFDE_{k}")}
 
 
 # --------------------------------------------------------------------------- the loop
