@@ -417,7 +417,7 @@ def validate(model: NestModel, val: Any, limit: int, batch_size: int, ckpt: Path
         dist_ = (out.loc - batch.future.unsqueeze(1)).square().sum(-1).sqrt()  # [B, K, T]
         m = mask.unsqueeze(1).to(dist_.dtype)
         ade = (dist_ * m).sum(2) / m.sum(2).clamp(min=1.0)
-        last = (mask.to(torch.int64) * torch.arange(mask.shape[1])).argmax(1)  # last annotated
+        last = (mask.to(torch.int64) * torch.arange(mask.shape[1], device=mask.device)).argmax(1)  # last annotated
         fde = dist_.gather(2, last.view(-1, 1, 1).expand(-1, dist_.shape[1], 1)).squeeze(2)
         ade_sum += float(ade.min(1).values[has].double().sum())
         fde_sum += float(fde.min(1).values[has].double().sum())
@@ -439,10 +439,10 @@ def train(argv: Optional[list[str]] = None) -> dict[str, Any]:
     device = torch.device(args.device)
     if args.threads:
         torch.set_num_threads(args.threads)
-    ranks = Ranks(device)
-    if device.type == "cuda":
-        device = torch.device("cuda", ranks.local_rank)
+    if device.type == "cuda":  # rank r on cuda:LOCAL_RANK, set before NCCL starts
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
+    ranks = Ranks(device)
     try:
         return _train(args, ranks, device)
     finally:
