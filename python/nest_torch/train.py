@@ -312,6 +312,7 @@ def run_options_of(args: argparse.Namespace, stored: Optional[dict] = None) -> d
         "target_only": False, "extra_targets": False, "checkpoint": args.checkpoint,
         "batch_file": args.batch_file, "val_batch_file": args.val_batch_file,
         "trainer": TRAINER, "draws": "keyed: run seed, step, sample id",
+        "no_val": bool(args.no_val),
     }
     if stored is not None:
         for key in RUN_FLAGS:
@@ -404,8 +405,9 @@ def validate(model: NestModel, val: Any, limit: int, batch_size: int, ckpt: Path
             out = pred.predict(b)
             worlds.append(out["world"]), probs.append(out["probs"]), futures.append(b["future_world"])
             dt = b["dt"]
-        s = nest_rs.metrics(np.concatenate(worlds), np.concatenate(probs), np.concatenate(futures),
-                            ks=[k], dt=dt)
+        s = nest_rs.metrics(np.concatenate(worlds).astype(np.float64),
+                            np.concatenate(probs).astype(np.float64),
+                            np.concatenate(futures).astype(np.float64), ks=[k], dt=dt)
         row = _metrics_at(s, k)
         return row.get("min_ade"), row.get("min_fde"), int(s.get("samples", len(idx)))
     ade_sum, fde_sum, n = 0.0, 0.0, 0
@@ -546,7 +548,7 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
                   stride=run.get("stride") if run.get("dataset") in ("highd", "ngsim-csv", "commonroad") else None)
         data = open_dataset(run.get("dataset"), "train", batch_file=run.get("batch_file"), **kw)
         val = None
-        if not args.no_val and rank == 0:
+        if not (args.no_val or run.get("no_val")) and rank == 0:
             if run.get("batch_file") is not None:
                 val = open_dataset("", "val", batch_file=run["val_batch_file"]) if run.get("val_batch_file") else None
             else:

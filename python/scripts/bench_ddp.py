@@ -5,7 +5,7 @@ processes (1 thread each, gloo), the same per-rank batch (weak scaling), and the
 ::
 
     python python/scripts/bench_ddp.py --checkpoint weights/eth_ucy-zara1.safetensors \\
-        --dataset eth_ucy --fold zara1 --train-limit 512 --batch-size 32 --epochs 3 --rounds 2
+        --dataset eth_ucy --fold zara1 --train-limit 1024 --batch-size 32 --epochs 4 --rounds 3
     python python/scripts/bench_ddp.py ... --batch-file /tmp/x.safetensors   # without nest_rs
 
 Each round runs a fresh training (``--no-val``) with 1, then 2 processes (alternating, so
@@ -37,6 +37,7 @@ def run(procs: int, out: Path, train_args: list[str]) -> list[dict]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(PYTHON_DIR), env.get("PYTHONPATH", "")])
     env["OMP_NUM_THREADS"] = "1"
+    env["RAYON_NUM_THREADS"] = "1"  # nest_rs builds and collates on one thread too
     if procs == 1:
         cmd = [sys.executable, "-m", "nest_torch.train"]
     else:
@@ -55,10 +56,10 @@ def main() -> int:
     ap.add_argument("--dataset", default="eth_ucy")
     ap.add_argument("--fold", default="zara1")
     ap.add_argument("--batch-file", help="train on a batch file instead of nest_rs")
-    ap.add_argument("--train-limit", type=int, default=512)
+    ap.add_argument("--train-limit", type=int, default=1024)
     ap.add_argument("--batch-size", type=int, default=32, help="per process")
-    ap.add_argument("--epochs", type=int, default=3)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--epochs", type=int, default=4)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--out", default="docs/bench/ddp.json")
     args = ap.parse_args()
 
@@ -94,6 +95,7 @@ def main() -> int:
         "device": "cpu",
         "backend": "gloo",
         "threads_per_process": 1,
+        "env": {"OMP_NUM_THREADS": "1", "RAYON_NUM_THREADS": "1"},
         "cpus": os.cpu_count(),
         "load_average": list(os.getloadavg()),
         "platform": platform.platform(),
