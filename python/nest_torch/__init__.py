@@ -16,7 +16,7 @@ from .batch import Batch
 from .config import ConfigError, NestConfig
 from .eta import EtaKey
 from .io import CheckpointError, load, load_batch, save, save_batch
-from .loss import LossParts, NestLoss, membership_prior, model_loss
+from .loss import LossNorm, LossParts, NestLoss, membership_prior, model_loss
 from .model import NestModel, NestOutput
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "CheckpointError",
     "ConfigError",
     "EtaKey",
+    "LossNorm",
     "LossParts",
     "NestConfig",
     "NestLoss",

@@ -53,7 +53,6 @@ from typing import Any, Optional
 
 import torch
 import torch.distributed as dist
-from safetensors import safe_open
 from safetensors.torch import save_file
 
 from .bench_worker import make_optimizer
@@ -606,6 +605,7 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
     while state["epochs_done"] < int(opts["epochs"]):
         epoch = state["epochs_done"] + 1
         started = time.perf_counter()
+        cpu_started = time.process_time()
         sums = [0.0] * 5  # loss, nll, ce, min_ade, grad_norm
         lr = schedule.lr(state["step"])
         samples = 0
@@ -644,6 +644,7 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
             sums[4] += gnorm
             samples += int(totals[3])
         train_seconds = time.perf_counter() - started
+        cpu_seconds = ranks.sum([time.process_time() - cpu_started])[0]  # all ranks' CPU time
         nb = float(max(per_epoch, 1))
         state["epochs_done"] = epoch
         if rank == 0:
@@ -663,7 +664,8 @@ def _loop(args: argparse.Namespace, ranks: Ranks, device: torch.device, shared: 
                 "train_min_ade": sums[3] / nb, "grad_norm": sums[4] / nb, "lr": lr,
                 "val_k": model.modes, "val_min_ade": va, "val_min_fde": vf, "val_samples": vn,
                 "best": is_best, "seconds": time.perf_counter() - started,
-                "train_samples": samples, "train_seconds": train_seconds, "processes": world,
+                "train_samples": samples, "train_seconds": train_seconds,
+                "train_cpu_seconds": cpu_seconds, "processes": world,
             }
             state["log"].append(record)
             write_resume(out / "resume.safetensors", model, optim, names, state, meta)

@@ -68,20 +68,25 @@ def main() -> int:
     common = data + ["--checkpoint", args.checkpoint, "--epochs", str(args.epochs),
                      "--batch-size", str(args.batch_size)]
     per_epoch: dict[int, list[float]] = {1: [], 2: []}
+    per_cpu: dict[int, list[float]] = {1: [], 2: []}
     runs = []
+    load_before = list(os.getloadavg())
     with tempfile.TemporaryDirectory(prefix="bench-ddp-") as tmp:
         for r in range(args.rounds):
             for procs in (1, 2):
                 t0 = time.perf_counter()
                 log = run(procs, Path(tmp) / f"r{r}-p{procs}", common)
                 rates = [e["train_samples"] / e["train_seconds"] for e in log]
+                cpu = [e["train_samples"] / e["train_cpu_seconds"] for e in log]
                 per_epoch[procs].extend(rates[1:] if len(rates) > 1 else rates)
-                runs.append({"round": r, "processes": procs, "samples_per_s": rates,
+                per_cpu[procs].extend(cpu[1:] if len(cpu) > 1 else cpu)
+                runs.append({"round": r, "processes": procs, "samples_per_s": rates, "samples_per_cpu_s": cpu,
                              "steps": log[-1]["step"], "wall_s": time.perf_counter() - t0})
                 print(f"round {r} processes {procs}: {[round(x, 1) for x in rates]} samples/s",
                       file=sys.stderr)
     one = statistics.median(per_epoch[1])
     two = statistics.median(per_epoch[2])
+    cpu1, cpu2 = statistics.median(per_cpu[1]), statistics.median(per_cpu[2])
     try:
         import torch
 
@@ -97,7 +102,7 @@ def main() -> int:
         "threads_per_process": 1,
         "env": {"OMP_NUM_THREADS": "1", "RAYON_NUM_THREADS": "1"},
         "cpus": os.cpu_count(),
-        "load_average": list(os.getloadavg()),
+        "load_average": {"before": load_before, "after": list(os.getloadavg())},
         "platform": platform.platform(),
         "torch": torch_version,
         "data": "batch file" if args.batch_file else "nest_rs",
@@ -105,16 +110,22 @@ def main() -> int:
         "global_batch": {"1": args.batch_size, "2": 2 * args.batch_size},
         "samples_per_s": {"1": one, "2": two},
         "efficiency": two / (2.0 * one),
+        "samples_per_cpu_s": {"1": cpu1, "2": cpu2},
+        "cpu_efficiency": cpu2 / cpu1,
         "per_epoch_samples_per_s": {str(k): v for k, v in per_epoch.items()},
         "runs": runs,
         "note": "weak scaling: the same per-process batch; the first epoch of each run is left "
-                "out (warm-up); medians over the other epochs of every round. The machine is "
-                "shared with other jobs: see load_average.",
+                "out (warm-up); medians over the other epochs of every round. efficiency = "
+                "wall-clock samples/s of 2 processes / (2 x 1 process); cpu_efficiency = samples "
+                "per CPU-second of all processes, 2 / 1 (the cost of the all-reduces and of the "
+                "smaller per-process batch, whatever the machine's load). The machine is shared "
+                "with other jobs: see load_average (before and after).",
     }
     out = ROOT / args.out
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("samples_per_s", "efficiency")}), file=sys.stderr)
+    print(json.dumps({k: result[k] for k in ("samples_per_s", "efficiency", "samples_per_cpu_s",
+                                              "cpu_efficiency")}), file=sys.stderr)
     return 0
 
 
