@@ -363,7 +363,7 @@ class NestConfig:
             if not ok:
                 raise ConfigError(name, f"must be {text}, got {value}")
         _tagged("mode_target", self.mode_target, "winner", "distance", "temperature")
-        _tagged("kinematics", self.kinematics, "recorded", "smoothed", "window_s")
+        _tagged("kinematics", self.kinematics, ("recorded", "differenced"), "smoothed", "window_s")
         wc = self.central_mode_weight
         if not (math.isfinite(wc) and wc >= 0.0):
             raise ConfigError("central_mode_weight", f"must be finite and >= 0, got {wc}")
@@ -508,10 +508,11 @@ _FLOAT_FIELDS = ("tau", "min_scale", "fixed_alpha", "fixed_beta", "ste_temperatu
                  "beta_min", "wta_epsilon", "alpha_slope_floor", "central_mode_weight")
 
 
-def _tagged(field: str, value: Any, unit: str, variant: str, key: str) -> None:
-    """Checks a serde enum of one unit variant and one variant with one positive number:
-    ``"unit"`` or ``{"variant": {"key": x}}`` with ``x`` finite and > 0."""
-    if value == unit:
+def _tagged(field: str, value: Any, unit: Any, variant: str, key: str) -> None:
+    """Checks a serde enum of unit variants and one variant with one positive number:
+    ``"unit"`` (or any of a tuple of units) or ``{"variant": {"key": x}}`` with ``x`` finite
+    and > 0."""
+    if value == unit or (isinstance(unit, tuple) and value in unit):
         return
     ok = (isinstance(value, dict) and list(value) == [variant] and isinstance(value[variant], dict)
           and list(value[variant]) == [key])

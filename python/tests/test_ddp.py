@@ -260,3 +260,51 @@ def test_sampler_batches_are_the_native_loaders() -> None:
         assert got == want and len(got) == len(sampler) > 0
         if NEST_RS:
             break  # one rank is enough on the full split
+
+
+def test_a_torchrun_checkpoint_evaluates_in_xtask_as_in_the_twin(tmp_path: Path,
+                                                                  config_file: Path) -> None:
+    """A checkpoint written by a 2-process torchrun run: `cargo xtask eval` (the Rust fast path)
+    scores it on zara1's validation split as the twin does on the same batches (its world-frame
+    modes scored by nest_rs.metrics), within the twin's parity (2e-6 relative on locations)."""
+    if not NEST_RS:
+        pytest.skip("nest_rs is not importable")
+    xtask = Path(os.environ.get("NEST_XTASK", ROOT / "target" / "release" / "xtask"))
+    if not xtask.exists():
+        pytest.skip("no xtask binary: run `cargo build --release -p xtask` (or set NEST_XTASK)")
+    import numpy as np
+    import nest_rs
+    from nest_torch.data import batch_from_dict
+
+    data, global_batch, _ = data_args()
+    out = tmp_path / "run"
+    run_train(data + ["--config", str(config_file), "--epochs", "1", "--no-val", "--seed", "5",
+                      "--out", str(out), "--batch-size", str(global_batch // 2)], procs=2)
+    ckpt = out / "last.safetensors"
+    js = tmp_path / "eval.json"
+    subprocess.run([str(xtask), "eval", "--checkpoint", str(ckpt), "--dataset", "eth_ucy",
+                    "--fold", "zara1", "--split", "val", "--json", str(js)],
+                   cwd=ROOT, check=True, capture_output=True, text=True, timeout=300)
+    rust = json.loads(js.read_text())["rows"]["rows"][0]
+
+    model = nest_torch.load(ckpt)
+    ds = nest_rs.Dataset("eth_ucy", fold="zara1", split="val", checkpoint=ckpt)
+    modes, probs, scales, gt = [], [], [], []
+    for d in ds.batches(256):
+        o = model.predict(batch_from_dict(d))
+        loc = o.loc.double().numpy()                                  # [B, K, T_f, 2]
+        ox, oy, h = (d["frames"][:, i][:, None, None] for i in range(3))
+        c, s = np.cos(h), np.sin(h)
+        world = np.stack([c * loc[..., 0] - s * loc[..., 1] + ox,
+                          s * loc[..., 0] + c * loc[..., 1] + oy], -1)
+        modes.append(world)
+        probs.append(o.probs.double().numpy())
+        scales.append(o.scale.double().numpy())
+        gt.append(d["future_world"])
+    k = model.config.modes
+    twin = nest_rs.metrics(np.concatenate(modes), np.concatenate(probs), np.concatenate(gt),
+                           scales=np.concatenate(scales), ks=[1, min(5, k), k],
+                           dt=1 / ds.spec["rate_hz"], name="nest")
+    assert twin["samples"] == rust["samples"] == len(ds)
+    for key in [f"minADE_{k}", f"minFDE_{k}", "minADE_1", "minFDE_1", "brier-minFDE"]:
+        assert twin[key] == pytest.approx(rust[key], rel=1e-5), key

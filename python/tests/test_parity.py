@@ -387,8 +387,12 @@ def test_shipped_checkpoint_loads_strictly(path: Path) -> None:
     assert set(model.state_dict()) == set(tensors)
     for key, value in model.state_dict().items():
         assert torch.equal(value, tensors[key].float()), key
-    assert meta["format_version"] == "1"
-    assert NestConfig.from_v1_json(meta["config"]) == model.config
+    if meta["format_version"] == "1":
+        assert NestConfig.from_v1_json(meta["config"]) == model.config
+    else:
+        # Format 2 (checkpoints written since issue 29: argoverse1, the central-mode folds).
+        assert meta["format_version"] == "2"
+        assert NestConfig.from_json(meta["config"]) == model.config
     count = sum(p.numel() for p in model.parameters())
     if path.name.startswith("eth_ucy"):
         relative = model.config.readout == "target_relative"
@@ -537,7 +541,13 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert data["size_prior"] == {"weight": 1.0, "target": {"members": 3.0}}
     order = list(data)
     assert order.index("cv_prior") + 1 == order.index("clustering")
-    assert order[-2:] == ["ablation", "alpha_slope_floor"]
+    assert order[-5:] == ["ablation", "alpha_slope_floor", "mode_target", "central_mode_weight",
+                          "kinematics"]
+    for kinematics in ["recorded", "differenced", {"smoothed": {"window_s": 1.0}}]:
+        cfg = NestConfig(kinematics=kinematics)
+        assert NestConfig.from_json(cfg.to_json()) == cfg
+    with pytest.raises(ConfigError, match="kinematics"):
+        NestConfig(kinematics="filtered").validate()
     cosine = NestConfig(clustering=Clustering("prototypes", sigma=None, score="cosine",
                                               temperature=0.25), size_prior=None)
     back = json.loads(cosine.to_json())
