@@ -144,8 +144,10 @@ struct Csv<'a> {
 
 impl<'a> Csv<'a> {
     fn open(path: &Path, bytes: &'a [u8]) -> Result<Self> {
+        // Headers are trimmed here, fields where they are read ([`field`]): trimming every
+        // record in the reader copies it (a tenth of a 40 MB tracks file's parse).
         let mut reader = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
+            .trim(csv::Trim::Headers)
             .from_reader(bytes);
         let header = reader.headers().map_err(|e| csv_error(path, &e))?;
         let columns = header
@@ -192,6 +194,11 @@ fn csv_error(path: &Path, e: &csv::Error) -> DataError {
     }
 }
 
+/// Field `idx` of `record` without surrounding white space.
+fn field(record: &csv::StringRecord, idx: usize) -> Option<&str> {
+    record.get(idx).map(str::trim)
+}
+
 /// Reads field `idx` of `record` as a finite number.
 fn number(
     csv: &Csv,
@@ -200,8 +207,7 @@ fn number(
     idx: usize,
     name: &str,
 ) -> Result<f64> {
-    let text = record
-        .get(idx)
+    let text = field(record, idx)
         .ok_or_else(|| csv.error(line, name, "field missing in this row".into()))?;
     let v: f64 = text
         .parse()
@@ -224,7 +230,7 @@ fn integer(
     if v.fract() == 0.0 && v.abs() < 9e15 {
         Ok(v as i64)
     } else {
-        let text = record.get(idx).unwrap_or("");
+        let text = field(record, idx).unwrap_or("");
         Err(csv.error(line, name, format!("{text:?} is not an integer")))
     }
 }
@@ -235,7 +241,7 @@ fn line_of(record: &csv::StringRecord) -> usize {
 
 fn markings(csv: &Csv, record: &csv::StringRecord, line: usize, name: &str) -> Result<Vec<f64>> {
     let idx = csv.column(name)?;
-    let text = record.get(idx).unwrap_or("");
+    let text = field(record, idx).unwrap_or("");
     let values = text
         .split(';')
         .filter(|s| !s.trim().is_empty())
@@ -340,7 +346,7 @@ fn parse_tracks_meta(path: &Path, bytes: &[u8]) -> Result<BTreeMap<i64, VehicleM
             }
         }
         let [initial_frame, final_frame, num_frames] = frames;
-        let class = match record.get(class_c).unwrap_or("") {
+        let class = match field(&record, class_c).unwrap_or("") {
             "Car" | "Truck" | "Bus" | "Motorcycle" | "car" | "truck" | "bus" | "truck_bus"
             | "van" | "motorcycle" => AgentClass::Vehicle,
             "Pedestrian" | "pedestrian" => AgentClass::Pedestrian,
