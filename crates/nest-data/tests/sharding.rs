@@ -2,6 +2,8 @@
 //! across ranks, the union of the ranks' step-`g` batches equal to one process's batch `g` of
 //! `B·W` samples, equal batch counts with `drop_last`, and refusal of a bad rank.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use nest_data::{Dataset, Loader, Result, Sample};
 use proptest::prelude::*;
 
