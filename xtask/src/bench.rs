@@ -60,8 +60,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::device::device;
 use crate::progress::Progress;
-use crate::train::device;
 
 /// Arguments of `cargo xtask bench`.
 #[derive(clap::Args)]
@@ -93,7 +93,8 @@ pub struct Args {
     /// Agent counts n of the scaling measurement, comma separated.
     #[arg(long, value_delimiter = ',', default_value = "12,64,256,1024")]
     agents: Vec<usize>,
-    /// cpu or cuda.
+    /// cpu, cuda or cuda:N (the GPU of ordinal N; cuda is 0), cuda in a build with
+    /// `--features cuda`.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Time the PyTorch twin (`python/nest_torch`) on the same weights and batches in the same

@@ -41,6 +41,7 @@ use nest_model::{FastNest, HypergraphMode, NestModel};
 use serde_json::{Value, json};
 
 use crate::dataset_args::{DatasetArgs, keep_target_only};
+use crate::device::{OnDevice, device};
 use crate::progress::Progress;
 
 /// A published method: name, source, and (ADE, FDE) for eth, hotel, univ, zara1, zara2 and
@@ -224,6 +225,11 @@ pub struct Args {
     /// The miss threshold of the Argoverse 1 MR_k (a miss: minFDE_k > this), metres.
     #[arg(long, default_value_t = 2.0)]
     argoverse_miss_threshold: f64,
+    /// cpu, cuda or cuda:N (the GPU of ordinal N; cuda is 0), cuda in a build with
+    /// `--features cuda`. On a GPU the model evaluates on the candle path, as with `--candle`
+    /// (the inference fast path is CPU-only); the baselines always run on the CPU.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 /// A baseline row of `eval`: a physics baseline or the nearest-neighbour baseline.
@@ -388,10 +394,10 @@ fn check_same_rate(trained: &str, read: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The inference fast path of `ckpt` (it covers every configuration), unless `--candle` (then
-/// `None`, and the candle path evaluates).
-fn fast_path(args: &Args, ckpt: &Checkpoint) -> anyhow::Result<Option<FastNest>> {
-    if args.candle {
+/// The inference fast path of `ckpt` (it covers every configuration), unless `--candle` or
+/// the model is on a GPU (then `None`, and the candle path evaluates).
+fn fast_path(args: &Args, ckpt: &Checkpoint, device: &Device) -> anyhow::Result<Option<FastNest>> {
+    if args.candle || !device.is_cpu() {
         return Ok(None);
     }
     Ok(Some(FastNest::from_checkpoint(ckpt)?))
@@ -444,7 +450,7 @@ pub fn summarise_with(
 /// predictor built on the training samples): rows in table order, and the model's records.
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
-    model: &NestModel,
+    on: &OnDevice,
     fast: Option<&FastNest>,
     samples: &Vec<Sample>,
     batch_size: usize,
@@ -453,6 +459,7 @@ fn evaluate(
     choice: &Rows,
     nearest: Option<&NearestNeighbour>,
 ) -> anyhow::Result<(Vec<ReportRow>, Vec<PredictionRecord>)> {
+    let model = on.model;
     let k = model.modes();
     let ks: Vec<usize> = {
         let mut ks = vec![1, 5.min(k), k];
@@ -466,7 +473,7 @@ fn evaluate(
     // hyperedges).
     let predictor: &dyn nest_eval::Predictor = match fast {
         Some(f) if !with_hypergraph && model.hypergraph_mode() == HypergraphMode::Learned => f,
-        _ => model,
+        _ => on,
     };
     let records = predict_dataset_with(predictor, samples, batch_size, with_hypergraph)?;
     progress.step(1, &format!("{} on {} samples", model.name(), records.len()));
@@ -510,12 +517,19 @@ fn evaluate(
 /// The model's records on `samples` with the learned hypergraph (the fast path when there is
 /// one), whatever hypergraph `model` evaluates with.
 fn predict_learned(
-    model: &NestModel,
+    on: &OnDevice,
     fast: Option<&FastNest>,
     samples: &Vec<Sample>,
     batch_size: usize,
 ) -> anyhow::Result<Vec<PredictionRecord>> {
-    let learned = model.clone().with_hypergraph_mode(HypergraphMode::Learned);
+    let model = on
+        .model
+        .clone()
+        .with_hypergraph_mode(HypergraphMode::Learned);
+    let learned = OnDevice {
+        model: &model,
+        device: on.device.clone(),
+    };
     let predictor: &dyn Predictor = match fast {
         Some(f) => f,
         None => &learned,
@@ -575,11 +589,12 @@ fn one_draw(records: &[PredictionRecord], k: usize) -> anyhow::Result<OneDraw> {
 /// returned as JSON.
 fn one_draws(
     args: &Args,
-    model: &NestModel,
+    on: &OnDevice,
     fast: Option<&FastNest>,
     samples: &Vec<Sample>,
     first: &[PredictionRecord],
 ) -> anyhow::Result<Value> {
+    let model = on.model;
     let k = model.modes();
     let seed = args.hypergraph.seed().unwrap_or(0);
     let mut draws = vec![one_draw(first, k)?];
@@ -587,6 +602,10 @@ fn one_draws(
         let drawn = model
             .clone()
             .with_hypergraph_mode(args.hypergraph.with_seed(seed.wrapping_add(d)));
+        let drawn = OnDevice {
+            model: &drawn,
+            device: on.device.clone(),
+        };
         let records = predict_dataset_with(&drawn, samples, args.batch_size, false)?;
         draws.push(one_draw(&records, k)?);
         eprintln!(
@@ -596,7 +615,7 @@ fn one_draws(
             args.draws
         );
     }
-    let learned = one_draw(&predict_learned(model, fast, samples, args.batch_size)?, k)?;
+    let learned = one_draw(&predict_learned(on, fast, samples, args.batch_size)?, k)?;
     let rmse: Option<Vec<f64>> = draws.iter().map(|d| d.2).collect();
     let ade = mean_sd(&draws.iter().map(|d| d.0).collect::<Vec<_>>());
     let fde = mean_sd(&draws.iter().map(|d| d.1).collect::<Vec<_>>());
@@ -736,19 +755,25 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.draws > 1 && args.hypergraph.seed().is_none() {
         bail!("--draws N > 1 needs --hypergraph random[:SEED] or degree-preserving[:SEED]");
     }
+    // Before any work: a CUDA name without the feature is refused here.
+    let device = device(&args.device)?;
     match &args.checkpoint {
-        Some(path) => one(args, path),
+        Some(path) => one(args, path, &device),
         None if args.baselines.is_some() || args.metrics.is_some() => bail!(
             "--baselines and --metrics need --checkpoint (the five-fold table has fixed rows)"
         ),
-        None => main_job(args),
+        None => main_job(args, &device),
     }
 }
 
-fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
-    let (model, ckpt) = load_model(path)?;
+fn one(args: &Args, path: &Path, device: &Device) -> anyhow::Result<()> {
+    let (model, ckpt) = load_model_on(path, device)?;
     let model = model.with_hypergraph_mode(args.hypergraph);
-    let fast = fast_path(args, &ckpt)?;
+    let on = OnDevice {
+        model: &model,
+        device: device.clone(),
+    };
+    let fast = fast_path(args, &ckpt, device)?;
     let data = args.data.resolve(&ckpt, path)?;
     let split = args.data.split()?;
     let mut samples = data.samples(split, model.config())?;
@@ -767,7 +792,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
         None
     };
     let (rows, records) = evaluate(
-        &model,
+        &on,
         fast.as_ref(),
         &samples,
         args.batch_size,
@@ -817,7 +842,7 @@ fn one(args: &Args, path: &Path) -> anyhow::Result<()> {
         println!("{}", horizon_table(&rows, &seconds, &counts));
     }
     let draws = if args.draws > 1 {
-        Some(one_draws(args, &model, fast.as_ref(), &samples, &records)?)
+        Some(one_draws(args, &on, fast.as_ref(), &samples, &records)?)
     } else {
         None
     };
@@ -868,7 +893,7 @@ fn at(row: &ReportRow, k: usize) -> (Option<f64>, Option<f64>) {
         .map_or((None, None), |a| (a.min_ade, a.min_fde))
 }
 
-fn main_job(args: &Args) -> anyhow::Result<()> {
+fn main_job(args: &Args, device: &Device) -> anyhow::Result<()> {
     let mut per_fold: BTreeMap<&str, FoldRow> = BTreeMap::new();
     let mut k = 20;
     for fold in FOLDS {
@@ -879,9 +904,13 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 path.display()
             );
         }
-        let (model, ckpt) = load_model(&path)?;
+        let (model, ckpt) = load_model_on(&path, device)?;
         let model = model.with_hypergraph_mode(args.hypergraph);
-        let fast = fast_path(args, &ckpt)?;
+        let on = OnDevice {
+            model: &model,
+            device: device.clone(),
+        };
+        let fast = fast_path(args, &ckpt, device)?;
         k = model.modes();
         let data = DatasetArgs {
             dataset: "eth_ucy".into(),
@@ -897,7 +926,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
             keep_target_only(&mut samples);
         }
         let (rows, _) = evaluate(
-            &model,
+            &on,
             fast.as_ref(),
             &samples,
             args.batch_size,
@@ -920,7 +949,11 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
                 let drawn = model
                     .clone()
                     .with_hypergraph_mode(args.hypergraph.with_seed(seed.wrapping_add(d)));
-                let records = predict_dataset_with(&drawn, &samples, args.batch_size, false)?;
+                let on_drawn = OnDevice {
+                    model: &drawn,
+                    device: device.clone(),
+                };
+                let records = predict_dataset_with(&on_drawn, &samples, args.batch_size, false)?;
                 let summary = summarise(&records, &[5.min(k), k])?;
                 let row = ReportRow::new(drawn.name(), summary);
                 match (at(&row, k), at(&row, 5.min(k))) {
@@ -937,7 +970,7 @@ fn main_job(args: &Args) -> anyhow::Result<()> {
         }
         // The learned hypergraph beside the draws of a randomised one.
         let learned = if args.draws > 1 {
-            let records = predict_learned(&model, fast.as_ref(), &samples, args.batch_size)?;
+            let records = predict_learned(&on, fast.as_ref(), &samples, args.batch_size)?;
             match at(&ReportRow::new(model.name(), summarise(&records, &[k])?), k) {
                 (Some(a), Some(f)) => Some((a, f)),
                 _ => bail!("fold {fold}, learned hypergraph: no metrics"),
@@ -1244,6 +1277,28 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("need --checkpoint"), "{e}");
+    }
+
+    /// `--device`: cpu by default; cuda, cuda:N parse (refused before any work without the
+    /// feature, naming the build); other names are refused.
+    #[test]
+    fn device_is_parsed_and_cuda_refused_without_the_feature() {
+        assert_eq!(parse(&[]).device, "cpu");
+        assert_eq!(parse(&["--device", "cuda:1"]).device, "cuda:1");
+        let e = run(&parse(&["--device", "tpu"])).unwrap_err().to_string();
+        assert!(e.contains("unknown device"), "{e}");
+        let e = run(&parse(&["--device", "cuda:x"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("GPU ordinal"), "{e}");
+        if !cfg!(feature = "cuda") {
+            // Refused before the checkpoint is read (it does not exist).
+            for name in ["cuda", "cuda:0"] {
+                let args = parse(&["--checkpoint", "missing.safetensors", "--device", name]);
+                let e = run(&args).unwrap_err().to_string();
+                assert!(e.contains("--features cuda"), "{name}: {e}");
+            }
+        }
     }
 
     fn row(draws: Vec<(f64, f64)>) -> FoldRow {

@@ -13,6 +13,7 @@ mod baseline;
 mod bench;
 mod data;
 mod dataset_args;
+mod device;
 mod diagnose;
 mod eval;
 mod hypergraph;

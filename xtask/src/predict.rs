@@ -29,17 +29,14 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use candle_core::Device;
-use nest_data::{Batch, Sample, Selection};
+use nest_data::{Sample, Selection};
 use nest_eval::diagnose::{DiagnoseOptions, diagnose};
 use nest_eval::predictor::predict_dataset_with;
 use nest_eval::scene::{FigureFormat, SceneFigure, SceneOptions, write_figure};
-use nest_eval::{Mode, Predicted, Predictor};
-use nest_model::NestModel;
 
 use crate::dataset_args::DatasetArgs;
+use crate::device::{OnDevice, device};
 use crate::eval::load_model_on;
-use crate::train::device;
 
 /// Arguments of `cargo xtask predict`.
 #[derive(clap::Args)]
@@ -64,7 +61,8 @@ pub struct Args {
     /// Evaluation seed of the hypergraph's draws (default: the model's, 0).
     #[arg(long)]
     eval_seed: Option<u64>,
-    /// cpu or cuda.
+    /// cpu, cuda or cuda:N (the GPU of ordinal N; cuda is 0), cuda in a build with
+    /// `--features cuda`.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Diagnose the dead generators on this many evenly spaced samples of the split (and the
@@ -115,45 +113,6 @@ fn subset(n: usize, limit: Option<usize>, chosen: usize) -> Vec<usize> {
             picked
         }
         _ => (0..n).collect(),
-    }
-}
-
-/// The model on `device`: nest-eval collates batches on the CPU, so each batch is moved to
-/// the model's device first.
-struct OnDevice<'a> {
-    model: &'a NestModel,
-    device: Device,
-}
-
-impl OnDevice<'_> {
-    fn moved(&self, b: &Batch) -> candle_core::Result<Batch> {
-        let d = &self.device;
-        let opt = |t: &Option<candle_core::Tensor>| t.as_ref().map(|t| t.to_device(d)).transpose();
-        Ok(Batch {
-            agents: b.agents.to_device(d)?,
-            agent_mask: b.agent_mask.to_device(d)?,
-            agent_valid: b.agent_valid.to_device(d)?,
-            agent_class: b.agent_class.to_device(d)?,
-            lanes: opt(&b.lanes)?,
-            lane_valid: opt(&b.lane_valid)?,
-            future: b.future.to_device(d)?,
-            future_mask: b.future_mask.to_device(d)?,
-            ..b.clone()
-        })
-    }
-}
-
-impl Predictor for OnDevice<'_> {
-    fn name(&self) -> String {
-        self.model.name()
-    }
-
-    fn predict(&self, batch: &Batch) -> nest_eval::Result<Vec<Vec<Mode>>> {
-        self.model.predict(&self.moved(batch)?)
-    }
-
-    fn predict_detailed(&self, batch: &Batch) -> nest_eval::Result<Vec<Predicted>> {
-        self.model.predict_detailed(&self.moved(batch)?)
     }
 }
 
@@ -220,9 +179,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::DType;
+    use candle_core::{DType, Device};
     use candle_nn::VarMap;
-    use nest_model::{Ablation, NestConfig, checkpoint, seeded_var_builder};
+    use nest_model::{Ablation, NestConfig, NestModel, checkpoint, seeded_var_builder};
     use std::path::Path;
 
     use crate::train::tests::small;

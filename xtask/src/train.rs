@@ -21,13 +21,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use candle_core::Device;
 use nest_data::{Sample, Split};
 use nest_model::train::{EpochRecord, Observer, TrainOptions, TrainStep, Trainer};
 use nest_model::{Ablation, Clustering, ClusteringMode, NestConfig, RunLock};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset_args::{DatasetArgs, keep_target_only};
+use crate::device::device;
 use crate::progress::Progress;
 
 /// The options of `cargo xtask train` that define a run besides the [`TrainOptions`] and the
@@ -111,24 +111,10 @@ pub struct Args {
     /// `eval --target-only`).
     #[arg(long)]
     target_only: bool,
-    /// cpu or cuda.
+    /// cpu, cuda or cuda:N (the GPU of ordinal N; cuda is 0), cuda in a build with
+    /// `--features cuda`.
     #[arg(long, default_value = "cpu")]
     device: String,
-}
-
-/// The device named on the command line.
-pub fn device(name: &str) -> anyhow::Result<Device> {
-    match name {
-        "cpu" => Ok(Device::Cpu),
-        "cuda" => {
-            if cfg!(feature = "cuda") {
-                Ok(Device::new_cuda(0)?)
-            } else {
-                bail!("--device cuda needs a build with `--features cuda`")
-            }
-        }
-        other => bail!("unknown device {other:?} (expected cpu or cuda)"),
-    }
 }
 
 /// The dataset's preset model configuration.
@@ -555,6 +541,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use candle_core::Device;
     use nest_data::eth_ucy::{Fold, fold_files};
     use nest_model::checkpoint::Checkpoint;
 
