@@ -23,7 +23,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::error::{data_err, value_err};
 
 /// `values` as a numpy array of `shape` (moved, not copied).
-fn array<'py, T: numpy::Element>(
+pub(crate) fn array<'py, T: numpy::Element>(
     py: Python<'py>,
     values: Vec<T>,
     shape: &[usize],
@@ -139,7 +139,7 @@ fn check_shape(key: &str, shape: &[usize], want: &[usize], axes: &str) -> PyResu
 /// `KeyError` for a missing field, `ValueError` for a wrong dtype, shape or class index.
 pub fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Collated> {
     let (agents, shape) = floats(d, "agents")?;
-    let [b, n, th, f] = shape[..] else {
+    let [b, n, th, _] = shape[..] else {
         return Err(value_err(format!(
             "batch[\"agents\"] must have 4 axes [B, N, T_h, 8], has shape {shape:?}"
         )));
@@ -150,7 +150,6 @@ pub fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Collated> {
         &[b, n, th, AGENT_FEATURES],
         "B, N, T_h, 8",
     )?;
-    let _ = f;
     let (agent_mask, s) = floats(d, "agent_mask")?;
     check_shape("agent_mask", &s, &[b, n, th], "B, N, T_h")?;
     let (agent_valid, s) = floats(d, "agent_valid")?;

@@ -13,11 +13,10 @@ use std::path::PathBuf;
 use candle_core::Device;
 use nest_data::Batch;
 use nest_model::{Checkpoint, FastNest, world_modes};
-use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::batch::from_dict;
+use crate::batch::{array, from_dict};
 use crate::dataset::to_python;
 use crate::error::{data_err, model_err};
 
@@ -26,18 +25,6 @@ use crate::error::{data_err, model_err};
 pub struct Predictor {
     pub(crate) fast: FastNest,
     path: PathBuf,
-}
-
-/// `values` reshaped to `shape` (moved into numpy).
-fn array<'py, T: numpy::Element>(
-    py: Python<'py>,
-    values: Vec<T>,
-    shape: &[usize],
-) -> PyResult<Bound<'py, PyAny>> {
-    use numpy::PyArrayMethods;
-    Ok(PyArray1::from_vec(py, values)
-        .reshape(shape.to_vec())?
-        .into_any())
 }
 
 #[pymethods]
