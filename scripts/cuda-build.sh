@@ -156,7 +156,9 @@ fi
 
 # 6. What the binary needs at start.
 BIN="$BUILD_DIR/release/xtask"
-if ldd "$BIN" | grep -q 'libcuda.so.1 => not found'; then
+# (grep reads all of ldd's output: with -q it could stop early, ldd would die of SIGPIPE and
+# pipefail would take the wrong branch.)
+if ldd "$BIN" | grep 'libcuda.so.1 => not found' >/dev/null; then
     step "$BIN links libcuda.so.1, which this machine lacks (no NVIDIA driver): it starts only where the driver is installed"
 else
     "$BIN" --help >/dev/null
