@@ -539,8 +539,19 @@ impl Opened {
     /// # Errors
     /// The first sample that fails to build.
     pub fn inspect(&self, dataset: &str, split: impl Into<Selection>) -> Result<Inspection> {
-        let split = split.into();
         let samples = build_all(self)?;
+        Ok(self.summarise(dataset, split, &samples))
+    }
+
+    /// The summary of [`Opened::inspect`] for `samples`, every sample of this dataset already
+    /// built (in index order): for a caller that keeps the samples (the Python module).
+    pub fn summarise(
+        &self,
+        dataset: &str,
+        split: impl Into<Selection>,
+        samples: &[Sample],
+    ) -> Inspection {
+        let split = split.into();
         let agents_per: Vec<usize> = samples.iter().map(|s| s.agents.len()).collect();
         let mut skipped = BTreeMap::new();
         skipped.insert(
@@ -634,7 +645,7 @@ impl Opened {
                 (s.files, s.agents, s.samples, None)
             }
         };
-        Ok(Inspection {
+        Inspection {
             dataset: dataset.to_string(),
             split: split.name().to_string(),
             files,
@@ -653,7 +664,7 @@ impl Opened {
             traffic,
             missing_files,
             counts,
-        })
+        }
     }
 }
 

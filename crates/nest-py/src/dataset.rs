@@ -22,6 +22,8 @@ use crate::error::{data_err, model_err, value_err};
 #[pyclass(module = "nest_rs", frozen)]
 pub struct Dataset {
     samples: Arc<Vec<Sample>>,
+    /// What was read and what each filter skipped (`xtask data inspect`'s summary).
+    report: nest_data::registry::Inspection,
     spec: SampleSpec,
     name: String,
     split: String,
@@ -155,15 +157,22 @@ impl Dataset {
             }
             None => spec_with(&source, spec)?,
         };
-        let mut samples = py
-            .detach(|| source.samples(&spec, None))
-            .map_err(data_err)?
-            .0;
+        // Open, build every sample, and summarise them (what `Source::samples` does without a
+        // cache, keeping the adapter's counts of what it read and skipped).
+        let (mut samples, report) = py
+            .detach(|| -> nest_data::Result<_> {
+                let opened = source.open(&spec)?;
+                let samples = nest_data::dataset::build_all(&opened)?;
+                let report = opened.summarise(dataset, selection, &samples);
+                Ok((samples, report))
+            })
+            .map_err(data_err)?;
         if target_only {
             samples.iter_mut().for_each(Sample::keep_target_only);
         }
         Ok(Dataset {
             samples: Arc::new(samples),
+            report,
             spec,
             name: match fold {
                 Some(f) => format!("{dataset}-{f}"),
@@ -178,8 +187,9 @@ impl Dataset {
     }
 
     fn __repr__(&self) -> String {
+        let skipped: usize = self.report.skipped.values().sum();
         format!(
-            "nest_rs.Dataset({} {}, {} samples, T_h = {}, T_f = {}, {} Hz)",
+            "nest_rs.Dataset({} {}, {} samples ({skipped} skipped items, see .report), T_h = {}, T_f = {}, {} Hz)",
             self.name,
             self.split,
             self.samples.len(),
@@ -246,6 +256,15 @@ impl Dataset {
     #[getter]
     fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         to_python(py, &self.spec)
+    }
+
+    /// What the adapter read and what its filters skipped, by reason (`cargo xtask data
+    /// inspect --json`'s summary of the same selection and spec): files, agents, windows,
+    /// samples, `skipped` (agents beyond `max_agents`, vehicles too short, ...), `counts`,
+    /// traffic statistics where the dataset has them. Counted before `target_only`.
+    #[getter]
+    fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &self.report)
     }
 
     /// The samples' ids (`<scene>/<frame>/<target>`), in index order.

@@ -200,3 +200,19 @@ def test_predict_returns_the_documented_shapes_and_hyperedges():
     h = o["hypergraphs"][0]
     assert h["incidence"].shape[0] == n and h["alpha"].shape == (n,)
     assert h["agent_ids"] == b["agent_ids"][0]
+
+
+# ngsim-csv is left out: `data inspect --stride` counts its 10 Hz frames, nest_rs (as `train` /
+# `eval`) counts spec steps.
+INSPECTED = [f for f in FORMATS if f[0] != "ngsim-csv"]
+
+
+@pytest.mark.parametrize("name,kw", INSPECTED, ids=[f[0] for f in INSPECTED])
+def test_the_report_is_xtask_data_inspect_s(name, kw, xtask, tmp_path):
+    ds = nest_rs.Dataset(**kw)
+    out = tmp_path / "inspect.json"
+    xtask("data", "inspect", *xtask_args(kw, 1), "--json", out)
+    report = ds.report
+    assert report == json.loads(out.read_text())
+    assert report["samples"] == len(ds)
+    assert f"{sum(report['skipped'].values())} skipped" in repr(ds)

@@ -71,6 +71,9 @@ class Dataset:
     @property
     def sample_ids(self) -> list[str]: ...
     @property
+    def report(self) -> dict[str, Any]:
+        """`cargo xtask data inspect --json`'s summary: files, agents, samples, skipped by reason."""
+    @property
     def name(self) -> str: ...
     @property
     def split(self) -> str: ...
