@@ -287,6 +287,44 @@ impl Collated {
         self.l > 0 && self.p > 0
     }
 
+    /// The buffers of a tensor batch (read back from its device): the inverse of
+    /// [`Collated::into_batch`].
+    ///
+    /// # Errors
+    /// [`DataError::Tensor`] when a tensor cannot be read.
+    pub fn from_batch(batch: &Batch) -> Result<Collated> {
+        let flat = |t: &Tensor| -> Result<Vec<f32>> { Ok(t.flatten_all()?.to_vec1::<f32>()?) };
+        let (b, n, th, _) = batch.agents.dims4()?;
+        let tf = batch.future.dim(1)?;
+        let (lanes, lane_valid, l, p) = match (&batch.lanes, &batch.lane_valid) {
+            (Some(lanes), Some(valid)) => {
+                let (_, l, p, _) = lanes.dims4()?;
+                (flat(lanes)?, flat(valid)?, l, p)
+            }
+            _ => (Vec::new(), Vec::new(), 0, 0),
+        };
+        Ok(Collated {
+            b,
+            n,
+            th,
+            tf,
+            l,
+            p,
+            agents: flat(&batch.agents)?,
+            agent_mask: flat(&batch.agent_mask)?,
+            agent_valid: flat(&batch.agent_valid)?,
+            agent_class: batch.agent_class.flatten_all()?.to_vec1::<u32>()?,
+            lanes,
+            lane_valid,
+            future: flat(&batch.future)?,
+            future_mask: flat(&batch.future_mask)?,
+            sample_ids: batch.sample_ids.clone(),
+            agent_ids: batch.agent_ids.clone(),
+            transforms: batch.transforms.clone(),
+            dt: batch.dt,
+        })
+    }
+
     /// The buffers as tensors on `device` (moved, not copied, on the CPU).
     ///
     /// # Errors

@@ -263,3 +263,15 @@ fn spec_presets_follow_the_protocols() {
     bad.rate_hz = 0.0;
     assert!(bad.validate().is_err());
 }
+
+#[test]
+fn collated_buffers_round_trip_through_a_tensor_batch() {
+    // zara1 test has no lanes; the round trip must keep the buffers and the ids exactly.
+    let ds = zara1();
+    let samples: Vec<_> = (0..5).map(|i| ds.get(i * 7).unwrap()).collect();
+    let c = nest_data::Collated::new(&samples).unwrap();
+    let batch = c.clone().into_batch(&candle_core::Device::Cpu).unwrap();
+    assert_eq!(nest_data::Collated::from_batch(&batch).unwrap(), c);
+    assert_eq!(c.agents.len(), c.b * c.n * c.th * 8);
+    assert!(!c.has_lanes() && c.lanes.is_empty());
+}

@@ -242,59 +242,6 @@ pub fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Collated> {
     })
 }
 
-/// The [`Collated`] buffers of a tensor [`Batch`].
-///
-/// # Errors
-/// `DataError` when a tensor cannot be read.
-pub fn collated_of(batch: &Batch) -> PyResult<Collated> {
-    let flat = |t: &candle_core::Tensor| -> PyResult<Vec<f32>> {
-        t.flatten_all()
-            .and_then(|t| t.to_vec1::<f32>())
-            .map_err(|e| data_err(nest_data::DataError::from(e)))
-    };
-    let (b, n, th, _) = batch
-        .agents
-        .dims4()
-        .map_err(|e| data_err(nest_data::DataError::from(e)))?;
-    let tf = batch
-        .future
-        .dim(1)
-        .map_err(|e| data_err(nest_data::DataError::from(e)))?;
-    let (lanes, lane_valid, l, p) = match (&batch.lanes, &batch.lane_valid) {
-        (Some(lanes), Some(valid)) => {
-            let (_, l, p, _) = lanes
-                .dims4()
-                .map_err(|e| data_err(nest_data::DataError::from(e)))?;
-            (flat(lanes)?, flat(valid)?, l, p)
-        }
-        _ => (Vec::new(), Vec::new(), 0, 0),
-    };
-    Ok(Collated {
-        b,
-        n,
-        th,
-        tf,
-        l,
-        p,
-        agents: flat(&batch.agents)?,
-        agent_mask: flat(&batch.agent_mask)?,
-        agent_valid: flat(&batch.agent_valid)?,
-        agent_class: batch
-            .agent_class
-            .flatten_all()
-            .and_then(|t| t.to_vec1::<u32>())
-            .map_err(|e| data_err(nest_data::DataError::from(e)))?,
-        lanes,
-        lane_valid,
-        future: flat(&batch.future)?,
-        future_mask: flat(&batch.future_mask)?,
-        sample_ids: batch.sample_ids.clone(),
-        agent_ids: batch.agent_ids.clone(),
-        transforms: batch.transforms.clone(),
-        dt: batch.dt,
-    })
-}
-
 /// Reads a batch file (`cargo xtask data batch`, `nest_torch.io`) as a batch dict; its extra
 /// metadata entries (the command that wrote it, ...) under `"metadata"`.
 ///
@@ -304,7 +251,7 @@ pub fn read_batch(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, PyDict>> 
     let (batch, meta) = py
         .detach(|| Batch::read_safetensors(&path, &Device::Cpu))
         .map_err(data_err)?;
-    let d = to_dict(py, collated_of(&batch)?)?;
+    let d = to_dict(py, Collated::from_batch(&batch).map_err(data_err)?)?;
     let extra: BTreeMap<&String, &String> = meta
         .iter()
         .filter(|(k, _)| {
