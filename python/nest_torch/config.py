@@ -247,6 +247,8 @@ class NestConfig:
     mode_target: Any = "winner"
     #: ``w_c``, the weight of generator 0's NLL on every sample (training only).
     central_mode_weight: float = 0.0
+    #: ``β``, the share of the mode probabilities' target on generator 0 (training only).
+    central_mode_mass: float = 0.0
     #: ``nest_data::Kinematics``: ``"recorded"`` or ``{"smoothed": {"window_s": W}}`` (the
     #: data pipeline's; the twin reads batches, so it only records it).
     kinematics: Any = "recorded"
@@ -367,6 +369,9 @@ class NestConfig:
         wc = self.central_mode_weight
         if not (math.isfinite(wc) and wc >= 0.0):
             raise ConfigError("central_mode_weight", f"must be finite and >= 0, got {wc}")
+        beta = self.central_mode_mass
+        if not 0.0 <= beta <= 1.0:
+            raise ConfigError("central_mode_mass", f"must lie in [0, 1], got {beta}")
         self.clustering.validate()
         if self.size_prior is not None:
             self.size_prior.validate()
@@ -505,7 +510,8 @@ class NestConfig:
 
 
 _FLOAT_FIELDS = ("tau", "min_scale", "fixed_alpha", "fixed_beta", "ste_temperature", "beta_max",
-                 "beta_min", "wta_epsilon", "alpha_slope_floor", "central_mode_weight")
+                 "beta_min", "wta_epsilon", "alpha_slope_floor", "central_mode_weight",
+                 "central_mode_mass")
 
 
 def _tagged(field: str, value: Any, unit: Any, variant: str, key: str) -> None:

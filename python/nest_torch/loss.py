@@ -94,6 +94,8 @@ class NestLoss:
     distance_temperature: Optional[float] = None
     #: ``w_c``: generator 0's NLL on every sample.
     central_mode_weight: float = 0.0
+    #: ``β``: the target's share moved onto generator 0, ``(1 − β) q + β e_0``.
+    central_mode_mass: float = 0.0
 
     @classmethod
     def for_config(cls, cfg: NestConfig) -> "NestLoss":
@@ -106,6 +108,7 @@ class NestLoss:
             distance_temperature=(None if target == "winner"
                                   else float(target["distance"]["temperature"])),
             central_mode_weight=cfg.central_mode_weight,
+            central_mode_mass=cfg.central_mode_mass,
         )
 
     def __call__(
@@ -145,6 +148,11 @@ class NestLoss:
             target = one_hot
         else:
             target = torch.softmax(-ade / self.distance_temperature, dim=-1)
+        if self.central_mode_mass > 0.0:
+            beta = self.central_mode_mass
+            e0 = torch.zeros_like(target)
+            e0[:, 0] = 1.0
+            target = target * (1.0 - beta) + e0 * beta
         log_p = torch.log_softmax(logits, dim=-1)
         ce_b = -(log_p * target).sum(1)
         if norm is None:

@@ -541,8 +541,8 @@ def test_config_json_round_trip_and_defaults() -> None:
     assert data["size_prior"] == {"weight": 1.0, "target": {"members": 3.0}}
     order = list(data)
     assert order.index("cv_prior") + 1 == order.index("clustering")
-    assert order[-5:] == ["ablation", "alpha_slope_floor", "mode_target", "central_mode_weight",
-                          "kinematics"]
+    assert order[-6:] == ["ablation", "alpha_slope_floor", "mode_target", "central_mode_weight",
+                          "central_mode_mass", "kinematics"]
     for kinematics in ["recorded", "differenced", {"smoothed": {"window_s": 1.0}}]:
         cfg = NestConfig(kinematics=kinematics)
         assert NestConfig.from_json(cfg.to_json()) == cfg

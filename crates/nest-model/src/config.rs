@@ -441,6 +441,13 @@ pub struct NestConfig {
     /// winner-takes-all. Default 0 (off, every checkpoint before issue 32). Training only;
     /// finite and `>= 0`.
     pub central_mode_weight: f64,
+    /// `β`: the share of the mode probabilities' target put on generator 0, the central mode
+    /// ([`crate::loss`], step 3: `q ← (1 − β) q + β e_0`). With `β ≥ 1/2` generator 0 is the
+    /// most probable mode on every sample the model has learned its target for, so that `k = 1`
+    /// reads the regression head while the other modes keep their ranking by distance.
+    /// Meaningful with [`NestConfig::central_mode_weight`] `> 0`. Default 0 (off, every
+    /// checkpoint before it). Training only; in `[0, 1]`.
+    pub central_mode_mass: f64,
     /// Where the agents' velocity and acceleration features come from
     /// ([`nest_data::Kinematics`]); [`NestConfig::sample_spec`] puts it into the spec, so the
     /// model reads them the same way in training, evaluation and inference. Default
@@ -490,6 +497,7 @@ impl Default for NestConfig {
             alpha_slope_floor: 0.0,
             mode_target: ModeTarget::Winner,
             central_mode_weight: 0.0,
+            central_mode_mass: 0.0,
             kinematics: nest_data::Kinematics::Recorded,
         }
     }
@@ -795,6 +803,13 @@ impl NestConfig {
             return fail(
                 "central_mode_weight",
                 format!("must be finite and >= 0, got {wc}"),
+            );
+        }
+        let beta = self.central_mode_mass;
+        if !(0.0..=1.0).contains(&beta) {
+            return fail(
+                "central_mode_mass",
+                format!("must lie in [0, 1], got {beta}"),
             );
         }
         if !(self.beta_min >= 0.0 && self.beta_min < self.beta_max) {

@@ -14,7 +14,10 @@
 //! 3. `CE = −Σ_k q_k log_softmax(logits)_k` (stable: computed from logits, not from `P`)
 //!    towards the target distribution `q` of [`NestLoss::mode_target`]: one-hot on `k*`
 //!    ([`ModeTarget::Winner`], `CE = −log P_{k*}`), or by distance,
-//!    `q_k = softmax_k(−ADE_k / T)` ([`ModeTarget::Distance`], detached like the winner).
+//!    `q_k = softmax_k(−ADE_k / T)` ([`ModeTarget::Distance`], detached like the winner);
+//!    with a central mode mass `β > 0` ([`NestLoss::central_mode_mass`]) the target becomes
+//!    `(1 − β) q + β e_0`, a fixed share on generator 0, so that with `β ≥ 1/2` the central
+//!    mode is the most probable one (`k = 1` reads the regression head).
 //!
 //! Central mode ([`NestLoss::central_mode_weight`] `w_c > 0`): step 2 adds `w_c · NLL_0`, the
 //! NLL of generator 0 on every sample (its weight is then `w_c` plus its winner-takes-all
@@ -88,6 +91,8 @@ pub struct NestLoss {
     /// `w_c`, the weight of generator 0's NLL on every sample (the central mode), `>= 0`.
     /// Default 0 (off).
     pub central_mode_weight: f64,
+    /// `β`, the share of the cross-entropy's target on generator 0, in `[0, 1]`. Default 0.
+    pub central_mode_mass: f64,
 }
 
 impl Default for NestLoss {
@@ -98,6 +103,7 @@ impl Default for NestLoss {
             size_prior: None,
             mode_target: ModeTarget::Winner,
             central_mode_weight: 0.0,
+            central_mode_mass: 0.0,
         }
     }
 }
@@ -105,7 +111,7 @@ impl Default for NestLoss {
 impl NestLoss {
     /// The loss a model of `cfg` is trained with: [`NestConfig::wta_epsilon`],
     /// [`NestConfig::size_prior`], [`NestConfig::mode_target`],
-    /// [`NestConfig::central_mode_weight`], `ce_weight` 1.
+    /// [`NestConfig::central_mode_weight`], [`NestConfig::central_mode_mass`], `ce_weight` 1.
     pub fn for_config(cfg: &NestConfig) -> Self {
         NestLoss {
             ce_weight: 1.0,
@@ -113,6 +119,7 @@ impl NestLoss {
             size_prior: cfg.size_prior,
             mode_target: cfg.mode_target,
             central_mode_weight: cfg.central_mode_weight,
+            central_mode_mass: cfg.central_mode_mass,
         }
     }
 
@@ -214,6 +221,13 @@ impl NestLoss {
                 candle_nn::ops::softmax(&ade.affine(-1.0 / temperature, 0.0)?, D::Minus1)?
             }
         }; // [B, K], rows sum to 1, no gradient (`ade` is detached)
+        let beta = self.central_mode_mass;
+        let target = if beta > 0.0 {
+            let e0 = modes.eq(0u32)?.to_dtype(future.dtype())?; // [1, K]
+            (target * (1.0 - beta))?.broadcast_add(&(e0 * beta)?)?
+        } else {
+            target
+        };
         let log_p = candle_nn::ops::log_softmax(&prediction.logits, D::Minus1)?;
         let ce_b = (log_p * &target)?.sum(1)?.neg()?; // [B]
 

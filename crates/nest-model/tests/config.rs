@@ -391,6 +391,20 @@ fn validate_names_the_offending_field() {
             },
             "central_mode_weight",
         ),
+        (
+            NestConfig {
+                central_mode_mass: 1.5,
+                ..base.clone()
+            },
+            "central_mode_mass",
+        ),
+        (
+            NestConfig {
+                central_mode_mass: f64::NAN,
+                ..base.clone()
+            },
+            "central_mode_mass",
+        ),
     ];
     for (cfg, expected) in cases {
         match cfg.validate() {
@@ -441,7 +455,7 @@ fn ablation_switches_follow_the_paper_table() {
 #[test]
 fn the_mode_target_reads_from_json_and_defaults_to_the_winner() {
     let cfg = NestConfig::from_json(
-        r#"{"modes": 20, "mode_target": {"distance": {"temperature": 0.5}}, "central_mode_weight": 1.0}"#,
+        r#"{"modes": 20, "mode_target": {"distance": {"temperature": 0.5}}, "central_mode_weight": 1.0, "central_mode_mass": 0.5}"#,
     )
     .unwrap();
     assert_eq!(
@@ -449,10 +463,12 @@ fn the_mode_target_reads_from_json_and_defaults_to_the_winner() {
         nest_model::ModeTarget::Distance { temperature: 0.5 }
     );
     assert_eq!(cfg.central_mode_weight, 1.0);
+    assert_eq!(cfg.central_mode_mass, 0.5);
     // A configuration without them (every checkpoint before issue 32) trains as before.
     let old = NestConfig::from_json(r#"{"modes": 20}"#).unwrap();
     assert_eq!(old.mode_target, nest_model::ModeTarget::Winner);
     assert_eq!(old.central_mode_weight, 0.0);
+    assert_eq!(old.central_mode_mass, 0.0);
     let back = NestConfig::from_json(&cfg.to_json().unwrap()).unwrap();
     assert_eq!(back, cfg);
 }

@@ -305,3 +305,56 @@ fn the_central_mode_adds_generator_0s_nll_on_every_sample() {
     let grad = flat(g.get(&loc).unwrap());
     close_to(grad[2] as f64, -w / 2.0, 1e-6);
 }
+
+#[test]
+fn the_central_mode_mass_moves_a_share_of_the_target_onto_generator_0() {
+    use nest_model::ModeTarget;
+    let (p, future) = case([2., 0.]);
+    let mask = Tensor::new(&[[1f32, 1.]], &Device::Cpu).unwrap();
+    // Logits 0.3, −0.2 (see nll_and_ce_match_the_hand_computation); mode 1 wins.
+    let lse = (0.3f64.exp() + (-0.2f64).exp()).ln();
+    let (lp0, lp1) = (0.3 - lse, -0.2 - lse);
+    let beta = 0.6;
+    // Winner target (0, 1) → (β, 1 − β).
+    let winner = NestLoss {
+        central_mode_mass: beta,
+        ..NestLoss::default()
+    }
+    .forward(&p, &future, &mask)
+    .unwrap();
+    close_to(scalar(&winner.ce), -(beta * lp0 + (1.0 - beta) * lp1), 1e-6);
+    // Distance target (q0, q1) → ((1 − β) q0 + β, (1 − β) q1); ADE 1.5 and 0.25, T = 0.5.
+    let t = 0.5;
+    let q0 = 1.0 / (1.0 + ((1.5f64 - 0.25) / t).exp());
+    let (m0, m1) = ((1.0 - beta) * q0 + beta, (1.0 - beta) * (1.0 - q0));
+    let logits = Var::from_tensor(&p.logits).unwrap();
+    let p2 = Prediction {
+        logits: logits.as_tensor().clone(),
+        ..p
+    };
+    let soft = NestLoss {
+        mode_target: ModeTarget::Distance { temperature: t },
+        central_mode_mass: beta,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    close_to(scalar(&soft.ce), -(m0 * lp0 + m1 * lp1), 1e-6);
+    // The NLL and the winner are untouched.
+    let plain = NestLoss::default().forward(&p2, &future, &mask).unwrap();
+    close_to(scalar(&soft.nll), scalar(&plain.nll), 1e-7);
+    assert_eq!(soft.winner.to_vec1::<u32>().unwrap(), vec![1]);
+    // The logits' gradient is P − q with the moved target, so P_0 is pushed above 1/2.
+    let g = soft.total.backward().unwrap();
+    let grad = flat(g.get(&logits).unwrap());
+    close_to(grad[0] as f64, lp0.exp() - m0, 1e-6);
+    close_to(grad[1] as f64, lp1.exp() - m1, 1e-6);
+    // β = 1 puts the whole target on generator 0: CE = −log P_0.
+    let all = NestLoss {
+        central_mode_mass: 1.0,
+        ..NestLoss::default()
+    }
+    .forward(&p2, &future, &mask)
+    .unwrap();
+    close_to(scalar(&all.ce), -lp0, 1e-6);
+}
