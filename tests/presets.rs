@@ -2,8 +2,8 @@
 //! with: `weights/eth_ucy-groups.json` (the ETH/UCY folds; zara1 with `weights/eth_ucy-zara1.json`,
 //! the same settings with a 5 m anchored kernel and the relative readout) and
 //! `weights/highway-groups.json`
-//! (the highway models; `weights/argoverse1.json`, the same with 20 → 30 steps, the Argoverse 1
-//! model), read as a user's `--config` file is, and the configuration recorded in
+//! (the highway models; `weights/argoverse1.json`, the same with 20 → 30 steps and issue 32's
+//! mode loss, the Argoverse 1 model), read as a user's `--config` file is, and the configuration recorded in
 //! each shipped checkpoint. A user who trains with `cargo xtask train --dataset eth_ucy` and no
 //! `--config` then gets the model of the shipped tables, not the one from before issue 12 (for
 //! zara1 the shipped file is trained with `--config weights/eth_ucy-zara1.json`, as
@@ -27,6 +27,16 @@ fn presets_equal_the_settings_files_of_the_shipped_checkpoints() {
     assert_eq!(NestConfig::eth_ucy(), settings("eth_ucy-groups.json"));
     assert_eq!(NestConfig::highway(), settings("highway-groups.json"));
     assert_eq!(NestConfig::argoverse1(), settings("argoverse1.json"));
+    // Its seed study's settings: the same network without the central mode and the distance
+    // target.
+    assert_eq!(
+        NestConfig {
+            mode_target: nest::model::ModeTarget::Winner,
+            central_mode_weight: 0.0,
+            ..NestConfig::argoverse1()
+        },
+        settings("argoverse1-study.json")
+    );
 }
 
 /// `weights/highway-target.json` (the highway settings before the relative readout, with which
@@ -169,14 +179,15 @@ fn the_shipped_checkpoints_are_of_format_1_and_fold_into_the_presets() {
 
 /// The ETH/UCY folds of issue 32 (`weights/eth_ucy-central-<fold>.safetensors`) were trained
 /// with `weights/eth_ucy-central.json` (zara1: `weights/eth_ucy-central-zara1.json`), which
-/// are the shipped folds' settings with the central mode (weight 1) and the distance target
-/// (`T` = 0.5 m) and nothing else.
+/// are the shipped folds' settings with the central mode (weight 3, half of the mode
+/// probabilities' target on it) and the distance target (`T` = 0.5 m) and nothing else.
 #[test]
 fn the_central_mode_folds_differ_from_the_shipped_settings_in_the_mode_loss_alone() {
     let device = Device::Cpu;
     let with_loss = |base: NestConfig| NestConfig {
         mode_target: nest::model::ModeTarget::Distance { temperature: 0.5 },
         central_mode_weight: 3.0,
+        central_mode_mass: 0.5,
         ..base
     };
     assert_eq!(

@@ -2,7 +2,8 @@
 # The Argoverse 1 tables of weights/README.md: every evaluation on the test part of the fixed
 # split (read here only), then the tables printed by weights/argoverse1_tables.py.
 # Usage: ARGOVERSE1=/path/to/the/sequences bash weights/argoverse1_eval.sh
-# Needs the runs of `bash weights/train.sh argoverse1 argoverse1-study` in runs/ (the seed study)
+# Needs the runs of `bash weights/train.sh argoverse1 argoverse1-study` in runs/ (the target-only
+# baseline and the seed study)
 # and weights/argoverse1.safetensors. Writes runs/argoverse1-eval/*.json and *.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,6 +22,11 @@ ev() { # name, then eval arguments
 # 1. The shipped model beside constant velocity, cv-multi and the nearest-neighbour baseline
 #    (over the same training trajectories as the model: the AGENTs and the extra targets).
 ev main --checkpoint $S --extra-targets --baselines cv,cv-multi,nn
+#    The same settings and budget trained on the targets alone, seeds 0-2 (train.sh step argoverse1).
+for s in 0 1 2; do
+  ev target-trained-seed$s --checkpoint runs/argoverse1-central-target-seed$s/best.safetensors \
+    --baselines cv --target-only
+done
 # 2. The interaction of the shipped model: no hyperedges; the degree-preserving rewiring over
 #    5 draws (seeds 0-4); no neighbour at all.
 ev empty --checkpoint $S --baselines cv --hypergraph empty

@@ -59,6 +59,11 @@ def main(folder):
     for key, label in names:
         if key in rows:
             print(f"| {label} | " + " | ".join(f(rows[key][c]) for c in AV) + " |")
+    alone = [model(load(folder, f"target-trained-seed{s}")) for s in range(3)]
+    print("| NEST trained on the targets alone (the shipped settings and budget, seed 0) | "
+          + " | ".join(f(alone[0][c]) for c in AV) + " |")
+    print("| NEST trained on the targets alone (the shipped settings and budget, seeds 0-2) | "
+          + " | ".join(pm([t[c] for t in alone]) for c in AV) + " |")
     print("| NEST trained on the targets alone (seeds 0-2, the study's 8 epochs) | "
           + " | ".join(pm([t[c] for t in target]) for c in AV) + " |")
 

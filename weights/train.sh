@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone
-# argoverse1 argoverse1-study central highway-noise (default:
+# argoverse1 argoverse1-choice argoverse1-study central highway-noise (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -128,42 +128,58 @@ fi
 # 6. Argoverse 1 (real vehicles, map-free): the 3,900 public sequences (ARGOVERSE1 names their
 #    folder; where to get them: crates/nest-data/data/argoverse1/README.md), the fixed split by
 #    sequence number, the AGENT plus every moving fully tracked vehicle as training targets
-#    (--extra-targets: 11,973 training samples), weights/argoverse1.json (the highway settings
-#    with 20 -> 30 steps). The shipped model (step `argoverse1`): 12 epochs with the random
-#    rotation of +-15 degrees, seed 0, chosen on the validation part against the study's 8-epoch F
-#    (val minADE_6 1.656 against 1.736); about 13 min alone on the 2 cores (it was trained
-#    beside the study, 27 min). `argoverse1-study` trains the seed study of weights/README.md,
-#    one budget for all (8 epochs, no rotation): full NEST (F), the ablations B (no small world)
-#    and C (pairwise graph) and the model trained on the targets alone, seeds 0-2, into
+#    (--extra-targets: 11,973 training samples). The shipped model (step `argoverse1`):
+#    weights/argoverse1.json, the highway settings with 20 -> 30 steps and issue 32's loss (the
+#    central mode, weight 1, and the distance target softmax(-ADE / 1 m)), 36 epochs with the
+#    random rotation of +-15 degrees, seed 0, chosen on the validation part against the same
+#    budget without that loss (step `argoverse1-choice`, weights/argoverse1-study.json: val
+#    minADE_6 / minFDE_6 1.389 / 2.740 against 1.510 / 2.872) and the 12-epoch model shipped
+#    before (1.728 / 3.282); 51 min beside the other 36-epoch run on the 2 cores (one rayon
+#    thread each; the shard count fixes the result), about 39 min alone. The step also trains
+#    the baseline of the same settings and budget on the targets alone, seeds 0-2 (8-9 min each).
+#    `argoverse1-study` trains the seed study of weights/README.md, one budget for all (8
+#    epochs, no rotation, weights/argoverse1-study.json): full NEST (F), the ablations B (no small
+#    world) and C (pairwise graph) and the model trained on the targets alone, seeds 0-2, into
 #    runs/argoverse1-{F,B,C,target}-seed{0,1,2} (3-12 min each).
 argoverse1_run() {
-  local out=$1 seed=$2 epochs=$3
-  shift 3
+  local out=$1 seed=$2 epochs=$3 cfg=$4
+  shift 4
   rm -rf runs/$out
   $X train --dataset argoverse1 --path "${ARGOVERSE1:?set ARGOVERSE1 to the folder of the Argoverse 1 sequences}" \
-    --extra-targets --config weights/argoverse1.json --epochs $epochs --train-limit 0 --val-limit 0 \
+    --extra-targets --config $cfg --epochs $epochs --train-limit 0 --val-limit 0 \
     --seed $seed "$@" --out runs/$out
 }
 if has argoverse1; then
-  argoverse1_run argoverse1-F-long 0 12 --rotation-deg 15
-  cp runs/argoverse1-F-long/best.safetensors weights/argoverse1.safetensors
+  argoverse1_run argoverse1-central 0 36 weights/argoverse1.json --rotation-deg 15 --ablation F
+  cp runs/argoverse1-central/best.safetensors weights/argoverse1.safetensors
+  # The baseline of the same settings and budget trained on the targets alone, seeds 0-2 (not
+  # shipped).
+  for s in 0 1 2; do
+    argoverse1_run argoverse1-central-target-seed$s $s 36 weights/argoverse1.json --rotation-deg 15 \
+      --ablation F --target-only
+  done
+fi
+# The comparison it was chosen against (not shipped): the same budget with argoverse1-study.json.
+if has argoverse1-choice; then
+  argoverse1_run argoverse1-long 0 36 weights/argoverse1-study.json --rotation-deg 15 --ablation F
 fi
 if has argoverse1-study; then
   for s in 0 1 2; do
-    argoverse1_run argoverse1-F-seed$s $s 8 --ablation F
-    argoverse1_run argoverse1-target-seed$s $s 8 --ablation F --target-only
-    argoverse1_run argoverse1-B-seed$s $s 8 --ablation B
-    argoverse1_run argoverse1-C-seed$s $s 8 --ablation C
+    argoverse1_run argoverse1-F-seed$s $s 8 weights/argoverse1-study.json --ablation F
+    argoverse1_run argoverse1-target-seed$s $s 8 weights/argoverse1-study.json --ablation F --target-only
+    argoverse1_run argoverse1-B-seed$s $s 8 weights/argoverse1-study.json --ablation B
+    argoverse1_run argoverse1-C-seed$s $s 8 weights/argoverse1-study.json --ablation C
   done
 fi
 
 # 7. Issue 32, the most probable mode: the five ETH/UCY folds with the central mode (generator 0's
-#    NLL on every sample, weight 3) and the distance target of the mode probabilities
-#    (softmax(-ADE / 0.5 m)), chosen on the validation splits against the central mode alone,
-#    the distance target alone and weights 0.3 and 1 (weights/README.md, "The most probable
-#    mode"); otherwise the settings and budget of step 2
-#    (weights/eth_ucy-central.json, zara1 weights/eth_ucy-central-zara1.json). 2.5-10 min per fold
-#    on the 2 cores. Shipped beside the folds of step 2, which stay the default.
+#    NLL on every sample, weight 3; half of the mode probabilities' target on it,
+#    central_mode_mass 0.5, so that it is the most probable mode) and the distance target of the
+#    mode probabilities (softmax(-ADE / 0.5 m)), chosen on the validation splits against the
+#    central mode alone, the distance target alone, weights 0.3 and 1 and weight 3 without the
+#    mass (weights/README.md, "The most probable mode"); otherwise the settings and budget of
+#    step 2 (weights/eth_ucy-central.json, zara1 weights/eth_ucy-central-zara1.json). 2-9 min per
+#    fold on the 2 cores. Shipped beside the folds of step 2, which stay the default.
 if has central; then
   for f in eth hotel univ zara1 zara2; do
     cfg=weights/eth_ucy-central.json

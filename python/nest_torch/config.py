@@ -277,10 +277,12 @@ class NestConfig:
 
     @classmethod
     def argoverse1(cls) -> "NestConfig":
-        """Argoverse 1.1, map-free: the highway settings with 20 → 30 steps
-        (``NestConfig::argoverse1``, ``weights/argoverse1.json``)."""
+        """Argoverse 1.1, map-free: the highway settings with 20 → 30 steps and the central
+        mode (weight 1) with the distance target (``T`` = 1 m) (``NestConfig::argoverse1``,
+        ``weights/argoverse1.json``)."""
         return cls(modes=6, max_agents=16, t_h=20, t_f=30, wta_epsilon=0.05,
-                   alpha_slope_floor=0.05, readout="target_relative")
+                   alpha_slope_floor=0.05, readout="target_relative",
+                   mode_target={"distance": {"temperature": 1.0}}, central_mode_weight=1.0)
 
     @classmethod
     def argoverse2(cls) -> "NestConfig":

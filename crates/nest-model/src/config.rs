@@ -555,12 +555,16 @@ impl NestConfig {
     /// Argoverse 1.1 motion forecasting, map-free: six modes (the leaderboard's K), 2 s of
     /// history and 3 s of future at 10 Hz (`t_h = 20`, `t_f = 30`), the target and its 15
     /// nearest agents (`max_agents = 16`), with the highway preset's settings (`ε` 0.05, the
-    /// slope floor `κ` 0.05 on `α`, the relative readout): `weights/argoverse1.json`, the
-    /// settings of `weights/argoverse1.safetensors`.
+    /// slope floor `κ` 0.05 on `α`, the relative readout) and issue 32's mode loss (the central
+    /// mode, weight 1, and the distance target `softmax(−ADE / 1 m)`):
+    /// `weights/argoverse1.json`, the settings of `weights/argoverse1.safetensors` (its seed
+    /// study, at the winner target, used `weights/argoverse1-study.json`).
     pub fn argoverse1() -> Self {
         NestConfig {
             t_h: 20,
             t_f: 30,
+            mode_target: ModeTarget::Distance { temperature: 1.0 },
+            central_mode_weight: 1.0,
             ..NestConfig::highway()
         }
     }
