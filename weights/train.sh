@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone
-# argoverse1 argoverse1-choice argoverse1-study central highway-noise (default:
+# argoverse1 argoverse1-choice argoverse1-study central highway-noise highway-central (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -205,4 +205,16 @@ if has highway-noise; then
     $X train --dataset highd --path runs/highd-gen-noise --stride 5 --config weights/highway-$v.json \
       --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-$v-F-seed0
   done
+fi
+
+# 9. Issue 32, the mode loss on the highway model (not shipped: beyond 3 s it is still worse than
+#    constant velocity on the US-101 scenarios, weights/README.md): the clean recordings of
+#    runs/highd-gen, weights/highway-central.json (the shipped highway settings with the central
+#    mode, weight 1, half of the probabilities' target on it, and the distance target
+#    softmax(-ADE / 1 m)), the budget of step 3 (16 min on the 2 cores).
+if has highway-central; then
+  [[ -f runs/highd-gen/generator.json ]] || $X data generate-highd --out runs/highd-gen --recordings 5 --seed 7 --duration 300
+  rm -rf runs/highd-central-F-seed0
+  $X train --dataset highd --path runs/highd-gen --stride 5 --config weights/highway-central.json \
+    --ablation F --epochs 12 --train-limit 16000 --val-limit 500 --seed 0 --out runs/highd-central-F-seed0
 fi
