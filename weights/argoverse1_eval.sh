@@ -22,7 +22,9 @@ ev() { # name, then eval arguments
 # 1. The shipped model beside constant velocity, cv-multi and the nearest-neighbour baseline
 #    (over the same training trajectories as the model: the AGENTs and the extra targets).
 ev main --checkpoint $S --extra-targets --baselines cv,cv-multi,nn
-#    The same settings and budget trained on the targets alone, seeds 0-2 (train.sh step argoverse1).
+#    Full NEST at seed 1 (train.sh step argoverse1-seeds), and the same settings and budget
+#    trained on the targets alone, seeds 0-2 (train.sh step argoverse1).
+ev central-seed1 --checkpoint runs/argoverse1-central-seed1/best.safetensors --baselines cv
 for s in 0 1 2; do
   ev target-trained-seed$s --checkpoint runs/argoverse1-central-target-seed$s/best.safetensors \
     --baselines cv --target-only

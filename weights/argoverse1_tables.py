@@ -59,6 +59,9 @@ def main(folder):
     for key, label in names:
         if key in rows:
             print(f"| {label} | " + " | ".join(f(rows[key][c]) for c in AV) + " |")
+    seeds = [nest, model(load(folder, "central-seed1"))]
+    print("| NEST, the shipped settings and budget, seeds 0-1 | "
+          + " | ".join(pm([t[c] for t in seeds]) for c in AV) + " |")
     alone = [model(load(folder, f"target-trained-seed{s}")) for s in range(3)]
     print("| NEST trained on the targets alone (the shipped settings and budget, seed 0) | "
           + " | ".join(f(alone[0][c]) for c in AV) + " |")

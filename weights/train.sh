@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces the shipped checkpoints of weights/ (see weights/README.md for the tables).
 # Usage: bash weights/train.sh [step...]   steps: clustering folds highway highway-de groups alone
-# argoverse1 argoverse1-choice argoverse1-study central highway-noise highway-central (default:
+# argoverse1 argoverse1-seeds argoverse1-choice argoverse1-study central highway-noise
+# highway-central (default:
 # folds highway groups; `clustering` is the model issue's comparison of the two C variants on
 # zara1, whose winner then, prototypes, the anchored C of issue 12 has since replaced in both
 # settings files; `groups` trains the seeds 1 and 2
@@ -135,7 +136,7 @@ fi
 #    budget without that loss (step `argoverse1-choice`, weights/argoverse1-study.json: val
 #    minADE_6 / minFDE_6 1.389 / 2.740 against 1.510 / 2.872) and the 12-epoch model shipped
 #    before (1.728 / 3.282); 51 min beside the other 36-epoch run on the 2 cores (one rayon
-#    thread each; the shard count fixes the result), about 39 min alone. The step also trains
+#    thread each; the shard count fixes the result). The step also trains
 #    the baseline of the same settings and budget on the targets alone, seeds 0-2 (8-9 min each).
 #    `argoverse1-study` trains the seed study of weights/README.md, one budget for all (8
 #    epochs, no rotation, weights/argoverse1-study.json): full NEST (F), the ablations B (no small
@@ -158,6 +159,11 @@ if has argoverse1; then
     argoverse1_run argoverse1-central-target-seed$s $s 36 weights/argoverse1.json --rotation-deg 15 \
       --ablation F --target-only
   done
+fi
+# Full NEST at the shipped settings and budget with seed 1, for its spread (not shipped; 36 min
+# with 2 threads on the 2 cores, beside a CI run for half of it; seed 2 was not trained).
+if has argoverse1-seeds; then
+  argoverse1_run argoverse1-central-seed1 1 36 weights/argoverse1.json --rotation-deg 15 --ablation F
 fi
 # The comparison it was chosen against (not shipped): the same budget with argoverse1-study.json.
 if has argoverse1-choice; then
